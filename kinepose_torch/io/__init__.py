@@ -1,0 +1,1 @@
+"""File formats: keypoint readers and result writers (BVH, OpenSim .mot, CSV, NPZ, URDF)."""

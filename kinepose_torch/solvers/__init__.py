@@ -1,0 +1,1 @@
+"""IK solvers. Each is ``solve_<name>(problem: IKProblem, **options) -> SolverOutput``."""
