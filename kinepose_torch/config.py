@@ -66,7 +66,8 @@ class SkeletonConfig:
                                  "position": [float(v) for v in j.position],
                                  "axes": [[float(v) for v in row] for row in j.axes],
                                  "type": j.type, "euler": j.euler}
-            rom = {a: [float(r[0]), float(r[1])] for a, r in zip(_AXES, j.rom) if r is not None}
+            rom = {a: [float(r[0]), float(r[1])] for a, r in zip(_AXES, j.rom, strict=True)
+                   if r is not None}
             if rom:
                 d["rom"] = rom
             if j.dof_group:
@@ -125,7 +126,8 @@ def _parse_joint(raw: Any, index: int, default_euler: str) -> JointConfig:
     where = f"joint {name!r}"
     unknown = set(raw) - _JOINT_KEYS
     if unknown:
-        raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; allowed {sorted(_JOINT_KEYS)}")
+        raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; "
+                         f"allowed {sorted(_JOINT_KEYS)}")
     if "parent" not in raw:
         raise ValueError(f"{where}: key 'parent' missing (use null for the root)")
     if "position" not in raw:
@@ -218,7 +220,10 @@ def parse_skeleton_config(data: Any, source: str = "<config>") -> SkeletonConfig
     if not isinstance(data["joints"], list):
         raise ValueError(f"{source}: key 'joints' must be a list")
     default_euler = data.get("euler", "xyz")
-    joints = [_parse_joint(j, i, default_euler) for i, j in enumerate(data["joints"])]
+    try:
+        joints = [_parse_joint(j, i, default_euler) for i, j in enumerate(data["joints"])]
+    except ValueError as e:  # name the file too
+        raise ValueError(f"{source}: {e}") from None
     seen: dict[str, int] = {}
     for i, j in enumerate(joints):
         if j.name in seen:
@@ -245,9 +250,10 @@ def parse_skeleton_config(data: Any, source: str = "<config>") -> SkeletonConfig
         if j.dof_group is None:
             continue
         first = groups.setdefault(j.dof_group, j)
-        if [r is None for r in first.rom] != [r is None for r in j.rom] or first.euler != j.euler:
+        # shared angles are one set of parameters: a second ROM could not be honoured
+        if first.rom != j.rom or first.euler != j.euler:
             raise ValueError(f"{source}: joint {j.name!r}: key 'dof_group' {j.dof_group!r} "
-                             f"needs the same DOF axes and euler order as {first.name!r}")
+                             f"needs the same 'rom' and 'euler' as {first.name!r}")
     names = set(seen)
     targets_raw = data.get("targets") or {}
     if not isinstance(targets_raw, dict):

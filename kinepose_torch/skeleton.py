@@ -137,11 +137,14 @@ class Skeleton(nn.Module):
         gp = [[index[a], index[b]] for a, b in config.global_vectors]
         self.register_buffer("local_pairs", torch.tensor(lp, dtype=torch.long).reshape(-1, 2))
         self.register_buffer("global_pairs", torch.tensor(gp, dtype=torch.long).reshape(-1, 2))
+        # a first joint of type "euler"/"fixed" (not "root") is Cardan, not a rotation vector
+        self._rotvec_root = self.joint_types[0] == "root"
+        cardan = list(range(1 if self._rotvec_root else 0, len(joints)))
         self._euler_groups: list[tuple[str, torch.Tensor]] = []
-        for o in sorted({self.euler_orders[j] for j in range(1, len(joints))}):
-            idx = [j for j in range(1, len(joints)) if self.euler_orders[j] == o]
+        for o in sorted({self.euler_orders[j] for j in cardan}):
+            idx = [j for j in cardan if self.euler_orders[j] == o]
             self._euler_groups.append((o, torch.tensor(idx, dtype=torch.long)))
-        perm = [0] + [int(j) for _, idx in self._euler_groups for j in idx]
+        perm = [0] * self._rotvec_root + [int(j) for _, idx in self._euler_groups for j in idx]
         self.register_buffer("_euler_inverse", torch.tensor(np.argsort(perm), dtype=torch.long))
         self.register_buffer("_euler_perm", torch.tensor(perm, dtype=torch.long))
 
@@ -172,7 +175,8 @@ class Skeleton(nn.Module):
         pos = {n: i for i, n in enumerate(keypoint_names)}
         out = [pos.get(self.config.targets.get(n, ""), -1) for n in self.joint_names]
         need = sorted({int(j) for j in torch.cat([self.local_pairs, self.global_pairs]).flatten()})
-        missing = [f"{self.joint_names[j]} (keypoint {self.config.targets.get(self.joint_names[j])!r})"
+        targets = self.config.targets
+        missing = [f"{self.joint_names[j]} (keypoint {targets.get(self.joint_names[j])!r})"
                    for j in need if out[j] < 0]
         if missing:
             raise ValueError(f"keypoints lack targets needed by the loss vectors: {missing}")
@@ -200,11 +204,12 @@ class Skeleton(nn.Module):
     def angles_to_local_rotations(self, angles: torch.Tensor) -> torch.Tensor:
         """Per-joint angles ``(..., J, 3)`` to local reorientations ``(..., J, 3, 3)``.
 
-        The root's entry is a rotation vector; every other joint's entry holds its Cardan
-        angles about local x, y, z, composed in that joint's Euler order.
+        The root's entry is a rotation vector (when its type is ``"root"``); every other
+        joint's entry holds its Cardan angles about local x, y, z, composed in that joint's
+        Euler order.
         """
         self._check_joint_tensor(angles, "angles", (3,))
-        parts = [rotvec_to_rotmat(angles[..., 0:1, :])]
+        parts = [rotvec_to_rotmat(angles[..., 0:1, :])] if self._rotvec_root else []
         for order, idx in self._euler_groups:
             sel = angles.index_select(-2, idx.to(angles.device))
             cols = torch.tensor(["xyz".index(c) for c in order.lower()], device=angles.device)
@@ -220,7 +225,8 @@ class Skeleton(nn.Module):
         """Project parameters ``(..., P)`` onto the ROM box."""
         return torch.maximum(torch.minimum(params, self.upper.to(params)), self.lower.to(params))
 
-    def rest_params(self, batch_shape: tuple[int, ...] = (), dtype=None, device=None) -> torch.Tensor:
+    def rest_params(self, batch_shape: tuple[int, ...] = (), dtype=None, device=None
+                    ) -> torch.Tensor:
         """Parameters of the rest pose (0 clamped into the ROMs), shape ``batch_shape + (P,)``."""
         z = torch.zeros(batch_shape + (self.num_params,), dtype=dtype or self.lower.dtype,
                         device=device or self.lower.device)
