@@ -1,0 +1,92 @@
+"""Atomic file writes: write to a temporary file in the target folder, then rename.
+
+A reader never sees a half-written file, an exception mid-write leaves no file behind, and an
+existing output is never replaced unless the caller asks (``overwrite=True``; the CLI's
+``--force``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO
+
+__all__ = ["atomic_write", "check_writable"]
+
+
+def check_writable(path: str | os.PathLike, overwrite: bool = False) -> Path:
+    """Validate an output path before any work is done.
+
+    Args:
+        path: Output file.
+        overwrite: Allow replacing an existing file.
+    Returns:
+        The path as a :class:`~pathlib.Path`.
+    Raises:
+        FileExistsError: ``path`` exists and ``overwrite`` is False.
+        ValueError: ``path`` is a folder, or its folder does not exist.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"output path {p} is a folder, not a file")
+    if not p.parent.is_dir():
+        raise ValueError(f"output folder {p.parent} does not exist (for {p})")
+    if p.exists() and not overwrite:
+        raise FileExistsError(f"{p} exists; pass overwrite=True (CLI: --force) to replace it")
+    return p
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | os.PathLike, mode: str = "w", overwrite: bool = False,
+                 newline: str | None = None) -> Iterator[IO]:
+    """Context manager yielding a file object whose content appears at ``path`` on success.
+
+    The data go to a hidden temporary file in the same folder (same file system, so the final
+    rename is atomic). On a clean exit the file is flushed, synced and renamed onto ``path``;
+    if the block raises, the temporary file is removed and ``path`` is untouched.
+
+    Args:
+        path: Final output file.
+        mode: ``"w"`` (text, UTF-8) or ``"wb"`` (binary).
+        overwrite: Replace an existing ``path``. Without it the rename refuses to clobber a file
+            even one created by someone else while we were writing.
+        newline: Passed to :func:`open` in text mode.
+    Raises:
+        FileExistsError: ``path`` exists and ``overwrite`` is False.
+        ValueError: bad ``mode``, or see :func:`check_writable`.
+    """
+    if mode not in ("w", "wb"):
+        raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
+    p = check_writable(path, overwrite)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
+    try:
+        if mode == "w":
+            fh = os.fdopen(fd, "w", encoding="utf-8", newline=newline)
+        else:
+            fh = os.fdopen(fd, "wb")
+        with fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        if overwrite:
+            os.replace(tmp, p)
+        else:
+            try:
+                os.link(tmp, p)  # fails if p appeared meanwhile: no silent clobbering
+            except FileExistsError:
+                raise FileExistsError(f"{p} exists; pass overwrite=True (CLI: --force) to "
+                                      "replace it") from None
+            except OSError:  # file systems without hard links
+                if p.exists():
+                    raise FileExistsError(f"{p} exists; pass overwrite=True (CLI: --force) to "
+                                          "replace it") from None
+                os.replace(tmp, p)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
