@@ -61,10 +61,11 @@ class Skeleton(nn.Module):
         self.parents: list[int] = [-1 if j.parent is None else index[j.parent] for j in joints]
         self.euler_orders: list[str] = [j.euler for j in joints]
         self.joint_types: list[str] = [j.type for j in joints]
-        self.children: list[list[int]] = [[] for _ in joints]
+        # not ``children``: that would shadow nn.Module.children() and break .to()/.cuda()
+        self.joint_children: list[list[int]] = [[] for _ in joints]
         for j, p in enumerate(self.parents):
             if p >= 0:
-                self.children[p].append(j)
+                self.joint_children[p].append(j)
 
         pos = np.array([j.position for j in joints], dtype=float)
         rest_rot = np.stack([np.array(j.axes, dtype=float).T for j in joints])  # columns = axes
@@ -243,6 +244,17 @@ class Skeleton(nn.Module):
             root_position: optional ``(..., 3)`` root translation (default: rest position).
         """
         self._check_joint_tensor(local_rotations, "local_rotations", (3, 3))
+        if root_position is not None:
+            batch = tuple(local_rotations.shape[:-3])
+            ok = torch.is_tensor(root_position) and root_position.shape[-1:] == (3,)
+            try:
+                ok = ok and torch.broadcast_shapes(root_position.shape[:-1], batch) == batch
+            except RuntimeError:
+                ok = False
+            if not ok:
+                got = tuple(getattr(root_position, "shape", ()))
+                raise ValueError(f"root_position: expected shape {batch + (3,)} (or one that "
+                                 f"broadcasts to it), got {got}")
         dev = local_rotations.device
         return forward_kinematics(local_rotations, self.rest_local_rotations.to(dev),
                                   self.rest_offsets.to(dev), self.bfs_order.to(dev),

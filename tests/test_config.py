@@ -259,7 +259,7 @@ def test_user_chain_parses_and_builds():
     assert cfg.joints[2].rom == ((0.3, 0.3), (0.0, 2.0), None)
     sk = Skeleton(cfg, dtype=torch.float64)
     assert sk.parents == [-1, 0, 1, 2, 0, 4]
-    assert sk.children[0] == [1, 4]
+    assert sk.joint_children[0] == [1, 4]
     # root 3 + s1 3 + e1 1 (x is fixed) + s2 2
     assert sk.num_params == 9
     assert sk.param_names == ["base.rx", "base.ry", "base.rz", "s1.x", "s1.y", "s1.z", "e1.y",
