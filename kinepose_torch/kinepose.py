@@ -28,7 +28,14 @@ import torch
 from torch import nn
 
 from .init import analytic_init
-from .keypoints import KeypointFormat, load_keypoint_format
+from .keypoints import (
+    CANONICAL_NAMES,
+    KeypointFormat,
+    as_format,
+    canonical_confidence,
+    missing_for,
+    to_canonical,
+)
 from .losses import motion_scale
 from .problem import IKProblem, build_problem, frame_losses, problem_loss
 from .skeleton import Skeleton
@@ -111,13 +118,28 @@ class KinePose(nn.Module):
             self._cast[key] = copy.deepcopy(sk).to(device=device, dtype=dtype)
         return self._cast[key]
 
-    def _format(self, fmt: str | KeypointFormat | list[str] | None) -> list[str]:
+    def _canonical(self, kp: torch.Tensor, conf: torch.Tensor | None, fmt) -> tuple:
+        """Keypoints in a layout whose names the skeleton's targets use.
+
+        A format other than the skeleton's own is mapped onto the canonical H36M-17 layout
+        (derived points included) with :func:`~kinepose_torch.keypoints.to_canonical`.
+        """
         fmt = fmt or self.keypoint_format
-        if isinstance(fmt, KeypointFormat):
-            return list(fmt.keypoints)
         if isinstance(fmt, (list, tuple)):
-            return [str(n) for n in fmt]
-        return list(load_keypoint_format(fmt).keypoints)
+            names = [str(n) for n in fmt]
+        else:
+            fmt = as_format(fmt)
+            names = list(fmt.keypoints)
+        if kp.shape[-2] != len(names):
+            raise ValueError(f"points: {kp.shape[-2]} keypoints per frame but the keypoint "
+                             f"format has {len(names)} ({', '.join(names[:4])}, ...)")
+        needed = set(self.skeleton.config.targets.values())
+        if isinstance(fmt, KeypointFormat) and not needed <= set(names):
+            missing_for(self.skeleton, fmt)  # raises, naming what the format lacks
+            kp = to_canonical(kp, fmt)
+            conf = None if conf is None else canonical_confidence(conf, fmt)
+            names = list(CANONICAL_NAMES)
+        return kp, conf, names
 
     def fit(self, points, keypoint_format: str | KeypointFormat | list[str] | None = None,
             mode: str = "sequence", warm_start: bool = False, patch_size: int = 5,
@@ -156,10 +178,7 @@ class KinePose(nn.Module):
             raise ValueError(f"patch_size: must be a positive int, got {patch_size!r}")
         if not (isinstance(temporal_weight, (int, float)) and temporal_weight >= 0):
             raise ValueError(f"temporal_weight: must be a number >= 0, got {temporal_weight!r}")
-        names = self._format(keypoint_format)
-        if kp.shape[-2] != len(names):
-            raise ValueError(f"points: {kp.shape[-2]} keypoints per frame but format has "
-                             f"{len(names)} ({names[:4]}...)")
+        kp, conf, names = self._canonical(kp, conf, keypoint_format)
         sk = self._skeleton_for(kp.dtype, kp.device)
         targets = sk.target_indices(names)
         opts = dict(solver_options)
