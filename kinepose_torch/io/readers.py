@@ -1,0 +1,429 @@
+"""Keypoint readers: ``read_keypoints(path) -> (points (T, K, 3), meta)``, by file suffix.
+
+Supported (points are returned in the file's own frame and units; ``meta["units"]`` says
+the units when the file does, for :func:`kinepose_torch.frames.to_skeleton_frame`):
+
+- ``.npy``: ``(T, K, 3)``, ``(K, 3)`` (one frame) or ``(T, K, 4)`` (4th = confidence).
+- ``.npz``: the array under ``key``; else the only ``(T, K, 3)`` array, else the first of
+  ``keypoints, points, positions, positions_3d, poses_3d, joints, kp3d``. A ``(T, K)`` array
+  named ``confidence``, ``scores`` or ``visibility`` becomes ``meta["confidence"]``.
+- ``.txt`` (KinePose text format): ``K`` lines ``x y z`` per frame (``K`` = the format's,
+  default 17), frames optionally separated by blank lines; ``#`` starts a comment.
+- ``.csv``: *tidy*, a header with ``frame``, ``keypoint`` (or ``joint``/``name``/``marker``),
+  ``x``, ``y``, ``z`` and optionally ``confidence``/``visibility``/``score``, one row per
+  frame and keypoint; or *wide*, one row per frame with columns ``<name>_x``, ``<name>_y``,
+  ``<name>_z`` (optional ``<name>_confidence``/``_visibility``/``_score``, and ``frame``/
+  ``time`` columns); or wide without a header, ``3 K`` numbers per row.
+- ``.json`` (MediaPipe style): a list of frames (or ``{"frames": [...]}``); a frame is a
+  list of landmarks or a mapping holding one under ``pose_world_landmarks``,
+  ``world_landmarks``, ``landmarks``, ``landmark`` or ``keypoints``; a landmark is
+  ``{"x", "y", "z"[, "visibility"][, "name"]}`` or ``[x, y, z(, c)]``. An empty frame
+  (no detection) becomes NaN.
+- ``.trc`` (OpenSim markers): header ``DataRate ... Units``, marker names, ``Frame# Time``
+  then ``3 N`` values per row; empty fields are NaN. ``meta["fps"]``, ``meta["time"]``.
+- ``.c3d`` through the ``c3d`` package (``pip install c3d``); points with a negative
+  residual are NaN, the residual is in ``meta["residual"]``.
+
+With ``format`` given, points that the file names are reordered into the format's order (a
+``ValueError`` lists the format's keypoints the file lacks); unnamed points, or points whose
+names share none with the format's, must have the format's ``K`` and are taken in its order
+(the file's names are kept in ``meta["file_keypoint_names"]``). Malformed files raise
+``ValueError`` naming the file and line (or key).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..keypoints import KeypointFormat, as_format
+
+__all__ = ["read_keypoints", "READERS"]
+
+_NPZ_KEYS = ("keypoints", "points", "positions", "positions_3d", "poses_3d", "joints", "kp3d")
+_CONF_KEYS = ("confidence", "scores", "score", "visibility", "conf")
+_JSON_KEYS = ("pose_world_landmarks", "world_landmarks", "landmarks", "landmark", "keypoints")
+
+
+def _float(text: str, where: str) -> float:
+    if text.strip() == "":
+        return math.nan
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{where}: not a number: {text!r}") from None
+
+
+def _read_npy(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ...]:
+    arr = np.load(path, allow_pickle=False)
+    return _split_array(arr, f"{path}") + (None, {})
+
+
+def _split_array(arr: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray | None]:
+    if arr.ndim == 2 and arr.shape[-1] == 3:
+        arr = arr[None]
+    if arr.ndim != 3 or arr.shape[-1] not in (3, 4) or not np.issubdtype(arr.dtype, np.number):
+        raise ValueError(f"{where}: expected a numeric (T, K, 3) array, got shape "
+                         f"{arr.shape} dtype {arr.dtype}")
+    conf = arr[..., 3].astype(float) if arr.shape[-1] == 4 else None
+    return arr[..., :3].astype(float), conf
+
+
+def _read_npz(path: Path, fmt: KeypointFormat | None, key: str | None = None,
+              **_: Any) -> tuple[Any, ...]:
+    with np.load(path, allow_pickle=False) as z:
+        keys = list(z.keys())
+        if key is not None:
+            if key not in keys:
+                raise ValueError(f"{path}: key {key!r} not found; keys: {keys}")
+        else:
+            cands = [k for k in keys if z[k].ndim == 3 and z[k].shape[-1] == 3]
+            named = [k for k in _NPZ_KEYS if k in keys]
+            if len(cands) == 1:
+                key = cands[0]
+            elif named:
+                key = named[0]
+            else:
+                raise ValueError(f"{path}: cannot tell which array holds the keypoints; "
+                                 f"pass key=... (keys: {keys})")
+        pts, conf = _split_array(z[key], f"{path}: key {key!r}")
+        for ck in _CONF_KEYS:
+            if conf is None and ck in keys and z[ck].shape == pts.shape[:2]:
+                conf = z[ck].astype(float)
+        names = [str(n) for n in z["keypoint_names"]] if "keypoint_names" in keys else None
+        fps = float(z["fps"]) if "fps" in keys and z["fps"].size == 1 else None
+    return pts, conf, names, {"key": key, **({"fps": fps} if fps else {})}
+
+
+def _read_text(path: Path, fmt: KeypointFormat | None, num_keypoints: int | None = None,
+               **_: Any) -> tuple[Any, ...]:
+    k = fmt.num_keypoints if fmt is not None else (num_keypoints or 17)
+    blocks: list[tuple[int, list[list[float]]]] = []  # (first line, rows)
+    current: list[list[float]] = []
+    start = 1
+    for lineno, line in enumerate(path.read_text().splitlines() + [""], 1):
+        text = line.split("#", 1)[0].strip()
+        if not text:
+            if current:
+                blocks.append((start, current))
+                current = []
+            continue
+        fields = text.replace(",", " ").split()
+        if len(fields) != 3:
+            raise ValueError(f"{path}:{lineno}: expected 3 numbers 'x y z', got "
+                             f"{len(fields)} fields")
+        if not current:
+            start = lineno
+        current.append([_float(f, f"{path}:{lineno}") for f in fields])
+    if not blocks:
+        raise ValueError(f"{path}: no keypoints found")
+    if len(blocks) == 1:
+        rows = blocks[0][1]
+        if len(rows) % k:
+            raise ValueError(f"{path}: {len(rows)} lines is not a multiple of {k} keypoints "
+                             "per frame")
+        return np.asarray(rows).reshape(-1, k, 3), None, None, {}
+    for start, rows in blocks:
+        if len(rows) != k:
+            raise ValueError(f"{path}:{start}: the frame starting here has {len(rows)} lines, "
+                             f"expected {k}")
+    return np.asarray([b for _, b in blocks], dtype=float), None, None, {}
+
+
+def _find(header: list[str], names: tuple[str, ...]) -> int | None:
+    low = [h.strip().lower() for h in header]
+    for n in names:
+        if n in low:
+            return low.index(n)
+    return None
+
+
+def _read_csv(path: Path, fmt: KeypointFormat | None, num_keypoints: int | None = None,
+              **_: Any) -> tuple[Any, ...]:
+    with open(path, newline="") as fh:
+        rows = [r for r in csv.reader(fh)]
+    numbered = [(i, r) for i, r in enumerate(rows, 1) if any(c.strip() for c in r)]
+    if not numbered:
+        raise ValueError(f"{path}: empty CSV")
+    first_line, header = numbered[0]
+    try:
+        [float(c) for c in header]
+        has_header = False
+    except ValueError:
+        has_header = True
+    if not has_header:
+        width = len(header)
+        k = fmt.num_keypoints if fmt is not None else (num_keypoints or width // 3)
+        if width != 3 * k:
+            raise ValueError(f"{path}:{first_line}: {width} columns, expected 3 * {k} (x, y, z "
+                             "per keypoint) in a CSV without header")
+        pts, conf, _, meta = _wide(path, numbered, [(f"kp{i}", 3 * i, 3 * i + 1, 3 * i + 2, None)
+                                                    for i in range(k)], None)
+        return pts, conf, None, {**meta, "layout": "wide"}
+    body = numbered[1:]
+    ix, iy, iz = (_find(header, (a,)) for a in ("x", "y", "z"))
+    if None not in (ix, iy, iz):
+        return _tidy(path, header, body, (ix, iy, iz), fmt) + ({"layout": "tidy"},)
+    cols: dict[str, dict[str, int]] = {}
+    for c, h in enumerate(header):
+        h = h.strip()
+        for sep in ("_", ".", ":"):
+            base, _, q = h.rpartition(sep)
+            ql = q.lower()
+            if base and ql in ("x", "y", "z", "confidence", "visibility", "score", "c"):
+                cols.setdefault(base, {})[ql if ql in "xyz" else "c"] = c
+                break
+    spec = []
+    for name, d in cols.items():
+        if set("xyz") - set(d):
+            if set(d) - {"c"}:
+                raise ValueError(f"{path}:{first_line}: keypoint {name!r} lacks column(s) "
+                                 f"{sorted(set('xyz') - set(d))}")
+            continue
+        spec.append((name, d["x"], d["y"], d["z"], d.get("c")))
+    if not spec:
+        raise ValueError(f"{path}:{first_line}: header has neither tidy columns (frame, "
+                         "keypoint, x, y, z) nor wide columns (<name>_x, <name>_y, <name>_z)")
+    pts, conf, names, meta = _wide(path, body, spec, _find(header, ("time", "t")))
+    return pts, conf, names, {**meta, "layout": "wide"}
+
+
+def _wide(path: Path, body: list, spec: list, time_col: int | None) -> tuple[Any, ...]:
+    pts = np.full((len(body), len(spec), 3), np.nan)
+    conf = np.full((len(body), len(spec)), np.nan) if any(s[4] is not None for s in spec) else None
+    times = []
+    for t, (lineno, row) in enumerate(body):
+        where = f"{path}:{lineno}"
+        need = max(max(c for c in s[1:] if c is not None) for s in spec)
+        if len(row) <= need:
+            raise ValueError(f"{where}: {len(row)} columns, expected at least {need + 1}")
+        for k, (_, cx, cy, cz, cc) in enumerate(spec):
+            pts[t, k] = [_float(row[c], where) for c in (cx, cy, cz)]
+            if cc is not None:
+                conf[t, k] = _float(row[cc], where)
+        if time_col is not None:
+            times.append(_float(row[time_col], where))
+    return pts, conf, [s[0] for s in spec], ({"time": np.asarray(times)} if times else {})
+
+
+def _tidy(path: Path, header: list[str], body: list, ixyz: tuple, fmt: KeypointFormat | None
+          ) -> tuple[Any, ...]:
+    fi = _find(header, ("frame", "frame_index", "frame_id", "frame#"))
+    ki = _find(header, ("keypoint", "joint", "name", "landmark", "marker"))
+    ci = _find(header, _CONF_KEYS)
+    if fi is None or ki is None:
+        raise ValueError(f"{path}: tidy CSV needs columns 'frame' and 'keypoint' (or 'joint'); "
+                         f"header: {header}")
+    records, frames, names = [], {}, {}
+    for lineno, row in body:
+        where = f"{path}:{lineno}"
+        if len(row) < len(header):
+            raise ValueError(f"{where}: {len(row)} columns, header has {len(header)}")
+        f = _float(row[fi], where)
+        if not math.isfinite(f) or f != int(f):
+            raise ValueError(f"{where}: column 'frame' must be an integer, got {row[fi]!r}")
+        name = row[ki].strip()
+        frames.setdefault(int(f), len(frames))
+        names.setdefault(name, len(names))
+        vals = [_float(row[c], where) for c in ixyz]
+        records.append((int(f), name, vals, _float(row[ci], where) if ci is not None else None))
+    order = sorted(frames)
+    fpos = {f: i for i, f in enumerate(order)}
+    pts = np.full((len(order), len(names), 3), np.nan)
+    conf = np.full(pts.shape[:2], np.nan) if ci is not None else None
+    for f, name, vals, c in records:
+        pts[fpos[f], names[name]] = vals
+        if conf is not None:
+            conf[fpos[f], names[name]] = c
+    return pts, conf, list(names)
+
+
+def _landmarks(frame: Any, where: str) -> tuple[list | None, str]:
+    """The landmark list of one JSON frame and its key path (for error messages)."""
+    if frame is None:
+        return None, where
+    if isinstance(frame, dict):
+        for k in _JSON_KEYS:
+            if k in frame:
+                return _landmarks(frame[k], f"{where}.{k}")
+        if not frame:
+            return None, where
+        raise ValueError(f"{where}: no key among {list(_JSON_KEYS)}")
+    if not isinstance(frame, list):
+        raise ValueError(f"{where}: expected a list of landmarks, got {type(frame).__name__}")
+    return frame, where
+
+
+def _read_json(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ...]:
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}:{e.lineno}: not valid JSON: {e.msg}") from None
+    meta: dict[str, Any] = {}
+    if isinstance(data, dict):
+        if "fps" in data:
+            meta["fps"] = float(data["fps"])
+        if "frames" not in data:
+            raise ValueError(f"{path}: key 'frames' missing (or give a list of frames)")
+        data, root = data["frames"], "frames"
+    else:
+        root = ""
+    if not isinstance(data, list):
+        raise ValueError(f"{path}: key {root or '<root>'!r} must be a list of frames")
+    found = [_landmarks(f, f"{path}: {root}[{t}]") for t, f in enumerate(data)]
+    frames = [f for f, _ in found]
+    k = next((len(f) for f in frames if f), 0)
+    if k == 0:
+        raise ValueError(f"{path}: no frame has landmarks")
+    pts = np.full((len(frames), k, 3), np.nan)
+    conf = np.full((len(frames), k), np.nan)
+    names: list[str] | None = None
+    for t, lms in enumerate(frames):
+        if not lms:
+            continue
+        where = found[t][1]
+        if len(lms) != k:
+            raise ValueError(f"{where}: {len(lms)} landmarks, earlier frames have {k}")
+        for i, lm in enumerate(lms):
+            w = f"{where}[{i}]"
+            if isinstance(lm, dict):
+                miss = [a for a in "xyz" if a not in lm]
+                if miss:
+                    raise ValueError(f"{w}: key(s) {miss} missing")
+                vals, c = [lm[a] for a in "xyz"], lm.get("visibility", lm.get("score"))
+                if "name" in lm and t == next(j for j, f in enumerate(frames) if f):
+                    names = (names or []) + [str(lm["name"])]
+            elif isinstance(lm, list) and len(lm) in (3, 4):
+                vals, c = lm[:3], (lm[3] if len(lm) == 4 else None)
+            else:
+                raise ValueError(f"{w}: a landmark is {{x, y, z}} or [x, y, z(, c)], got {lm!r}")
+            try:
+                pts[t, i] = [float(v) for v in vals]
+                conf[t, i] = math.nan if c is None else float(c)
+            except (TypeError, ValueError):
+                raise ValueError(f"{w}: non-numeric value in {lm!r}") from None
+    has_conf = bool(np.isfinite(conf).any())
+    return pts, conf if has_conf else None, names, meta
+
+
+def _read_trc(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ...]:
+    lines = path.read_text().splitlines()
+    if len(lines) < 5 or not lines[0].startswith("PathFileType"):
+        raise ValueError(f"{path}:1: not a TRC file (expected 'PathFileType' on line 1)")
+    split = (lambda s: s.split("\t")) if "\t" in lines[3] else (lambda s: s.split())
+    keys, vals = lines[1].split(), lines[2].split()
+    if len(keys) != len(vals):
+        raise ValueError(f"{path}:3: {len(vals)} header values for {len(keys)} names on line 2")
+    head = dict(zip(keys, vals, strict=True))
+    for k in ("DataRate", "NumMarkers"):
+        if k not in head:
+            raise ValueError(f"{path}:2: key {k!r} missing from the header")
+    n = int(_float(head["NumMarkers"], f"{path}:3"))
+    names = [s.strip() for s in split(lines[3])[2:] if s.strip()]
+    if len(names) != n:
+        raise ValueError(f"{path}:4: {len(names)} marker names, NumMarkers says {n}")
+    rows, times = [], []
+    for lineno, line in enumerate(lines[5:], 6):
+        if not line.strip():
+            continue
+        f = split(line)
+        f = f + [""] * (2 + 3 * n - len(f))  # trailing missing markers may be cut off
+        if len(f) > 2 + 3 * n and any(x.strip() for x in f[2 + 3 * n:]):
+            raise ValueError(f"{path}:{lineno}: {len(f)} fields, expected {2 + 3 * n}")
+        times.append(_float(f[1], f"{path}:{lineno}"))
+        rows.append([_float(x, f"{path}:{lineno}") for x in f[2:2 + 3 * n]])
+    if not rows:
+        raise ValueError(f"{path}: no data rows")
+    meta = {"fps": _float(head["DataRate"], f"{path}:3"), "time": np.asarray(times)}
+    if "Units" in head:
+        meta["units"] = head["Units"].strip().lower()
+    return np.asarray(rows).reshape(len(rows), n, 3), None, names, meta
+
+
+def _read_c3d(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ...]:
+    try:
+        import c3d
+    except ImportError:
+        raise ImportError("reading .c3d needs the 'c3d' package: pip install c3d "
+                          "(or pip install 'kinepose_torch[c3d]')") from None
+    import warnings
+    with open(path, "rb") as fh, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            reader = c3d.Reader(fh)
+            frames = [p.copy() for _, p, _ in reader.read_frames()]
+        except Exception as e:  # the c3d package raises assorted errors on bad files
+            raise ValueError(f"{path}: not a readable C3D file: {e}") from e
+        names = [str(s).strip() for s in reader.point_labels]
+        units = reader.get("POINT:UNITS").string_value.strip().lower()
+        rate = float(reader.point_rate)
+    if not frames:
+        raise ValueError(f"{path}: no frames")
+    arr = np.stack(frames).astype(float)
+    pts, residual = arr[..., :3], arr[..., 3]
+    pts[residual < 0] = np.nan
+    return pts, None, names, {"fps": rate, "units": units, "residual": residual}
+
+
+READERS = {".npy": _read_npy, ".npz": _read_npz, ".txt": _read_text, ".csv": _read_csv,
+           ".json": _read_json, ".trc": _read_trc, ".c3d": _read_c3d}
+"""Suffix -> reader; each returns (points, confidence | None, names | None, meta)."""
+
+
+def read_keypoints(path: str | Path, format: str | KeypointFormat | None = None, *,
+                   key: str | None = None, kind: str | None = None,
+                   num_keypoints: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    """Read keypoints from a file (see the module doc for the layouts).
+
+    Args:
+        path: The file; its suffix picks the reader unless ``kind`` is given.
+        format: Keypoint format of the data (name, path or object): named points are put in
+            its order, unnamed ones must have its ``K``.
+        key: ``.npz`` array name.
+        kind: Reader override: ``"npy"``, ``"npz"``, ``"txt"``, ``"csv"``, ``"json"``,
+            ``"trc"``, ``"c3d"``.
+        num_keypoints: ``K`` for text / header-less CSV without ``format`` (default 17).
+
+    Returns:
+        ``points (T, K, 3)`` float64 (NaN = missing) and ``meta``: ``path``, ``reader``,
+        ``keypoint_names`` (list or ``None``), ``format`` (name or ``None``), and when known
+        ``confidence (T, K)``, ``fps``, ``units``, ``time (T,)``, ``key``, ``layout``.
+
+    Raises:
+        ValueError: unknown suffix, malformed file (file and line or key named), keypoint
+            count or names not matching ``format``.
+    """
+    path = Path(path)
+    suffix = "." + kind.lstrip(".").lower() if kind else path.suffix.lower()
+    if suffix not in READERS:
+        raise ValueError(f"{path}: unknown keypoint file type {suffix!r}; known: "
+                         f"{sorted(READERS)} (or pass kind=...)")
+    if not path.is_file():
+        raise ValueError(f"{path}: file not found")
+    fmt = None if format is None else as_format(format)
+    pts, conf, names, extra = READERS[suffix](path, fmt, key=key, num_keypoints=num_keypoints)
+    if fmt is not None:
+        if names is not None and set(fmt.keypoints) <= set(names):
+            idx = [names.index(n) for n in fmt.keypoints]
+            pts, names = pts[:, idx], list(fmt.keypoints)
+            conf = None if conf is None else conf[:, idx]
+        elif names is not None and (pts.shape[1] != fmt.num_keypoints
+                                    or set(names) & set(fmt.keypoints)):
+            lack = [n for n in fmt.keypoints if n not in names]
+            raise ValueError(f"{path}: lacks keypoints of format {fmt.name!r}: {lack}")
+        if pts.shape[1] != fmt.num_keypoints:
+            raise ValueError(f"{path}: {pts.shape[1]} keypoints per frame, format {fmt.name!r} "
+                             f"has {fmt.num_keypoints}")
+        if names is not None and names != list(fmt.keypoints):
+            extra["file_keypoint_names"] = names  # same count: taken as the format's order
+        names = list(fmt.keypoints)
+    meta: dict[str, Any] = {"path": str(path), "reader": suffix[1:], "keypoint_names": names,
+                            "format": None if fmt is None else fmt.name, **extra}
+    if conf is not None:
+        meta["confidence"] = conf
+    return np.ascontiguousarray(pts, dtype=np.float64), meta

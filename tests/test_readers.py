@@ -1,0 +1,258 @@
+"""Keypoint readers: every file type on small generated data, malformed files, round trips."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kinepose_torch.io.readers import read_keypoints
+from kinepose_torch.keypoints import load_keypoint_format
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+H36M = load_keypoint_format("h36m17")
+
+
+def _g(v: float) -> str:
+    return f"{v:.17g}"
+
+
+@pytest.fixture
+def pts() -> np.ndarray:
+    return np.random.default_rng(0).normal(size=(4, 17, 3)) * 100.0
+
+
+def test_npy_shapes(tmp_path, pts):
+    np.save(tmp_path / "a.npy", pts)
+    got, meta = read_keypoints(tmp_path / "a.npy", "h36m17")
+    np.testing.assert_array_equal(got, pts)
+    assert meta["reader"] == "npy" and meta["keypoint_names"] == list(H36M.keypoints)
+    np.save(tmp_path / "one.npy", pts[0])
+    assert read_keypoints(tmp_path / "one.npy")[0].shape == (1, 17, 3)
+    c = np.concatenate([pts, np.full((4, 17, 1), 0.5)], -1)
+    np.save(tmp_path / "c.npy", c)
+    got, meta = read_keypoints(tmp_path / "c.npy")
+    np.testing.assert_array_equal(got, pts)
+    np.testing.assert_array_equal(meta["confidence"], np.full((4, 17), 0.5))
+
+
+def test_npy_bad_shape_and_count(tmp_path, pts):
+    np.save(tmp_path / "bad.npy", np.zeros((4, 17)))
+    with pytest.raises(ValueError, match=r"bad\.npy.*\(T, K, 3\)"):
+        read_keypoints(tmp_path / "bad.npy")
+    np.save(tmp_path / "a.npy", pts)
+    with pytest.raises(ValueError, match="33"):
+        read_keypoints(tmp_path / "a.npy", "mediapipe33")
+
+
+def test_npz_auto_key_and_confidence(tmp_path, pts):
+    conf = np.random.default_rng(1).uniform(size=(4, 17))
+    np.savez(tmp_path / "a.npz", positions_3d=pts, scores=conf, fps=np.array(50.0))
+    got, meta = read_keypoints(tmp_path / "a.npz")
+    np.testing.assert_array_equal(got, pts)
+    np.testing.assert_array_equal(meta["confidence"], conf)
+    assert meta["key"] == "positions_3d" and meta["fps"] == 50.0
+    np.savez(tmp_path / "b.npz", first=pts, second=pts * 2)
+    with pytest.raises(ValueError, match="key="):
+        read_keypoints(tmp_path / "b.npz")
+    np.testing.assert_array_equal(read_keypoints(tmp_path / "b.npz", key="second")[0], pts * 2)
+    with pytest.raises(ValueError, match="'third' not found"):
+        read_keypoints(tmp_path / "b.npz", key="third")
+
+
+def test_text_format_with_and_without_blank_lines(tmp_path, pts):
+    flat = "\n".join(" ".join(f"{v:.17g}" for v in p) for p in pts.reshape(-1, 3))
+    (tmp_path / "a.txt").write_text(flat + "\n")
+    np.testing.assert_allclose(read_keypoints(tmp_path / "a.txt")[0], pts)
+    blocks = "\n\n".join("\n".join(" ".join(f"{v:.17g}" for v in p) for p in f) for f in pts)
+    (tmp_path / "b.txt").write_text("# header comment\n\n" + blocks + "\n\n")
+    got, meta = read_keypoints(tmp_path / "b.txt", "h36m17")
+    np.testing.assert_allclose(got, pts)
+    assert meta["reader"] == "txt"
+
+
+def test_text_format_errors(tmp_path, pts):
+    lines = [" ".join(map(str, p)) for p in pts.reshape(-1, 3)]
+    bad = lines.copy()
+    bad[20] = "1.0 2.0"
+    (tmp_path / "a.txt").write_text("\n".join(bad))
+    with pytest.raises(ValueError, match=r"a\.txt:21: expected 3 numbers"):
+        read_keypoints(tmp_path / "a.txt")
+    bad = lines.copy()
+    bad[5] = "1.0 abc 3"
+    (tmp_path / "b.txt").write_text("\n".join(bad))
+    with pytest.raises(ValueError, match=r"b\.txt:6: not a number: 'abc'"):
+        read_keypoints(tmp_path / "b.txt")
+    (tmp_path / "c.txt").write_text("\n".join(lines[:17]) + "\n\n" + "\n".join(lines[17:33]))
+    with pytest.raises(ValueError, match=r"c\.txt:19: the frame starting here has 16 lines"):
+        read_keypoints(tmp_path / "c.txt")
+    (tmp_path / "d.txt").write_text("\n".join(lines[:20]))
+    with pytest.raises(ValueError, match="not a multiple of 17"):
+        read_keypoints(tmp_path / "d.txt")
+
+
+def test_csv_tidy(tmp_path, pts):
+    rows = ["frame,keypoint,x,y,z,confidence"]
+    for t in range(4):
+        for k, n in enumerate(H36M.keypoints[::-1]):  # rows in another order than the format
+            kk = H36M.keypoints.index(n)
+            xyz = ",".join(f"{v:.17g}" for v in pts[t, kk])
+            rows.append(f"{t},{n},{xyz},{k / 20}")
+    (tmp_path / "t.csv").write_text("\n".join(rows) + "\n")
+    got, meta = read_keypoints(tmp_path / "t.csv", "h36m17")
+    np.testing.assert_array_equal(got, pts)
+    assert meta["layout"] == "tidy" and meta["confidence"].shape == (4, 17)
+    assert meta["confidence"][0, 0] == pytest.approx(16 / 20)  # Hip was written last
+    raw, meta2 = read_keypoints(tmp_path / "t.csv")
+    assert meta2["keypoint_names"][0] == "RWrist" and raw.shape == (4, 17, 3)
+    (tmp_path / "bad.csv").write_text("frame,keypoint,x,y,z\n0,Hip,1,2,3\n0.5,RHip,1,2,3\n")
+    with pytest.raises(ValueError, match=r"bad\.csv:3: column 'frame' must be an integer"):
+        read_keypoints(tmp_path / "bad.csv")
+
+
+def test_csv_wide_and_headerless(tmp_path, pts):
+    head = ["frame", "time"] + [f"{n}_{a}" for n in H36M.keypoints for a in "xyz"]
+    rows = [",".join(head)] + [",".join([str(t), str(t / 50)] + [_g(v) for v in pts[t].ravel()])
+                               for t in range(4)]
+    (tmp_path / "w.csv").write_text("\n".join(rows))
+    got, meta = read_keypoints(tmp_path / "w.csv", "h36m17")
+    np.testing.assert_array_equal(got, pts)
+    assert meta["layout"] == "wide"
+    np.testing.assert_allclose(meta["time"], np.arange(4) / 50)
+    rows[3] = rows[3].replace(f"{pts[2, 0, 0]:.17g}", "oops", 1)
+    (tmp_path / "w2.csv").write_text("\n".join(rows))
+    with pytest.raises(ValueError, match=r"w2\.csv:4: not a number"):
+        read_keypoints(tmp_path / "w2.csv")
+    (tmp_path / "h.csv").write_text("\n".join(",".join(_g(v) for v in f.ravel()) for f in pts))
+    got, meta = read_keypoints(tmp_path / "h.csv")
+    np.testing.assert_array_equal(got, pts)
+    assert meta["keypoint_names"] is None
+    (tmp_path / "h2.csv").write_text("1,2,3,4\n")
+    with pytest.raises(ValueError, match=r"h2\.csv:1: 4 columns"):
+        read_keypoints(tmp_path / "h2.csv")
+    (tmp_path / "n.csv").write_text("a,b,c\n1,2,3\n")
+    with pytest.raises(ValueError, match="neither tidy"):
+        read_keypoints(tmp_path / "n.csv")
+
+
+def test_json_mediapipe_style(tmp_path):
+    rng = np.random.default_rng(2)
+    p = rng.normal(size=(3, 33, 3))
+    frames = [{"pose_world_landmarks": [{"x": a, "y": b, "z": c, "visibility": 0.9}
+                                        for a, b, c in f]} for f in p.tolist()]
+    frames.insert(1, {"pose_world_landmarks": []})  # no detection in that frame
+    (tmp_path / "m.json").write_text(json.dumps({"fps": 30, "frames": frames}))
+    got, meta = read_keypoints(tmp_path / "m.json", "mediapipe33")
+    assert got.shape == (4, 33, 3) and np.isnan(got[1]).all()
+    np.testing.assert_allclose(got[[0, 2, 3]], p)
+    assert meta["fps"] == 30.0 and np.nanmax(meta["confidence"]) == pytest.approx(0.9)
+    (tmp_path / "l.json").write_text(json.dumps([f.tolist() for f in p]))
+    np.testing.assert_allclose(read_keypoints(tmp_path / "l.json")[0], p)
+    frames[2]["pose_world_landmarks"][5].pop("z")
+    (tmp_path / "bad.json").write_text(json.dumps(frames))
+    with pytest.raises(ValueError, match=r"bad\.json: \[2\]\.pose_world_landmarks\[5\]: .*'z'"):
+        read_keypoints(tmp_path / "bad.json")
+    (tmp_path / "broken.json").write_text('[\n  [1, 2,\n')
+    with pytest.raises(ValueError, match=r"broken\.json:\d+: not valid JSON"):
+        read_keypoints(tmp_path / "broken.json")
+
+
+def _write_trc(path: Path, pts: np.ndarray, names, fps=50.0, units="mm", drop=None):
+    t, n = pts.shape[:2]
+    lines = [f"PathFileType\t4\t(X/Y/Z)\t{path.name}",
+             "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\t"
+             "OrigDataStartFrame\tOrigNumFrames",
+             f"{fps}\t{fps}\t{t}\t{n}\t{units}\t{fps}\t1\t{t}",
+             "Frame#\tTime\t" + "\t\t\t".join(names) + "\t\t",
+             "\t\t" + "\t".join(f"{a}{i + 1}" for i in range(n) for a in "XYZ"), ""]
+    for f in range(t):
+        vals = [f"{v:.17g}" for v in pts[f].ravel()]
+        if drop is not None and f == drop[0]:
+            vals[3 * drop[1]:3 * drop[1] + 3] = ["", "", ""]
+        lines.append("\t".join([str(f + 1), repr(f / fps)] + vals))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_trc_round_trip_and_reorder(tmp_path, pts):
+    names = list(H36M.keypoints[::-1])
+    _write_trc(tmp_path / "a.trc", pts[:, ::-1], names, drop=(2, 3))
+    got, meta = read_keypoints(tmp_path / "a.trc", "h36m17")
+    expect = pts.copy()
+    expect[2, H36M.keypoints.index(names[3])] = np.nan
+    np.testing.assert_array_equal(got, expect)
+    assert meta["fps"] == 50.0 and meta["units"] == "mm" and meta["time"][1] == 0.02
+    with pytest.raises(ValueError, match="lacks keypoints of format 'mediapipe33'"):
+        read_keypoints(tmp_path / "a.trc", "mediapipe33")
+    other = names.copy()
+    other[0] = "Pelvis"
+    _write_trc(tmp_path / "b.trc", pts, other)
+    with pytest.raises(ValueError, match=r"lacks keypoints of format 'h36m17': \['RWrist'\]"):
+        read_keypoints(tmp_path / "b.trc", "h36m17")
+    coco = load_keypoint_format("coco17")
+    got, meta = read_keypoints(tmp_path / "a.trc", coco)  # no shared names, same K: in order
+    assert meta["keypoint_names"] == list(coco.keypoints)
+    assert meta["file_keypoint_names"] == names
+
+
+def test_trc_malformed(tmp_path, pts):
+    _write_trc(tmp_path / "a.trc", pts, list(H36M.keypoints))
+    lines = (tmp_path / "a.trc").read_text().splitlines()
+    lines[8] = lines[8].replace("\t", "\tx", 3)
+    (tmp_path / "b.trc").write_text("\n".join(lines))
+    with pytest.raises(ValueError, match=r"b\.trc:9: not a number"):
+        read_keypoints(tmp_path / "b.trc")
+    lines = (tmp_path / "a.trc").read_text().splitlines()
+    lines[2] = lines[2].replace("\t17\t", "\t16\t")
+    (tmp_path / "c.trc").write_text("\n".join(lines))
+    with pytest.raises(ValueError, match=r"c\.trc:4: 17 marker names, NumMarkers says 16"):
+        read_keypoints(tmp_path / "c.trc")
+    (tmp_path / "d.trc").write_text("hello\n1\n2\n3\n4\n")
+    with pytest.raises(ValueError, match=r"d\.trc:1: not a TRC file"):
+        read_keypoints(tmp_path / "d.trc")
+
+
+def test_c3d_round_trip(tmp_path, pts):
+    c3d = pytest.importorskip("c3d")
+    import warnings
+    w = c3d.Writer(point_rate=100.0, point_units="mm")
+    frames = []
+    for f in range(4):
+        p = np.zeros((17, 5), np.float32)
+        p[:, :3] = pts[f]
+        if f == 1:
+            p[4, 3] = -1.0  # invalid marker
+        frames.append((p, np.array([])))
+    w.add_frames(frames)
+    w.set_point_labels(list(H36M.keypoints))
+    with open(tmp_path / "a.c3d", "wb") as fh, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        w.write(fh)
+    got, meta = read_keypoints(tmp_path / "a.c3d", "h36m17")
+    assert meta["fps"] == 100.0 and meta["units"] == "mm"
+    assert np.isnan(got[1, 4]).all() and np.isfinite(got[0]).all()
+    mask = np.isfinite(got)
+    np.testing.assert_allclose(got[mask], pts.astype(np.float32)[mask], rtol=1e-6)
+    (tmp_path / "bad.c3d").write_bytes(b"\x00" * 100)
+    with pytest.raises(ValueError, match=r"bad\.c3d"):
+        read_keypoints(tmp_path / "bad.c3d")
+
+
+def test_unknown_suffix_and_missing_file(tmp_path, pts):
+    (tmp_path / "a.xyz").write_text("1 2 3\n")
+    with pytest.raises(ValueError, match="unknown keypoint file type '.xyz'"):
+        read_keypoints(tmp_path / "a.xyz")
+    got, meta = read_keypoints(tmp_path / "a.xyz", kind="txt", num_keypoints=1)
+    assert got.shape == (1, 1, 3) and meta["reader"] == "txt"
+    with pytest.raises(ValueError, match="file not found"):
+        read_keypoints(tmp_path / "nope.npy")
+
+
+def test_real_videopose3d_file():
+    path = DATA / "videopose3d_h36m17.npy"
+    if not path.is_file():
+        pytest.skip(f"{path} absent")
+    got, meta = read_keypoints(path, "h36m17")
+    assert got.shape == (900, 17, 3) and np.isfinite(got).all()
+    assert meta["format"] == "h36m17"
