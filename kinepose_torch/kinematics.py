@@ -186,7 +186,7 @@ def unwrap_euler(angles: torch.Tensor, order: str) -> torch.Tensor:
     if angles.shape[-1] != 3:
         raise ValueError(f"angles: expected (T, ..., 3), got {tuple(angles.shape)}")
     two_pi = 2.0 * math.pi
-    shift = angles.new_tensor([math.pi, 0.0, math.pi])
+    shift = angles.new_tensor([math.pi, math.pi, math.pi])
     sign = angles.new_tensor([1.0, -1.0, 1.0])
     alt = angles * sign + shift
     out = angles.clone()

@@ -1,0 +1,481 @@
+"""BVH (Biovision hierarchy): reader, writer, and a skeleton from a BVH hierarchy.
+
+BVH conventions used throughout: every joint's rest frame is the file's world frame; a joint's
+``OFFSET`` is its position relative to its parent in the parent's frame; rotation channels
+are *intrinsic* in file order (``Zrotation Xrotation Yrotation`` = ``Rz @ Rx @ Ry``, scipy
+``"ZXY"``), in degrees; position channels translate the joint before it rotates (added to
+the offset, in the parent's frame). FK: ``G_j = G_parent @ R_j``,
+``p_j = p_parent + G_parent @ (offset_j + translation_j)``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..config import SkeletonConfig, parse_skeleton_config
+from ..kinematics import unwrap_euler
+from ..rotations import rotmat_to_euler, rotmat_to_rotvec
+from .atomic import atomic_write, check_writable
+from .tables import _check_fps, _motion
+
+__all__ = ["BvhMotion", "read_bvh", "write_bvh", "skeleton_from_bvh", "unit_scale"]
+
+_CHANNELS = {c.lower(): c for c in ("Xposition", "Yposition", "Zposition",
+                                    "Xrotation", "Yrotation", "Zrotation")}
+_UNIT_M = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+
+
+def unit_scale(from_units: str, to_units: str | None) -> float:
+    """Factor turning lengths in ``from_units`` into ``to_units`` (m, cm, mm; None = same)."""
+    if to_units is None or to_units == from_units:
+        return 1.0
+    if from_units not in _UNIT_M or to_units not in _UNIT_M:
+        raise ValueError(f"units: cannot convert {from_units!r} to {to_units!r}; known "
+                         f"{sorted(_UNIT_M)}")
+    return _UNIT_M[from_units] / _UNIT_M[to_units]
+
+
+def _axis_rot(angle: np.ndarray, axis: str) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    o, z = np.ones_like(c), np.zeros_like(c)
+    rows = {"X": (o, z, z, z, c, -s, z, s, c), "Y": (c, z, s, z, o, z, -s, z, c),
+            "Z": (c, -s, z, s, c, z, z, z, o)}[axis]
+    return np.stack(rows, axis=-1).reshape(angle.shape + (3, 3))
+
+
+@dataclass
+class BvhMotion:
+    """A parsed BVH file. End sites are included as joints without channels.
+
+    Attributes:
+        joint_names: ``J`` names (end sites: ``"<parent>_End"``), depth-first file order.
+        parents: Parent index per joint (-1 for the root).
+        offsets: ``(J, 3)`` OFFSETs, file units.
+        channels: Channel names per joint, file order (empty for end sites).
+        frame_time: Seconds per frame.
+        motion: ``(T, C)`` channel values in file order (degrees, file units).
+        end_site: Per joint, True for an End Site.
+        source: File name (for messages).
+    """
+
+    joint_names: list[str]
+    parents: list[int]
+    offsets: np.ndarray
+    channels: list[tuple[str, ...]]
+    frame_time: float
+    motion: np.ndarray
+    end_site: list[bool]
+    source: str = "<bvh>"
+    channel_start: list[int] = field(init=False)
+
+    def __post_init__(self) -> None:
+        starts, c = [], 0
+        for ch in self.channels:
+            starts.append(c)
+            c += len(ch)
+        self.channel_start = starts
+        if self.motion.ndim != 2 or self.motion.shape[1] != c:
+            raise ValueError(f"{self.source}: motion must be (T, {c}), got {self.motion.shape}")
+
+    @property
+    def num_frames(self) -> int:
+        """Number of frames T."""
+        return int(self.motion.shape[0])
+
+    @property
+    def num_joints(self) -> int:
+        """Number of joints J (end sites included)."""
+        return len(self.joint_names)
+
+    @property
+    def fps(self) -> float:
+        """Frames per second."""
+        return 1.0 / self.frame_time
+
+    @property
+    def rotation_orders(self) -> list[str]:
+        """Per joint, the rotation channel letters in file order (``"ZXY"``; ``""`` if none)."""
+        return ["".join(c[0] for c in ch if c.endswith("rotation")) for ch in self.channels]
+
+    def _columns(self, j: int, kind: str) -> list[tuple[str, int]]:
+        return [(c[0], self.channel_start[j] + k) for k, c in enumerate(self.channels[j])
+                if c.endswith(kind)]
+
+    def translations(self) -> np.ndarray:
+        """``(T, J, 3)`` offsets plus position channels, file units."""
+        out = np.broadcast_to(self.offsets, (self.num_frames,) + self.offsets.shape).copy()
+        for j in range(self.num_joints):
+            for axis, col in self._columns(j, "position"):
+                out[:, j, "XYZ".index(axis)] += self.motion[:, col]
+        return out
+
+    def local_rotations(self) -> np.ndarray:
+        """``(T, J, 3, 3)`` joint rotations relative to the parent (intrinsic, file order)."""
+        out = np.broadcast_to(np.eye(3), (self.num_frames, self.num_joints, 3, 3)).copy()
+        for j in range(self.num_joints):
+            for axis, col in self._columns(j, "rotation"):
+                out[:, j] = out[:, j] @ _axis_rot(np.deg2rad(self.motion[:, col]), axis)
+        return out
+
+    def _fk(self) -> tuple[np.ndarray, np.ndarray]:
+        loc, tr = self.local_rotations(), self.translations()
+        g, p = np.empty_like(loc), np.empty_like(tr)
+        for j, par in enumerate(self.parents):
+            if par < 0:
+                g[:, j], p[:, j] = loc[:, j], tr[:, j]
+            else:
+                g[:, j] = g[:, par] @ loc[:, j]
+                p[:, j] = p[:, par] + (g[:, par] @ tr[:, j, :, None])[..., 0]
+        return g, p
+
+    def global_rotations(self) -> np.ndarray:
+        """``(T, J, 3, 3)`` joint frames in the file's world frame."""
+        return self._fk()[0]
+
+    def joint_positions(self) -> np.ndarray:
+        """``(T, J, 3)`` joint (and end-site) positions, file units."""
+        return self._fk()[1]
+
+    def joint_angles(self) -> np.ndarray:
+        """``(T, J, 3)`` radians in the layout of :func:`skeleton_from_bvh` skeletons' angles:
+        the root's rotation vector, then each joint's channel angles stored x, y, z."""
+        out = np.zeros((self.num_frames, self.num_joints, 3))
+        for j in range(1, self.num_joints):
+            for axis, col in self._columns(j, "rotation"):
+                out[:, j, "XYZ".index(axis)] = np.deg2rad(self.motion[:, col])
+        root = torch.as_tensor(self.local_rotations()[:, 0])
+        out[:, 0] = rotmat_to_rotvec(root).numpy()
+        return out
+
+
+class _Tokens:
+    def __init__(self, lines: list[str], source: str):
+        self.items = [(tok, i + 1) for i, ln in enumerate(lines) for tok in ln.split()]
+        self.pos, self.source = 0, source
+
+    def error(self, msg: str, line: int | None = None) -> ValueError:
+        if line is None:
+            line = self.items[min(self.pos, len(self.items) - 1)][1] if self.items else 1
+        return ValueError(f"{self.source}, line {line}: {msg}")
+
+    def next(self, what: str) -> tuple[str, int]:
+        if self.pos >= len(self.items):
+            raise self.error(f"unexpected end of HIERARCHY, expected {what}")
+        self.pos += 1
+        return self.items[self.pos - 1]
+
+    def expect(self, word: str) -> int:
+        tok, line = self.next(repr(word))
+        if tok.lower() != word.lower():
+            raise self.error(f"expected {word!r}, got {tok!r}", line)
+        return line
+
+    def number(self, what: str) -> float:
+        tok, line = self.next(what)
+        try:
+            v = float(tok)
+        except ValueError:
+            raise self.error(f"expected a number for {what}, got {tok!r}", line) from None
+        if not math.isfinite(v):
+            raise self.error(f"{what} is not finite ({tok})", line)
+        return v
+
+    def rest_of_line(self, line: int) -> list[str]:
+        out = []
+        while self.pos < len(self.items) and self.items[self.pos][1] == line \
+                and self.items[self.pos][0] != "{":
+            out.append(self.items[self.pos][0])
+            self.pos += 1
+        return out
+
+
+def _parse_hierarchy(tk: _Tokens):
+    names, parents, offsets, channels, ends = [], [], [], [], []
+
+    def block(name: str, parent: int, is_end: bool) -> None:
+        idx = len(names)
+        names.append(name)
+        parents.append(parent)
+        ends.append(is_end)
+        tk.expect("{")
+        tk.expect("OFFSET")
+        offsets.append([tk.number(f"OFFSET of {name!r}") for _ in range(3)])
+        chans: list[str] = []
+        tok, line = tk.next("CHANNELS, JOINT, End Site or '}'")
+        if tok.upper() == "CHANNELS" and not is_end:
+            n = tk.number(f"CHANNELS count of {name!r}")
+            if n != int(n) or not 0 <= n <= 6:
+                raise tk.error(f"CHANNELS count must be 0..6, got {n:g}", line)
+            for _ in range(int(n)):
+                c, cl = tk.next("a channel name")
+                if c.lower() not in _CHANNELS:
+                    raise tk.error(f"unknown channel {c!r} (joint {name!r})", cl)
+                if _CHANNELS[c.lower()] in chans:
+                    raise tk.error(f"channel {c!r} repeated (joint {name!r})", cl)
+                chans.append(_CHANNELS[c.lower()])
+            tok, line = tk.next("JOINT, End Site or '}'")
+        channels.append(tuple(chans))
+        while tok != "}":
+            if is_end:
+                raise tk.error(f"expected '}}' closing an End Site, got {tok!r}", line)
+            if tok.upper() == "JOINT":
+                words = tk.rest_of_line(line)
+                if not words:
+                    raise tk.error("JOINT without a name", line)
+                block(" ".join(words), idx, False)
+            elif tok.lower() == "end":
+                tk.expect("Site")
+                base = f"{name}_End"
+                nm, k = base, 1
+                while nm in names:
+                    k += 1
+                    nm = f"{base}{k}"
+                block(nm, idx, True)
+            else:
+                raise tk.error(f"expected JOINT, End Site or '}}', got {tok!r}", line)
+            tok, line = tk.next("JOINT, End Site or '}'")
+
+    tk.expect("HIERARCHY")
+    tok, line = tk.next("ROOT")
+    if tok.upper() != "ROOT":
+        raise tk.error(f"expected ROOT, got {tok!r}", line)
+    words = tk.rest_of_line(line)
+    if not words:
+        raise tk.error("ROOT without a name", line)
+    block(" ".join(words), -1, False)
+    if tk.pos != len(tk.items):
+        raise tk.error(f"unexpected {tk.items[tk.pos][0]!r} after the ROOT block "
+                       "(one root per file)")
+    return names, parents, np.array(offsets, dtype=float), channels, ends
+
+
+def read_bvh(path: str | os.PathLike) -> BvhMotion:
+    """Read a BVH file.
+
+    Args:
+        path: The ``.bvh`` file.
+    Returns:
+        :class:`BvhMotion`.
+    Raises:
+        ValueError: malformed file; the message names the file and line.
+    """
+    src = str(path)
+    try:
+        lines = Path(path).read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError as e:
+        raise ValueError(f"{src}: cannot read ({e})") from e
+    m_idx = next((i for i, ln in enumerate(lines) if ln.strip().upper() == "MOTION"), None)
+    if m_idx is None:
+        raise ValueError(f"{src}, line {len(lines)}: no MOTION section")
+    names, parents, offsets, channels, ends = _parse_hierarchy(_Tokens(lines[:m_idx], src))
+    body = [(i + 1, ln.strip()) for i, ln in enumerate(lines) if i > m_idx and ln.strip()]
+    if len(body) < 2:
+        raise ValueError(f"{src}, line {m_idx + 1}: MOTION needs 'Frames:' and 'Frame Time:'")
+    (l1, s1), (l2, s2) = body[0], body[1]
+    try:
+        if not s1.lower().startswith("frames:"):
+            raise ValueError
+        n = int(s1.split(":", 1)[1])
+    except ValueError:
+        raise ValueError(f"{src}, line {l1}: expected 'Frames: <count>', got {s1!r}") from None
+    try:
+        if not s2.lower().startswith("frame time:"):
+            raise ValueError
+        dt = float(s2.split(":", 1)[1])
+    except ValueError:
+        raise ValueError(f"{src}, line {l2}: expected 'Frame Time: <seconds>', got {s2!r}"
+                         ) from None
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"{src}, line {l2}: frame time must be positive, got {dt}")
+    rows = body[2:]
+    if len(rows) != n:
+        where = rows[-1][0] if rows else l2
+        raise ValueError(f"{src}, line {where}: 'Frames: {n}' (line {l1}) but {len(rows)} "
+                         "frame lines")
+    n_ch = sum(len(c) for c in channels)
+    split = [r.split() for _, r in rows]
+    for (ln, _), vals in zip(rows, split, strict=True):
+        if len(vals) != n_ch:
+            raise ValueError(f"{src}, line {ln}: {len(vals)} values, the hierarchy has "
+                             f"{n_ch} channels")
+    try:
+        motion = np.array(split, dtype=float).reshape(n, n_ch)
+    except ValueError:
+        for (ln, _), vals in zip(rows, split, strict=True):
+            try:
+                [float(v) for v in vals]
+            except ValueError as e:
+                raise ValueError(f"{src}, line {ln}: bad number ({e})") from None
+        raise
+    if not np.all(np.isfinite(motion)):
+        bad = int(np.nonzero(~np.isfinite(motion).all(1))[0][0])
+        raise ValueError(f"{src}, line {rows[bad][0]}: non-finite channel value")
+    return BvhMotion(names, parents, offsets, list(channels), dt, motion, ends, src)
+
+
+def _dfs(children: list[list[int]]) -> list[int]:
+    order, stack = [], [0]
+    while stack:
+        j = stack.pop()
+        order.append(j)
+        stack.extend(reversed(children[j]))
+    return order
+
+
+def write_bvh(path: str | os.PathLike, skeleton, *, fps: float, local_rotations=None,
+              global_rotations=None, params=None, angles=None, root_positions=None,
+              units: str | None = None, channel_order: str = "ZYX", rest_frames: str = "baked",
+              decimals: int = 6, overwrite: bool = False) -> None:
+    """Write a motion of ``skeleton`` as BVH, atomically.
+
+    Give one of ``local_rotations`` / ``global_rotations`` ``(T, J, 3, 3)``, ``params (T, P)``
+    or ``angles (T, J, 3)``. BVH has no rest rotations, so each joint's rest frame is baked
+    into its channels:
+
+    * ``rest_frames="baked"`` (default): the BVH joint frames *are* our global joint frames
+      ``G_j``; OFFSETs are our ``rest_offsets`` (child in the parent's rest frame) and the
+      channels hold ``L_j @ R_j``. Zero channels then are not our rest pose.
+    * ``rest_frames="world"``: zero channels are our rest pose (OFFSETs = rest position
+      differences in the global frame), channels hold ``Rrest_j R_j Rrest_j^T`` and the BVH
+      frames are ``G_j @ Rrest_j^T``.
+
+    Joint positions match our FK either way. Every joint gets three rotation channels in
+    ``channel_order`` (intrinsic, stated in the file), Euler angles are unwrapped across
+    frames; the root also gets ``X/Y/Zposition`` from ``root_positions`` (or its rest
+    position) and an ``OFFSET`` of 0. Leaf joints end in a zero-length End Site.
+
+    Args:
+        path: Output ``.bvh``.
+        skeleton: The :class:`~kinepose_torch.skeleton.Skeleton`.
+        fps: Frames per second.
+        root_positions: optional ``(T, 3)`` root translation, skeleton units (e.g. the
+            keypoints' pelvis).
+        units: Output length units (``"m"``, ``"cm"``, ``"mm"``; None = skeleton units).
+        channel_order: Permutation of ``"XYZ"``.
+        rest_frames: ``"baked"`` or ``"world"`` (above).
+        decimals: Decimals written per value.
+        overwrite: Replace an existing file.
+    """
+    fps = _check_fps(fps)
+    if not (isinstance(channel_order, str) and len(channel_order) == 3
+            and sorted(channel_order) == ["X", "Y", "Z"]):
+        raise ValueError(f"channel_order must be a permutation of 'XYZ', got {channel_order!r}")
+    if rest_frames not in ("baked", "world"):
+        raise ValueError(f"rest_frames must be 'baked' or 'world', got {rest_frames!r}")
+    bad = [n for n in skeleton.joint_names if not n or any(c.isspace() for c in n)]
+    if bad:
+        raise ValueError(f"joint names with whitespace cannot be written to BVH: {bad}")
+    scale = unit_scale(skeleton.config.units, units)
+    check_writable(path, overwrite)
+    m = _motion(skeleton, params, angles, local_rotations, global_rotations, root_positions)
+    loc = m["local_rotations"]
+    t_len = loc.shape[0]
+    rest = torch.as_tensor(skeleton.rest_rotations, dtype=torch.float64).cpu()
+    pos0 = torch.as_tensor(skeleton.rest_positions, dtype=torch.float64).cpu()
+    if rest_frames == "baked":
+        chan_rot = torch.as_tensor(skeleton.rest_local_rotations, dtype=torch.float64).cpu() @ loc
+        offsets = torch.as_tensor(skeleton.rest_offsets, dtype=torch.float64).cpu().clone()
+    else:
+        chan_rot = rest @ loc @ rest.transpose(-1, -2)
+        par = torch.tensor([max(p, 0) for p in skeleton.parents])
+        offsets = pos0 - pos0[par]
+    offsets[0] = 0.0
+    eul = unwrap_euler(rotmat_to_euler(chan_rot, channel_order), channel_order)
+    deg = torch.rad2deg(eul)
+    root = m["positions"][:, 0] if root_positions is not None else pos0[0].expand(t_len, 3)
+    order = _dfs(skeleton.joint_children)
+    data = torch.cat([root * scale, deg[:, order].reshape(t_len, -1)], dim=1).numpy()
+    rot_names = " ".join(f"{c}rotation" for c in channel_order)
+    out = ["HIERARCHY"]
+
+    def emit(j: int, depth: int) -> None:
+        ind = "\t" * depth
+        head = "ROOT" if j == 0 else "JOINT"
+        o = offsets[j].numpy() * scale
+        out.append(f"{ind}{head} {skeleton.joint_names[j]}")
+        out.append(f"{ind}{{")
+        out.append(f"{ind}\tOFFSET {o[0]:.{decimals}f} {o[1]:.{decimals}f} {o[2]:.{decimals}f}")
+        if j == 0:
+            out.append(f"{ind}\tCHANNELS 6 Xposition Yposition Zposition {rot_names}")
+        else:
+            out.append(f"{ind}\tCHANNELS 3 {rot_names}")
+        for c in skeleton.joint_children[j]:
+            emit(c, depth + 1)
+        if not skeleton.joint_children[j]:
+            z = f"{0.0:.{decimals}f}"
+            out.extend([f"{ind}\tEnd Site", f"{ind}\t{{", f"{ind}\t\tOFFSET {z} {z} {z}",
+                        f"{ind}\t}}"])
+        out.append(f"{ind}}}")
+
+    emit(0, 0)
+    out += ["MOTION", f"Frames: {t_len}", f"Frame Time: {1.0 / fps:.8f}"]
+    with atomic_write(path, "w", overwrite=overwrite) as fh:
+        fh.write("\n".join(out) + "\n")
+        np.savetxt(fh, data, fmt=f"%.{decimals}f", delimiter=" ")
+
+
+def skeleton_from_bvh(source: str | os.PathLike | BvhMotion, rom=None, units: str | None = None,
+                      name: str | None = None, loss_vectors: bool = True) -> SkeletonConfig:
+    """A skeleton config from a BVH hierarchy, so a character's own chain can be fitted.
+
+    Rest positions are the summed OFFSETs (BVH rest pose, axes = identity); each joint with
+    rotation channels becomes an ``euler`` joint with the channels' intrinsic order (missing
+    axes appended as non-DOFs), the root a free ``root`` joint, joints without rotation
+    channels and End Sites ``fixed`` joints. With this skeleton, ``BvhMotion.joint_angles()``
+    are its ``angles`` and ``BvhMotion.local_rotations()`` its local rotations. Position
+    channels of non-root joints are ignored (with a warning).
+
+    Args:
+        source: A ``.bvh`` path or a :class:`BvhMotion`.
+        rom: ``None`` (full, +-pi on every channel axis), one ``(lo, hi)`` for all, or a
+            mapping joint name -> {axis: (lo, hi)} (radians; joints absent stay full).
+        units: Length units of the file (stored in the config; e.g. ``"cm"``).
+        name: Skeleton name (default: the file stem).
+        loss_vectors: Add ``targets`` (each joint -> a keypoint of the same name) and one
+            local loss vector per parent -> child link of nonzero length (end sites included).
+    """
+    mot = source if isinstance(source, BvhMotion) else read_bvh(source)
+    pos = np.zeros_like(mot.offsets)
+    for j, p in enumerate(mot.parents):
+        pos[j] = mot.offsets[j] + (pos[p] if p >= 0 else 0.0)
+    orders = mot.rotation_orders
+    if rom is not None and not isinstance(rom, Mapping):
+        rom = {n: {a: tuple(rom) for a in "xyz"} for n in mot.joint_names}
+    rom = dict(rom or {})
+    unknown = set(rom) - set(mot.joint_names)
+    if unknown:
+        raise ValueError(f"rom: unknown joint(s) {sorted(unknown)}")
+    joints = []
+    for j, jn in enumerate(mot.joint_names):
+        d = {"name": jn, "parent": None if j == 0 else mot.joint_names[mot.parents[j]],
+             "position": [float(v) for v in pos[j]]}
+        if j > 0 and any(c.endswith("position") for c in mot.channels[j]):
+            warnings.warn(f"{mot.source}: position channels of joint {jn!r} are ignored",
+                          stacklevel=2)
+        o = orders[j]
+        if j == 0:
+            d["type"] = "root"
+        elif not o:
+            d["type"] = "fixed"
+        else:
+            d["type"] = "euler"
+            d["euler"] = o + "".join(c for c in "XYZ" if c not in o)
+            given = rom.get(jn, {})
+            d["rom"] = {a.lower(): list(given.get(a.lower(), (-math.pi, math.pi))) for a in o}
+        joints.append(d)
+    data = {"name": name or Path(mot.source).stem, "units": units or "unknown", "joints": joints}
+    if loss_vectors:
+        tol = 1e-9 * max(1.0, float(np.abs(mot.offsets).max()))
+        data["targets"] = {n: n for n in mot.joint_names}
+        data["loss_vectors"] = {"local": [[mot.joint_names[p], mot.joint_names[j]]
+                                          for j, p in enumerate(mot.parents)
+                                          if p >= 0 and np.linalg.norm(mot.offsets[j]) > tol]}
+    return parse_skeleton_config(data, source=mot.source)
