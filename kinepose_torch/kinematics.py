@@ -109,16 +109,19 @@ def global_to_local_rotations(skeleton, global_rotations: torch.Tensor) -> torch
 
 def local_rotations_to_angles(skeleton, local_rotations: torch.Tensor) -> torch.Tensor:
     """Per-joint angles ``(..., J, 3)`` from reorientations (inverse of
-    ``Skeleton.angles_to_local_rotations``): root row = rotation vector, other rows = Cardan
+    ``Skeleton.angles_to_local_rotations``): root row = rotation vector (for a ``root``-type
+    root), other rows = Cardan
     angles in each joint's Euler order, stored x, y, z. Non-DOF components are whatever the
     rotation holds (0 for rotations produced by the skeleton).
     """
     skeleton._check_joint_tensor(local_rotations, "local_rotations", (3, 3))
     out = local_rotations.new_zeros(local_rotations.shape[:-2] + (3,))
-    out[..., 0, :] = rotmat_to_rotvec(local_rotations[..., 0, :, :])
+    first = 1 if skeleton.joint_types[0] == "root" else 0  # else the root is Cardan too
+    if first:
+        out[..., 0, :] = rotmat_to_rotvec(local_rotations[..., 0, :, :])
     orders = skeleton.euler_orders
-    for order in sorted(set(orders[1:])):
-        idx = torch.tensor([j for j in range(1, len(orders)) if orders[j] == order],
+    for order in sorted(set(orders[first:])):
+        idx = torch.tensor([j for j in range(first, len(orders)) if orders[j] == order],
                            device=local_rotations.device)
         e = rotmat_to_euler(local_rotations.index_select(-3, idx), order)
         cols = torch.tensor([order.lower().index(c) for c in "xyz"], device=e.device)
