@@ -143,6 +143,8 @@ def build_problem(skeleton: Skeleton, keypoints: torch.Tensor, targets: torch.Te
     """
     from .losses import link_vectors, vector_weights
 
+    _check_inputs(skeleton, keypoints, targets, confidence, init, temporal_weight, previous,
+                  previous_mask)
     valid = torch.isfinite(keypoints).all(-1)
     conf = valid.to(keypoints.dtype) if confidence is None else (
         torch.nan_to_num(confidence.to(keypoints.dtype), nan=0.0).clamp_min(0) * valid)
@@ -166,3 +168,30 @@ def build_problem(skeleton: Skeleton, keypoints: torch.Tensor, targets: torch.Te
                      weight_local=wl, weight_global=wg, init=skeleton.clamp_params(init),
                      temporal_weight=lam.expand(b).clone(), previous=previous,
                      previous_mask=previous_mask)
+
+
+def _check_inputs(skeleton: Skeleton, keypoints, targets, confidence, init, temporal_weight,
+                  previous, previous_mask) -> None:
+    """``ValueError`` naming the argument whose shape does not fit ``keypoints (B, M, K, 3)``."""
+    if not torch.is_tensor(keypoints) or keypoints.dim() != 4 or keypoints.shape[-1] != 3:
+        raise ValueError(f"keypoints: expected shape (B, M, K, 3), got "
+                         f"{tuple(getattr(keypoints, 'shape', ()))}")
+    b, m, k = keypoints.shape[:3]
+    p = skeleton.num_params
+    if not torch.is_tensor(targets) or tuple(targets.shape) != (skeleton.num_joints,):
+        raise ValueError(f"targets: expected shape ({skeleton.num_joints},), got "
+                         f"{tuple(getattr(targets, 'shape', ()))}")
+    if int(targets.max()) >= k:
+        raise ValueError(f"targets: keypoint index {int(targets.max())} out of range for K={k}")
+    pairs = torch.cat([skeleton.local_pairs, skeleton.global_pairs]).to(targets.device)
+    if bool((targets[pairs] < 0).any()):  # -1 would silently index the last keypoint
+        raise ValueError("targets: every joint of a loss vector needs a keypoint (not -1)")
+    want = {"confidence": (confidence, (b, m, k)), "init": (init, (b, m, p)),
+            "previous": (previous, (b, p)), "previous_mask": (previous_mask, (b,))}
+    for name, (x, shape) in want.items():
+        if x is not None and tuple(x.shape) != shape:
+            raise ValueError(f"{name}: expected shape {shape}, got {tuple(x.shape)}")
+    lam = torch.as_tensor(temporal_weight)
+    if lam.dim() > 1 or (lam.dim() == 1 and lam.shape[0] not in (1, b)):
+        raise ValueError(f"temporal_weight: expected a scalar or shape ({b},), got "
+                         f"{tuple(lam.shape)}")
