@@ -111,22 +111,45 @@ def local_rotations_to_angles(skeleton, local_rotations: torch.Tensor) -> torch.
     """Per-joint angles ``(..., J, 3)`` from reorientations (inverse of
     ``Skeleton.angles_to_local_rotations``): root row = rotation vector (for a ``root``-type
     root), other rows = Cardan
-    angles in each joint's Euler order, stored x, y, z. Non-DOF components are whatever the
-    rotation holds (0 for rotations produced by the skeleton).
+    angles in each joint's Euler order, stored x, y, z. Of the two Euler solutions of each
+    rotation, the one that best fits the joint's ROM (and keeps non-DOF axes at their fixed
+    value) is returned, so a knee bent past 90 degrees stays a pure flexion.
     """
     skeleton._check_joint_tensor(local_rotations, "local_rotations", (3, 3))
     out = local_rotations.new_zeros(local_rotations.shape[:-2] + (3,))
     first = 1 if skeleton.joint_types[0] == "root" else 0  # else the root is Cardan too
     if first:
         out[..., 0, :] = rotmat_to_rotvec(local_rotations[..., 0, :, :])
+    lo, hi = _axis_bounds(skeleton, local_rotations)
     orders = skeleton.euler_orders
     for order in sorted(set(orders[first:])):
         idx = torch.tensor([j for j in range(first, len(orders)) if orders[j] == order],
                            device=local_rotations.device)
         e = rotmat_to_euler(local_rotations.index_select(-3, idx), order)
         cols = torch.tensor([order.lower().index(c) for c in "xyz"], device=e.device)
-        out[..., idx, :] = e.index_select(-1, cols)
+        a = e.index_select(-1, cols)
+        # the twin solution (a + pi, pi - b, c + pi) in x, y, z storage, wrapped to (-pi, pi]
+        mid = cols.new_tensor(["xyz".index(order.lower()[1])])
+        twin = a + math.pi
+        twin[..., mid] = math.pi - a[..., mid]
+        twin = torch.remainder(twin + math.pi, 2 * math.pi) - math.pi
+        lj, hj = lo.index_select(0, idx), hi.index_select(0, idx)
+
+        def cost(x, lj=lj, hj=hj):
+            return ((lj - x).clamp(min=0) + (x - hj).clamp(min=0)).sum(-1, keepdim=True)
+
+        out[..., idx, :] = torch.where(cost(twin) < cost(a) - 1e-9, twin, a)
     return out
+
+
+def _axis_bounds(skeleton, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per joint and axis ``(J, 3)`` bounds: the ROM for DOFs, the fixed value otherwise."""
+    pad = like.new_zeros(1)
+    lower = torch.cat([skeleton.lower.to(like), pad])[skeleton.param_index.to(like.device)]
+    upper = torch.cat([skeleton.upper.to(like), pad])[skeleton.param_index.to(like.device)]
+    fixed = skeleton.fixed_values.to(like)
+    mask = skeleton.dof_mask.to(like.device)
+    return torch.where(mask, lower, fixed), torch.where(mask, upper, fixed)
 
 
 def complete_motion(skeleton, *, params: torch.Tensor | None = None,

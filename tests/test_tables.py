@@ -1,0 +1,116 @@
+"""Tests for kinepose_torch.io.tables (NPZ, CSV) and io.atomic (no clobber, no partial file)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from kinepose_torch.io.atomic import atomic_write
+from kinepose_torch.io.tables import read_csv, read_npz, write_csv, write_motion_csv, write_npz
+
+
+@pytest.fixture()
+def motion(skeleton64):
+    g = torch.Generator().manual_seed(0)
+    p = skeleton64.clamp_params(torch.randn(5, skeleton64.num_params, generator=g,
+                                            dtype=torch.float64))
+    root = torch.randn(5, 3, generator=g, dtype=torch.float64)
+    return p, root, skeleton64(p, root_position=root)
+
+
+def test_npz_round_trip(tmp_path, skeleton64, motion):
+    p, root, out = motion
+    f = tmp_path / "m.npz"
+    write_npz(f, skeleton64, fps=25, params=p, root_positions=root, metadata={"src": "test"},
+              extra={"keypoints": np.zeros((5, 17, 3))})
+    d = read_npz(f)
+    for k in ("global_rotations", "local_rotations", "positions", "angles", "joint_names",
+              "fps", "params", "angular_velocity", "time", "parents", "param_names"):
+        assert k in d
+    np.testing.assert_allclose(d["global_rotations"], out.global_rotations.numpy(), atol=1e-12)
+    np.testing.assert_allclose(d["positions"], out.positions.numpy(), atol=1e-12)
+    np.testing.assert_allclose(d["params"], p.numpy(), atol=1e-12)
+    assert d["joint_names"] == skeleton64.joint_names and d["fps"] == 25.0
+    assert d["metadata"] == {"src": "test"} and d["skeleton"]["name"] == "kinepose19"
+    assert d["keypoints"].shape == (5, 17, 3)
+    np.load(f, allow_pickle=False).close()  # no pickled objects inside
+
+
+def test_npz_from_float32_rotations_does_not_touch_the_callers_skeleton(tmp_path):
+    from kinepose_torch import load_skeleton
+    sk = load_skeleton()
+    out = sk(sk.rest_params((3,)))
+    write_npz(tmp_path / "a.npz", sk, fps=10, global_rotations=out.global_rotations)
+    assert sk.rest_positions.dtype == torch.float32
+    d = read_npz(tmp_path / "a.npz")
+    np.testing.assert_allclose(d["positions"], out.positions.numpy(), atol=1e-6)
+
+
+def test_csv_round_trip(tmp_path, skeleton64, motion):
+    p, root, out = motion
+    f = tmp_path / "m.csv"
+    loss = torch.rand(5, dtype=torch.float64)
+    write_motion_csv(f, skeleton64, fps=50, params=p, root_positions=root, frame_loss=loss)
+    header = f.read_text().splitlines()[0]
+    assert header == "frame,time,joint,quantity,x,y,z,value"
+    joints, time, q = read_csv(f)
+    assert joints == skeleton64.joint_names
+    np.testing.assert_allclose(time, np.arange(5) / 50)
+    np.testing.assert_allclose(q["position"], out.positions.numpy(), atol=1e-12)
+    np.testing.assert_allclose(q["angle"], skeleton64.params_to_angles(p).numpy(), atol=1e-12)
+    np.testing.assert_allclose(q["frame_loss"], loss.numpy())
+    assert set(q) == {"position", "angle", "global_rotvec", "angular_velocity", "frame_loss"}
+
+
+def test_csv_scalar_per_joint_and_errors(tmp_path):
+    f = tmp_path / "s.csv"
+    write_csv(f, ["a", "b"], 10, {"speed": np.ones((3, 2))})
+    _, _, q = read_csv(f)
+    np.testing.assert_array_equal(q["speed"], np.ones((3, 2)))
+    with pytest.raises(ValueError, match="quantities"):
+        write_csv(tmp_path / "t.csv", ["a", "b"], 10, {"bad": np.ones((3, 4))})
+    bad = tmp_path / "bad.csv"
+    bad.write_text("frame,time,joint,quantity,x,y,z,value\n0,0.0,a,pos,1,x,3,\n")
+    with pytest.raises(ValueError, match="line 2"):
+        read_csv(bad)
+
+
+@pytest.mark.parametrize("writer", ["npz", "csv"])
+def test_existing_output_is_not_overwritten_unless_asked(tmp_path, skeleton64, motion, writer):
+    p = motion[0]
+    f = tmp_path / f"m.{writer}"
+    f.write_text("keep me")
+    fn = write_npz if writer == "npz" else write_motion_csv
+    with pytest.raises(FileExistsError, match="overwrite"):
+        fn(f, skeleton64, fps=25, params=p)
+    assert f.read_text() == "keep me"
+    fn(f, skeleton64, fps=25, params=p, overwrite=True)
+    assert f.read_bytes() != b"keep me"
+
+
+def test_no_partial_file_when_writing_fails(tmp_path):
+    f = tmp_path / "out.txt"
+    with pytest.raises(RuntimeError, match="boom"):
+        with atomic_write(f) as fh:
+            fh.write("half of the data")
+            raise RuntimeError("boom")
+    assert list(tmp_path.iterdir()) == []  # neither the output nor a temporary file
+    f.write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_write(f, overwrite=True) as fh:
+            fh.write("new")
+            raise RuntimeError("boom")
+    assert f.read_text() == "old" and len(list(tmp_path.iterdir())) == 1
+
+
+def test_atomic_write_errors(tmp_path):
+    with pytest.raises(ValueError, match="folder"):
+        with atomic_write(tmp_path / "missing" / "x.txt"):
+            pass
+    with pytest.raises(ValueError, match="mode"):
+        with atomic_write(tmp_path / "x.txt", mode="a"):
+            pass
+    with atomic_write(tmp_path / "b.bin", "wb") as fh:
+        fh.write(b"\x00\x01")
+    assert (tmp_path / "b.bin").read_bytes() == b"\x00\x01"
