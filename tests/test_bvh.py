@@ -126,11 +126,13 @@ def test_read_sinusoidal():
 
 
 def test_cmu_skeleton_from_bvh_reproduces_the_file():
-    m = read_bvh(_data("cmu_01_01.bvh"))
+    full = read_bvh(_data("cmu_01_01.bvh"))
+    assert full.num_frames == 2752 and abs(full.fps - 120) < 1e-3
+    m = full.select_frames(slice(0, 2752, 14))  # 197 frames across the whole clip
     assert m.rotation_orders[0] == "ZYX" and m.num_joints == 38 and sum(m.end_site) == 7
     cfg = skeleton_from_bvh(m, units="inch")
     sk = Skeleton(cfg, dtype=torch.float64)
-    n = 200
+    n = m.num_frames
     angles = torch.tensor(m.joint_angles()[:n])
     local = sk.angles_to_local_rotations(angles)
     np.testing.assert_allclose(local.numpy(), m.local_rotations()[:n], atol=1e-12)
@@ -200,3 +202,18 @@ def test_missing_motion_section(tmp_path):
     f.write_text(_GOOD.split("MOTION")[0])
     with pytest.raises(ValueError, match="no MOTION"):
         read_bvh(f)
+
+
+def test_cmu_round_trip_through_our_writer(tmp_path):
+    m = read_bvh(_data("cmu_01_01.bvh")).select_frames(slice(0, 60))
+    sk = Skeleton(skeleton_from_bvh(m, units="cm"), dtype=torch.float64)
+    n = 60
+    f = tmp_path / "cmu.bvh"
+    write_bvh(f, sk, fps=m.fps, angles=torch.tensor(m.joint_angles()[:n]),
+              root_positions=torch.tensor(m.translations()[:n, 0]), rest_frames="world")
+    back = read_bvh(f)
+    idx = [back.joint_names.index(nm) for nm in m.joint_names]
+    np.testing.assert_allclose(back.joint_positions()[:, idx], m.joint_positions()[:n],
+                               atol=1e-4)
+    np.testing.assert_allclose(back.global_rotations()[:, idx], m.global_rotations()[:n],
+                               atol=1e-6)

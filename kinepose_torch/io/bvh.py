@@ -105,6 +105,11 @@ class BvhMotion:
         """Per joint, the rotation channel letters in file order (``"ZXY"``; ``""`` if none)."""
         return ["".join(c[0] for c in ch if c.endswith("rotation")) for ch in self.channels]
 
+    def select_frames(self, frames: slice | np.ndarray | list[int]) -> BvhMotion:
+        """The same hierarchy with ``motion[frames]`` (e.g. ``slice(0, 100)``)."""
+        return BvhMotion(self.joint_names, self.parents, self.offsets, self.channels,
+                         self.frame_time, self.motion[frames], self.end_site, self.source)
+
     def _columns(self, j: int, kind: str) -> list[tuple[str, int]]:
         return [(c[0], self.channel_start[j] + k) for k, c in enumerate(self.channels[j])
                 if c.endswith(kind)]
