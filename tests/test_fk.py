@@ -325,3 +325,24 @@ def test_bad_root_position_shape(skeleton):
     p = skeleton.rest_params((4,))
     with pytest.raises(ValueError, match="root_position"):
         skeleton(p, root_position=torch.zeros(4, 2, dtype=torch.float64))
+
+
+def test_fk_vs_scipy_hypothesis(skeleton):
+    """Random parameters anywhere in the ROM box (incl. its corners) agree with scipy FK."""
+    hyp = pytest.importorskip("hypothesis")
+    st = hyp.strategies
+    lo = skeleton.lower.nan_to_num(neginf=-4.0).tolist()
+    hi = skeleton.upper.nan_to_num(posinf=4.0).tolist()
+    params_st = st.tuples(*[st.sampled_from([a, b]) | st.floats(a, b)
+                            for a, b in zip(lo, hi, strict=True)])
+
+    @hyp.settings(max_examples=10, deadline=None, derandomize=True, database=None)
+    @hyp.given(params_st)
+    def check(values):
+        p = torch.tensor(values, dtype=torch.float64)
+        out = skeleton(p)
+        rot, pos = scipy_fk(skeleton.config, skeleton.params_to_angles(p).numpy())
+        np.testing.assert_allclose(out.positions.numpy(), pos, atol=1e-12)
+        np.testing.assert_allclose(out.global_rotations.numpy(), rot, atol=1e-12)
+
+    check()
