@@ -136,7 +136,10 @@ def _parse_joint(raw: Any, index: int, default_euler: str) -> JointConfig:
     if parent is not None and not isinstance(parent, str):
         raise ValueError(f"{where}: key 'parent' must be a joint name or null")
     position = _vec3(raw["position"], f"{where}: key 'position'")
-    axes = np.eye(3) if raw.get("axes") is None else np.asarray(raw["axes"], dtype=float)
+    try:
+        axes = np.eye(3) if raw.get("axes") is None else np.asarray(raw["axes"], dtype=float)
+    except (TypeError, ValueError):
+        axes = np.full((0,), np.nan)  # reported just below, naming the joint
     if axes.shape != (3, 3) or not np.all(np.isfinite(axes)):
         raise ValueError(f"{where}: key 'axes' must be a 3x3 list of numbers")
     if not np.allclose(axes @ axes.T, np.eye(3), atol=1e-6) or np.linalg.det(axes) < 0:

@@ -173,7 +173,7 @@ class KinePoseLoss(nn.Module):
         """
         valid = torch.isfinite(keypoints).all(-1)
         conf = valid.to(positions.dtype) if confidence is None else (
-            torch.nan_to_num(confidence.to(positions.dtype), nan=0.0) * valid)
+            torch.nan_to_num(confidence.to(positions.dtype), nan=0.0).clamp_min(0) * valid)
         kp = torch.nan_to_num(keypoints.to(positions.dtype), nan=0.0)
         tl, tg = self.target_vectors(kp)
         wl, wg = vector_weights(conf, self.local_kp), vector_weights(conf, self.global_kp)

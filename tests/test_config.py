@@ -146,8 +146,10 @@ def test_left_handed_axes():
     raises(with_joint(1, axes=[[1, 0, 0], [0, 1, 0], [0, 0, -1]]), "'a'", "axes", "right-handed")
 
 
-def test_axes_wrong_shape():
-    raises(with_joint(1, axes=[[1, 0, 0], [0, 1, 0]]), "'a'", "axes")
+@pytest.mark.parametrize("axes", [[[1, 0, 0], [0, 1, 0]], [["a", 0, 0], [0, 1, 0], [0, 0, 1]],
+                                  [[1, 0, 0], [0, 1], [0, 0, 1]]], ids=["short", "str", "ragged"])
+def test_axes_wrong_shape(axes):
+    raises(with_joint(1, axes=axes), "'a'", "axes")
 
 
 @pytest.mark.parametrize("pos", [[0, 0], [0, 0, "x"], [0, 0, float("nan")]])

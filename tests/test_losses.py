@@ -207,6 +207,12 @@ def test_kinepose_loss_confidence(loss_fn, skeleton, make_params, make_keypoints
     ones = torch.ones(17, dtype=F64)
     torch.testing.assert_close(loss_fn(pos, kp, ones), loss_fn(pos, kp))
     torch.testing.assert_close(loss_fn(pos, kp, 0.3 * ones), loss_fn(pos, kp))
+    # negative confidence counts as 0 (as in build_problem), never as a negative weight
+    neg = ones.clone()
+    neg[12] = -1.0
+    zero = ones.clone()
+    zero[12] = 0.0
+    torch.testing.assert_close(loss_fn(pos, kp, neg), loss_fn(pos, kp, zero))
     # zero confidence on a keypoint == that keypoint missing (NaN)
     c = ones.clone()
     c[12] = 0.0  # LElbow
