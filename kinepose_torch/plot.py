@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import numbers
 import os
 import tempfile
 import warnings
@@ -212,7 +213,7 @@ def plot_joint_angles(path: str | os.PathLike, skeleton: Skeleton, params, fps: 
     gt = None if gt_params is None else np.degrees(_check(gt_params, "gt_params", (T, P)))
     keep = list(range(P))
     if joints is not None:
-        js = {j if isinstance(j, int) else skeleton.index(j) for j in joints}
+        js = {int(j) if isinstance(j, numbers.Integral) else skeleton.index(j) for j in joints}
         if any(not 0 <= j < skeleton.num_joints for j in js):
             raise ValueError(f"joints: index out of range 0..{skeleton.num_joints - 1}")
         keep = [i for i, own in enumerate(skeleton.param_owners) if any(o[0] in js for o in own)]
@@ -223,10 +224,10 @@ def plot_joint_angles(path: str | os.PathLike, skeleton: Skeleton, params, fps: 
     lo, hi = np.degrees(_np(skeleton.lower)), np.degrees(_np(skeleton.upper))
     ncols = max(1, min(int(ncols), len(keep)))
     nrows = math.ceil(len(keep) / ncols)
-    w, h = 3.2 * ncols, 2.1 * nrows + 0.5
+    w, h = 3.2 * ncols, 2.1 * nrows + 0.8
     fig = _figure((w, h), layout=None)  # fixed margins: constrained layout is slow at 28 panels
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True, gridspec_kw=dict(
-        left=0.75 / w, right=1 - 0.15 / w, bottom=0.5 / h, top=1 - 0.55 / h, wspace=0.25,
+        left=0.75 / w, right=1 - 0.15 / w, bottom=0.5 / h, top=1 - 0.85 / h, wspace=0.25,
         hspace=0.45))
     for k, ax in enumerate(axes.flat):
         if k >= len(keep):
@@ -261,12 +262,13 @@ def plot_joint_angles(path: str | os.PathLike, skeleton: Skeleton, params, fps: 
             ax.xaxis.set_tick_params(labelbottom=True)
     handles, labels = {}, []
     for ax in axes.flat:
-        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-            handles.setdefault(lab, h)
+        for art, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, art)
     labels = list(handles)
-    fig.legend([handles[k] for k in labels], labels, loc="upper right", ncols=len(labels),
-               fontsize=8, frameon=False)
-    fig.suptitle(title or f"Joint angles ({skeleton.config.name}), ROM shaded", fontsize=11)
+    fig.legend([handles[k] for k in labels], labels, loc="upper center", ncols=len(labels),
+               fontsize=8, frameon=False, bbox_to_anchor=(0.5, 1 - 0.32 / h))
+    fig.suptitle(title or f"Joint angles ({skeleton.config.name}), ROM shaded", fontsize=11,
+                 y=1 - 0.08 / h, va="top")
     return _save(fig, out, dpi)
 
 
@@ -338,8 +340,9 @@ def align_keypoints(skeleton: Skeleton, positions, keypoints, targets=None) -> n
         skeleton: The chain.
         positions: ``(T, J, 3)`` fitted joint positions, skeleton units.
         keypoints: ``(T, K, 3)`` keypoints in the skeleton's axes, any scale and offset.
-        targets: ``(J,)`` keypoint index per joint (``-1``: none). Default: from the
-            skeleton's ``keypoint_format`` when ``K`` matches, identity when ``K == J``.
+        targets: ``(J,)`` keypoint index per joint (``-1``: none). Default: the skeleton's
+            ``keypoint_format`` (H36M-17 for kinepose19) when ``K`` matches its size, else
+            identity when ``K == J``. Pass it for any other layout of the same size.
     Returns:
         ``(T, K, 3)`` keypoints in skeleton units over the fit. Without targets they are
         scaled by RMS spread and centred on the skeleton's centroid.
@@ -386,7 +389,7 @@ class _Scene:
     """Bones and keypoint lines of one 3D axis, updatable per frame (for animation)."""
 
     def __init__(self, ax, skeleton: Skeleton, links: list[tuple[int, int]], tg, with_kp: bool):
-        self.sk, self.links, self.tg = skeleton, links, tg
+        self.links, self.tg = links, tg
         self.bones = [(p, j, ax.plot([], [], [], lw=2.6, color=_COLORS[_side(
             skeleton.joint_names[j])])[0]) for j, p in enumerate(skeleton.parents) if p >= 0]
         self.joints = ax.plot([], [], [], "o", ms=3, color="0.1", label="fitted skeleton")[0]
@@ -395,7 +398,7 @@ class _Scene:
         self.kp = ax.plot([], [], [], "x", ms=4, color="tab:green",
                           label="keypoints (aligned)")[0] if with_kp else None
 
-    def update(self, pos: np.ndarray, kp: np.ndarray | None) -> list:
+    def update(self, pos: np.ndarray, kp: np.ndarray | None) -> None:
         for p, j, line in self.bones:
             line.set_data_3d(*pos[[p, j]].T)
         self.joints.set_data_3d(*pos.T)
@@ -403,14 +406,14 @@ class _Scene:
             self.kp.set_data_3d(*kp.T)
             for (a, b), line in zip(self.links, self.kp_lines, strict=True):
                 line.set_data_3d(*kp[[self.tg[a], self.tg[b]]].T)
-        return [ln for *_, ln in self.bones] + [self.joints] + self.kp_lines + (
-            [self.kp] if self.kp is not None else [])
 
 
 def _limits(ax, pts: np.ndarray, elev: float, azim: float) -> None:
     """Equal aspect cube around all finite points ``(..., 3)``, Z up."""
     p = pts.reshape(-1, 3)
     p = p[np.isfinite(p).all(1)]
+    if p.size == 0:
+        p = np.array([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]])
     c = 0.5 * (p.min(0) + p.max(0))
     r = 0.55 * float((p.max(0) - p.min(0)).max()) or 1.0
     ax.set_xlim(c[0] - r, c[0] + r)
@@ -422,6 +425,7 @@ def _limits(ax, pts: np.ndarray, elev: float, azim: float) -> None:
     ax.set_ylabel("y", fontsize=7, labelpad=-8)
     ax.set_zlabel("z (up)", fontsize=7, labelpad=-8)
     ax.tick_params(labelsize=6, pad=-2)
+    ax.locator_params(nbins=4)
 
 
 def _pose_inputs(skeleton, positions, keypoints, targets):
@@ -539,7 +543,8 @@ def animate(path: str | os.PathLike, skeleton: Skeleton, positions, keypoints=No
 def plot_all(folder: str | os.PathLike, result: Any, keypoints=None, targets=None,
              fps: float | None = None, frames: Sequence[int] | None = None,
              animation: str | None = "gif", index: int | tuple[int, ...] | None = None,
-             overwrite: bool = False, prefix: str = "") -> list[Path]:
+             joints: Sequence[str | int] | None = None, overwrite: bool = False,
+             prefix: str = "") -> list[Path]:
     """Write every picture of a fit into ``folder``: ``angles.png``, ``loss.png``,
     ``pose3d.png`` and ``animation.gif``/``.mp4`` (``animation=None`` skips it).
 
@@ -548,6 +553,7 @@ def plot_all(folder: str | os.PathLike, result: Any, keypoints=None, targets=Non
         result: A ``FitResult``-like object (see :func:`from_result`).
         keypoints: Optional ``(T, K, 3)`` keypoints the fit consumed.
         index: Sequence of a batched result.
+        joints: Joints whose parameters ``angles.png`` shows (default all).
         prefix: Prepended to every file name.
     Returns:
         The written paths. Existing files are checked before anything is written.
@@ -561,7 +567,7 @@ def plot_all(folder: str | os.PathLike, result: Any, keypoints=None, targets=Non
     paths = {n: folder / (prefix + n) for n in names}
     for p in paths.values():
         _target(p, overwrite, _IMAGES + (".gif", ".mp4"))
-    written = [plot_joint_angles(paths["angles.png"], d.skeleton, d.params, fps,
+    written = [plot_joint_angles(paths["angles.png"], d.skeleton, d.params, fps, joints,
                                  overwrite=overwrite)]
     if d.frame_loss is not None:
         written.append(plot_frame_loss(paths["loss.png"], d.frame_loss, fps, overwrite=overwrite))

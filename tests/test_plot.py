@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import subprocess
+import ast
 import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -223,7 +224,8 @@ def test_from_result_and_plot_all(tmp_path, sk, motion, keypoints):
     d = plot.from_result(res, index=1)
     assert d.params.shape == (T, sk.num_params) and d.positions.shape == (T, sk.num_joints, 3)
     assert d.angles.shape == (T, sk.num_joints, 3) and d.frame_loss.shape == (T,)
-    out = plot.plot_all(tmp_path, res, keypoints, index=0, fps=50, animation=None, prefix="s_")
+    out = plot.plot_all(tmp_path, res, keypoints, index=0, fps=50, animation=None, prefix="s_",
+                        joints=["KneeR"])
     assert sorted(p.name for p in out) == ["s_angles.png", "s_loss.png", "s_pose3d.png"]
     for p in out:
         _png(p)
@@ -239,7 +241,14 @@ def test_missing_matplotlib_message(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_import_does_not_load_matplotlib():
-    code = ("import sys, kinepose_torch, kinepose_torch.plot; "
-            "sys.exit(int(any(m.split('.')[0] == 'matplotlib' for m in sys.modules)))")
-    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+def test_module_imports_no_matplotlib_at_top_level():
+    """``import kinepose_torch.plot`` itself stays light (tests/test_import.py covers the
+    package): matplotlib appears only in imports inside functions."""
+    tree = ast.parse(Path(plot.__file__).read_text())
+    top = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
+    names = [a.name for n in top if isinstance(n, ast.Import) for a in n.names]
+    names += [n.module or "" for n in top if isinstance(n, ast.ImportFrom)]
+    assert "numpy" in names and not [m for m in names if m.split(".")[0] == "matplotlib"]
+    inner = [n for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module
+             and n.module.startswith("matplotlib")]
+    assert inner  # the lazy imports exist
