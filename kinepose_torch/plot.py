@@ -543,17 +543,20 @@ def animate(path: str | os.PathLike, skeleton: Skeleton, positions, keypoints=No
 def plot_all(folder: str | os.PathLike, result: Any, keypoints=None, targets=None,
              fps: float | None = None, frames: Sequence[int] | None = None,
              animation: str | None = "gif", index: int | tuple[int, ...] | None = None,
-             joints: Sequence[str | int] | None = None, overwrite: bool = False,
-             prefix: str = "") -> list[Path]:
+             joints: Sequence[str | int] | None = None, max_frames: int = 300,
+             overwrite: bool = False, prefix: str = "") -> list[Path]:
     """Write every picture of a fit into ``folder``: ``angles.png``, ``loss.png``,
     ``pose3d.png`` and ``animation.gif``/``.mp4`` (``animation=None`` skips it).
 
     Args:
         folder: Existing output folder.
         result: A ``FitResult``-like object (see :func:`from_result`).
-        keypoints: Optional ``(T, K, 3)`` keypoints the fit consumed.
+        keypoints: Optional ``(T, K, 3)`` keypoints the fit consumed (or the batch
+            ``(..., T, K, 3)``, indexed like the result).
         index: Sequence of a batched result.
         joints: Joints whose parameters ``angles.png`` shows (default all).
+        max_frames: The animation draws at most this many frames (every ``ceil(T /
+            max_frames)``-th, still in real time); about 0.15 s of CPU per frame.
         prefix: Prepended to every file name.
     Returns:
         The written paths. Existing files are checked before anything is written.
@@ -562,11 +565,21 @@ def plot_all(folder: str | os.PathLike, result: Any, keypoints=None, targets=Non
     folder = Path(folder)
     if animation not in (None, "gif", "mp4"):
         raise ValueError(f"animation: must be 'gif', 'mp4' or None, got {animation!r}")
+    if not (isinstance(max_frames, int) and max_frames >= 1):
+        raise ValueError(f"max_frames: must be a positive int, got {max_frames!r}")
+    if keypoints is not None and index is not None and np.ndim(keypoints) > 3:
+        keypoints = _np(keypoints)[index]  # batched keypoints: the same sequence
     names = ["angles.png", "pose3d.png"] + (["loss.png"] if d.frame_loss is not None else [])
     names += [f"animation.{animation}"] if animation else []
     paths = {n: folder / (prefix + n) for n in names}
     for p in paths.values():
         _target(p, overwrite, _IMAGES + (".gif", ".mp4"))
+    if animation == "mp4":
+        _mpl()
+        from matplotlib import animation as mpl_animation
+
+        if not mpl_animation.writers.is_available("ffmpeg"):
+            raise RuntimeError("animation='mp4' needs ffmpeg, which is not installed; use 'gif'")
     written = [plot_joint_angles(paths["angles.png"], d.skeleton, d.params, fps, joints,
                                  overwrite=overwrite)]
     if d.frame_loss is not None:
@@ -575,5 +588,6 @@ def plot_all(folder: str | os.PathLike, result: Any, keypoints=None, targets=Non
                                 targets, fps, overwrite=overwrite))
     if animation:
         written.append(animate(paths[f"animation.{animation}"], d.skeleton, d.positions,
-                               keypoints, fps or 25.0, targets, overwrite=overwrite))
+                               keypoints, fps or 25.0, targets, overwrite=overwrite,
+                               step=max(1, math.ceil(d.positions.shape[0] / max_frames))))
     return written

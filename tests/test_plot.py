@@ -224,14 +224,24 @@ def test_from_result_and_plot_all(tmp_path, sk, motion, keypoints):
     d = plot.from_result(res, index=1)
     assert d.params.shape == (T, sk.num_params) and d.positions.shape == (T, sk.num_joints, 3)
     assert d.angles.shape == (T, sk.num_joints, 3) and d.frame_loss.shape == (T,)
-    out = plot.plot_all(tmp_path, res, keypoints, index=0, fps=50, animation=None, prefix="s_",
-                        joints=["KneeR"])
-    assert sorted(p.name for p in out) == ["s_angles.png", "s_loss.png", "s_pose3d.png"]
-    for p in out:
+    batch_kp = keypoints[None].repeat(2, 1, 1, 1)  # batched keypoints indexed like the result
+    out = plot.plot_all(tmp_path, res, batch_kp, index=1, fps=50, prefix="s_", joints=["KneeR"],
+                        max_frames=2)
+    assert [p.name for p in out] == ["s_angles.png", "s_loss.png", "s_pose3d.png",
+                                     "s_animation.gif"]
+    for p in out[:3]:
         _png(p)
-    with pytest.raises(FileExistsError):  # checked before anything is written
-        plot.plot_all(tmp_path, res, index=0, animation="gif", prefix="s_")
-    assert not (tmp_path / "s_animation.gif").exists()
+    with Image.open(out[3]) as im:
+        assert im.n_frames == 2  # every 3rd of the 6 frames
+    (tmp_path / "t_pose3d.png").write_bytes(b"old")
+    with pytest.raises(FileExistsError, match="t_pose3d"):  # checked before anything is written
+        plot.plot_all(tmp_path, res, index=0, prefix="t_")
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("t_")) == [
+        "t_pose3d.png"]
+    with pytest.raises(ValueError, match="max_frames"):
+        plot.plot_all(tmp_path, res, index=0, max_frames=0, prefix="u_")
+    with pytest.raises(ValueError, match="animation"):
+        plot.plot_all(tmp_path, res, index=0, animation="avi", prefix="u_")
 
 
 def test_missing_matplotlib_message(tmp_path, monkeypatch):
