@@ -1,0 +1,456 @@
+"""Batched, bound-projected Gauss-Newton / Levenberg-Marquardt IK (the fast solver).
+
+Least-squares counterpart of the paper's objective (Eq. 6-10). Per frame and loss vector
+``v`` (local group, Eq. 6, and global group, Eq. 7, each normalised by its own weight sum):
+
+    r_v = sqrt(w_v / (M_f * sum_group w)) * (u_v - t_v),   u_v = d_v / |d_v|
+
+with ``d_v`` the chain vector, ``t_v`` the unit target; ``|u - t|^2 = 2 - 2 cos(angle)`` is
+the chordal counterpart of the angle, ``M_f`` the number of frames of the problem (the mean
+over frames of Eq. 10). Temporal residuals (Eq. 8, forward differences so that the normal
+equations are block-tridiagonal), on the per-joint angles of
+:meth:`~kinepose_torch.skeleton.Skeleton.params_to_angles`:
+
+    r_m = sqrt(lambda / M') * (angles[m+1] - angles[m]),   m = 0 .. M-2
+
+plus ``sqrt(lambda / M') * (angles[0] - angles(previous))`` where a previous frame is given
+(patch stitching); ``M'`` is the number of differences. The cost is the sum of squares.
+
+Each iteration: analytic geometric Jacobian from one FK pass (no autograd), normal equations
+``J^T J`` (``(N, P, P)`` per frame, block-tridiagonal over frames when temporal), damped by
+``mu * (diag(J^T J) + floor)``, solved in one batch (:mod:`.blocktri`), projected onto the ROM
+box with an active set, and accepted or rejected per problem. The root is updated on the
+manifold (``G_root <- exp([delta]_x) G_root``, delta in the global frame) and written back as a
+rotation vector of norm <= pi.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from ..problem import IKProblem, SolverOutput, problem_loss
+from ..rotations import euler_axis_frames, rotmat_to_rotvec, rotvec_to_rotmat
+from .blocktri import blocktri_solve, lapack_threads
+
+__all__ = ["solve_lm", "lm_normal_equations", "LMLayout", "LMSetup", "lm_state"]
+
+_DEFAULTS = dict(atol=None, diag_floor=1e-6, max_damping=1e10, min_accept=0.0, num_threads=1,
+                 compact=True)
+
+
+class LMLayout:
+    """Constant Jacobian structure of a problem's chain and loss vectors.
+
+    Jacobian columns ``c``: the 3 root axes (global frame), then one per owner ``(joint,
+    axis)`` of every Euler parameter (shared DOF groups have several). Only the ``K`` pairs
+    (loss vector, column) whose joint moves the vector are computed.
+
+    Args:
+        problem: Any :class:`IKProblem` of the chain (only its skeleton and pairs are used).
+    """
+
+    def __init__(self, problem: IKProblem):
+        sk = problem.skeleton
+        dev = problem.init.device
+        pairs = torch.cat([problem.local_pairs, problem.global_pairs]).long().cpu()
+        self.n_local = int(problem.local_pairs.shape[0])
+        self.n_vec = v_n = int(pairs.shape[0])
+        j_n, p_n = sk.num_joints, sk.num_params
+        anc = [set() for _ in range(j_n)]  # strict ancestors
+        for j in range(j_n):
+            k = sk.parents[j]
+            while k >= 0:
+                anc[j].add(k)
+                k = sk.parents[k]
+        cols = [(0, a, a) for a in range(3)] + [
+            (j, a, p) for p, own in enumerate(sk.param_owners) if p >= 3 for j, a in own]
+        kv, kcol, ia, ib, slot_of = [], [], [], [], {}
+        for v in range(v_n):
+            a, b = int(pairs[v, 0]), int(pairs[v, 1])
+            for j, ax, p in cols:
+                sa, sb = j in anc[a], j in anc[b]
+                if not (sa or sb):
+                    continue
+                # q = p_b - p_a (both move or j == a), p_b - p_j, or p_j - p_a
+                slot_of.setdefault(p * v_n + v, []).append(len(kv))
+                kv.append(v)
+                kcol.append(3 * j + ax)
+                ib.append(b if sb else j)
+                ia.append(a if sa or j == a else j)
+        self.n_pairs = k_n = len(kv)
+        # dense J^T (N, P, V, 3) = gather of du padded with a zero row (index k_n); shared
+        # DOF groups: a second gather for their second owner
+        g1, g2 = [k_n] * (p_n * v_n), [k_n] * (p_n * v_n)
+        for slot, ks in slot_of.items():
+            g1[slot] = ks[0]
+            if len(ks) > 1:
+                g2[slot] = ks[1]
+            if len(ks) > 2:
+                raise ValueError("dof groups of more than two joints are not supported by solve_lm")
+        f = dict(device=dev)
+        self.pairs = pairs.to(dev)
+        self.kv = torch.tensor(kv, dtype=torch.long, **f)
+        self.kcol = torch.tensor(kcol, dtype=torch.long, **f)
+        self.ia = torch.tensor(ia, dtype=torch.long, **f)
+        self.ib = torch.tensor(ib, dtype=torch.long, **f)
+        self.gather1 = torch.tensor(g1, dtype=torch.long, **f)
+        self.gather2 = torch.tensor(g2, dtype=torch.long, **f) if any(
+            i < k_n for i in g2) else None
+        self.is_local = (torch.arange(v_n, **f) < self.n_local)
+        # angle rows -> params (temporal residuals); root rows handled by the root Jacobian
+        pidx = sk.param_index.reshape(-1).clone().cpu()
+        pidx[:3] = p_n
+        sel = torch.zeros(3 * j_n, p_n + 1, dtype=torch.float64)
+        sel[torch.arange(3 * j_n), pidx] = 1.0
+        self.angle_select = sel[:, :p_n].to(device=dev, dtype=problem.init.dtype)
+        self.angle_counts = self.angle_select.sum(0)
+        dt = problem.init.dtype
+        self.root_rest = sk.rest_local_rotations[0].to(device=dev, dtype=dt)
+        self.root_identity = bool(torch.equal(self.root_rest, torch.eye(3, dtype=dt, device=dev)))
+        groups = []
+        for order, idx in sk._euler_groups:
+            letters = order.lower()
+            groups.append((order, idx.to(dev),
+                           torch.tensor(["xyz".index(c) for c in letters], device=dev),
+                           torch.tensor([letters.index(c) for c in "xyz"], device=dev)))
+        self.euler_groups = groups
+        self.euler_inverse = sk._euler_inverse.to(dev)
+
+
+def _root_jinv(phi: torch.Tensor) -> torch.Tensor:
+    """Inverse left Jacobian of SO(3) at rotation vectors ``phi (..., 3)``: ``(..., 3, 3)``."""
+    th2 = (phi * phi).sum(-1)
+    th = th2.clamp_min(1e-12).sqrt()
+    small = th < 0.3
+    ths = torch.where(small, torch.ones_like(th), th)
+    beta = torch.where(small, 1.0 / 12 + th2 / 720 + th2 * th2 / 30240,
+                       1.0 / (ths * ths) - 0.5 / (ths * torch.tan(0.5 * ths)))
+    z = torch.zeros_like(th)
+    k = torch.stack([z, -phi[..., 2], phi[..., 1], phi[..., 2], z, -phi[..., 0],
+                     -phi[..., 1], phi[..., 0], z], -1).reshape(phi.shape + (3,))
+    eye = torch.eye(3, dtype=phi.dtype, device=phi.device)
+    return eye - 0.5 * k + beta[..., None, None] * (k @ k)
+
+
+def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``a x b`` for ``(..., 3)`` tensors (faster than ``torch.linalg.cross`` here)."""
+    a0, a1, a2 = a.unbind(-1)
+    b0, b1, b2 = b.unbind(-1)
+    return torch.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+
+
+def lm_state(problem: IKProblem, lay: LMLayout, x: torch.Tensor, tl: torch.Tensor,
+             sw: torch.Tensor, temporal: bool) -> dict[str, torch.Tensor]:
+    """FK, residuals and per-frame normal equations at parameters ``x (N, P)``.
+
+    Args:
+        problem: The problem (for its skeleton).
+        lay: :class:`LMLayout`.
+        x: ``(N, P)`` parameters of ``N`` frames.
+        tl: ``(N, V, 3)`` unit targets (local then global vectors).
+        sw: ``(N, V)`` residual weights ``sqrt(w / (M_f sum w))``.
+        temporal: also return the per-joint angles and the root's angle Jacobian.
+    Returns:
+        dict with ``x``, ``cost (N,)`` (frame part), ``h (N, P, P)`` = ``J^T J``, ``g (N, P)``
+        = ``J^T r``, ``r (N, V, 3)``, ``jac (N, P, 3V)`` (``J^T``, columns in increment
+        coordinates: global-frame root rotation, then the Euler params), ``root (N, 3, 3)``
+        local root rotation, and with ``temporal`` ``angles (N, 3J)`` and ``jr (N, 3, 3)``
+        (derivative of the root's rotation vector by the root increment).
+    """
+    sk = problem.skeleton
+    n, j_n = x.shape[0], sk.num_joints
+    angles = sk.params_to_angles(x)
+    rot = sk.angles_to_local_rotations(angles)
+    glob, pos = sk.forward_kinematics(rot)
+    frame = glob @ rot.mT  # G_parent @ L_j: the frame the joint's Euler axes live in
+    parts = [lay.root_rest.expand(n, 1, 3, 3)]
+    for order, idx, cols, back in lay.euler_groups:
+        sel = angles.index_select(1, idx).index_select(-1, cols)
+        parts.append(euler_axis_frames(sel, order).index_select(-2, back))
+    axes = torch.cat(parts, 1).index_select(1, lay.euler_inverse)
+    omega = (axes @ frame.mT).reshape(n, 3 * j_n, 3)  # world angular axis per (joint, axis)
+    d = pos.index_select(1, lay.pairs[:, 1]) - pos.index_select(1, lay.pairs[:, 0])
+    dn = d.norm(dim=-1).clamp_min(torch.finfo(x.dtype).tiny ** 0.25)
+    u = d / dn[..., None]
+    r = sw[..., None] * (u - tl)
+    # dd/dtheta = omega x q with q = p_b - p_joint (etc.), then du = (I - u u^T) dd / |d|
+    q = pos.index_select(1, lay.ib) - pos.index_select(1, lay.ia)
+    om = omega.index_select(1, lay.kcol)
+    dd = _cross(om, q)
+    uk = u.index_select(1, lay.kv)
+    du = (dd - uk * (uk * dd).sum(-1, keepdim=True)) * (sw / dn).index_select(1, lay.kv)[..., None]
+    du = torch.cat([du, du.new_zeros(n, 1, 3)], 1)
+    jac = du.index_select(1, lay.gather1)
+    if lay.gather2 is not None:
+        jac = jac + du.index_select(1, lay.gather2)
+    jac = jac.view(n, x.shape[1], 3 * lay.n_vec)
+    rf = r.reshape(n, -1, 1)
+    out = dict(x=x, cost=(r * r).sum((-1, -2)), h=jac @ jac.mT, g=(jac @ rf)[..., 0],
+               root=rot[:, 0], r=r, jac=jac)
+    if temporal:
+        out["angles"] = angles.reshape(n, -1)
+        jr = _root_jinv(x[:, :3])
+        out["jr"] = jr if lay.root_identity else jr @ lay.root_rest.mT
+    return out
+
+
+def _temporal(lay: LMLayout, st: dict, b: int, m: int, c2: torch.Tensor, c2p: torch.Tensor,
+              prev: torch.Tensor | None):
+    """Temporal cost ``(B,)``, gradient ``(B, M, P)``, diagonal ``(B, M, P, P)`` and upper
+    ``(B, M-1, P, P)`` contributions of the forward-difference residuals."""
+    a = st["angles"].reshape(b, m, -1)
+    jr = st["jr"].reshape(b, m, 3, 3)
+    p_n = lay.angle_select.shape[1]
+    e = a[:, 1:] - a[:, :-1]
+    cost = c2 * (e * e).sum((-1, -2))
+    z = a.new_zeros(b, 1, a.shape[-1])
+    cnt = a.new_zeros(b, m)
+    cnt[:, 1:] += c2[:, None]
+    cnt[:, :-1] += c2[:, None]
+    if prev is not None:
+        e0 = (a[:, 0] - prev)[:, None]
+        cost = cost + c2p * (e0 * e0).sum((-1, -2))
+        cnt[:, 0] += c2p
+        before = torch.cat([c2p[:, None, None] * e0, c2[:, None, None] * e], 1)
+    else:
+        before = torch.cat([z, c2[:, None, None] * e], 1)
+    ga = before - torch.cat([c2[:, None, None] * e, z], 1)
+    g = ga @ lay.angle_select
+    g[..., :3] += (jr.mT @ ga[..., :3, None])[..., 0]
+    jtj = jr.mT @ jr
+    diag = torch.diag_embed(cnt[..., None] * lay.angle_counts)
+    diag[..., :3, :3] += cnt[..., None, None] * jtj
+    upper = torch.diag_embed(lay.angle_counts).expand(b, m - 1, p_n, p_n) * (
+        -c2[:, None, None, None])
+    upper[..., :3, :3] -= c2[:, None, None, None] * (jr[:, :-1].mT @ jr[:, 1:])
+    return cost, g, diag, upper
+
+
+def _retract(lay: LMLayout, st: dict, step: torch.Tensor, lower, upper) -> torch.Tensor:
+    """Apply a step ``(N, P)``: manifold update of the root, projected update of the rest."""
+    x = st["x"]
+    delta = rotvec_to_rotmat(step[:, :3])
+    if not lay.root_identity:
+        delta = lay.root_rest.mT @ delta @ lay.root_rest
+    root = rotmat_to_rotvec(delta @ st["root"])
+    rest = torch.maximum(torch.minimum(x[:, 3:] + step[:, 3:], upper[3:]), lower[3:])
+    return torch.cat([root, rest], -1)
+
+
+class LMSetup:
+    """Per-problem constants of an LM run: targets, weights, temporal weights (see
+    :func:`solve_lm`). ``nb`` independent problems of ``mp`` frames each (``mp = 1`` when
+    the frames are independent).
+
+    Args:
+        problem: The problem.
+        lay: Its :class:`LMLayout` (built if omitted).
+    """
+
+    def __init__(self, problem: IKProblem, lay: LMLayout | None = None):
+        x0 = problem.init
+        if x0.dim() != 3 or x0.shape[-1] != problem.skeleton.num_params:
+            raise ValueError(f"problem.init: expected (B, M, {problem.skeleton.num_params}), "
+                             f"got {tuple(x0.shape)}")
+        b, m, p_n = x0.shape
+        self.problem, self.lay = problem, lay or LMLayout(problem)
+        lam = problem.temporal_weight.to(x0).reshape(-1).expand(b)
+        has_prev = problem.previous is not None and (
+            problem.previous_mask is None or bool(problem.previous_mask.any()))
+        self.temporal = temporal = bool((lam > 0).any()) and (m > 1 or has_prev)
+        self.lower, self.upper = problem.lower, problem.upper
+        self.nb, self.mp = (b, m) if temporal else (b * m, 1)
+        tl = torch.cat([problem.target_local, problem.target_global], 2).to(x0)
+        w = torch.nan_to_num(torch.cat([problem.weight_local, problem.weight_global], 2).to(x0),
+                             nan=0.0).clamp_min(0)
+        loc = self.lay.is_local
+        sums = torch.stack([(w * loc).sum(-1), (w * ~loc).sum(-1)], -1)
+        sums = sums.index_select(-1, (~loc).long())
+        sw = torch.where(sums > 0, w / (self.mp * sums).clamp_min(torch.finfo(x0.dtype).tiny),
+                         0).sqrt()
+        self.tl = torch.nan_to_num(tl, nan=0.0).reshape(b * m, -1, 3)
+        self.sw = sw.reshape(b * m, -1)
+        self.prev = self.c2 = self.c2p = None
+        if temporal:
+            pmask = torch.zeros(b, dtype=torch.bool, device=x0.device)
+            if has_prev:
+                pmask = (torch.ones_like(pmask) if problem.previous_mask is None
+                         else problem.previous_mask.to(x0.device).bool())
+                sk = problem.skeleton
+                self.prev = sk.params_to_angles(problem.previous.to(x0)).reshape(b, -1)
+            self.c2 = lam / ((m - 1) + pmask.to(x0)).clamp_min(1)
+            self.c2p = self.c2 * pmask
+        self.n_res = 3 * self.tl.shape[1] * self.mp  # frame residuals per problem
+
+    def subset(self, keep: torch.Tensor) -> LMSetup:
+        """The same setup restricted to problems ``keep`` (long indices)."""
+        new = object.__new__(LMSetup)
+        new.__dict__.update(self.__dict__)
+        f = (keep[:, None] * self.mp + torch.arange(self.mp, device=keep.device)).reshape(-1)
+        new.tl, new.sw, new.nb = self.tl.index_select(0, f), self.sw.index_select(0, f), len(keep)
+        for k in ("prev", "c2", "c2p"):
+            if getattr(self, k) is not None:
+                setattr(new, k, getattr(self, k).index_select(0, keep))
+        return new
+
+    def evaluate(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Cost ``total (nb,)`` and normal equations ``G (nb, mp, P)``, ``D (nb, mp, P, P)``,
+        ``U (nb, mp-1, P, P)`` at ``x (nb * mp, P)`` (plus the :func:`lm_state` entries)."""
+        st = lm_state(self.problem, self.lay, x, self.tl, self.sw, self.temporal)
+        nb, mp, p_n = self.nb, self.mp, x.shape[-1]
+        st["total"] = st["cost"].reshape(nb, mp).sum(-1)
+        st["G"] = st["g"].reshape(nb, mp, p_n)
+        st["D"] = st["h"].reshape(nb, mp, p_n, p_n)
+        if self.temporal:
+            ct, gt, dt, ut = _temporal(self.lay, st, nb, mp, self.c2, self.c2p, self.prev)
+            st["total"], st["G"], st["D"] = st["total"] + ct, st["G"] + gt, st["D"] + dt
+            st["U"] = ut
+        else:
+            st["U"] = x.new_zeros(nb, 0, p_n, p_n)
+        return st
+
+
+def solve_lm(problem: IKProblem, max_iter: int = 50, tol: float = 1e-10,
+             damping: float = 1e-3, **kw) -> SolverOutput:
+    """Batched projected Levenberg-Marquardt on the least-squares counterpart of the paper's loss.
+
+    See the module docstring for the residuals. Problems with ``temporal_weight == 0`` and no
+    previous frame are split into independent frames (each its own damping and stopping
+    test); otherwise each problem's ``M`` frames are solved jointly with block cyclic
+    reduction. Converged problems stop changing while the others continue (and are dropped
+    from the batch once they are at most half of it, so stragglers iterate cheaply).
+
+    Args:
+        problem: ``B`` problems of ``M`` frames (:class:`~kinepose_torch.problem.IKProblem`).
+        max_iter: Maximum number of LM iterations (each: one FK + Jacobian + one solve).
+        tol: Relative stopping test: a problem has converged when the reduction of the cost
+            predicted by the Gauss-Newton model for the next step is ``<= tol * cost + atol``.
+        damping: Initial Marquardt damping ``mu`` (per problem; adapted by Nielsen's rule:
+            divided by up to 3 after a good step, doubled-and-more after each rejection).
+        **kw: ``atol`` (absolute floor of that test; default ``3 * R * eps**2`` with ``R`` the
+            number of frame residuals per problem and ``eps`` the dtype's machine epsilon),
+            ``diag_floor`` (default ``1e-6``: the damping matrix is ``diag(J^T J) +
+            diag_floor * mean(diag(J^T J))``, keeping directions without any effect solvable),
+            ``max_damping`` (default ``1e10``: a problem whose damping exceeds it stops, not
+            converged), ``min_accept`` (default ``0``: a step is accepted when the actual
+            cost reduction is positive and exceeds ``min_accept`` times the predicted one),
+            ``num_threads`` (default ``1``: torch intra-op threads while solving, restored
+            afterwards; ``None`` keeps the caller's setting. The work is thousands of small
+            ops, where extra threads only add synchronisation: see experiments/bench_lm.py),
+            ``compact`` (default ``True``: drop finished problems from the working batch).
+    Returns:
+        :class:`~kinepose_torch.problem.SolverOutput`: ``params (B, M, P)`` inside the ROM box
+        (root rotation vectors of norm <= pi), ``loss`` = :func:`problem_loss` (the paper's
+        objective), ``iterations (B,)`` and ``converged (B,)`` (for split problems: the most
+        iterations of any frame, and whether all frames converged).
+    Raises:
+        ValueError: unknown option or invalid value.
+    """
+    bad = sorted(set(kw) - set(_DEFAULTS))
+    if bad:
+        raise ValueError(f"solve_lm: unknown option(s) {bad}; known: {sorted(_DEFAULTS)}")
+    opt = {**_DEFAULTS, **kw}
+    if int(max_iter) != max_iter or max_iter < 0:
+        raise ValueError(f"max_iter: expected an int >= 0, got {max_iter!r}")
+    if not tol >= 0 or not damping > 0:
+        raise ValueError(f"tol must be >= 0 and damping > 0, got tol={tol!r}, damping={damping!r}")
+    with lapack_threads(opt["num_threads"] or torch.get_num_threads()), torch.no_grad():
+        setup = LMSetup(problem)
+        x, iters, converged = _iterate(setup, int(max_iter), float(tol), float(damping), opt)
+    b, m, p_n = problem.init.shape
+    params = x.reshape(b, m, p_n)
+    if not setup.temporal:
+        iters = iters.reshape(b, m).amax(-1)
+        converged = converged.reshape(b, m).all(-1)
+    return SolverOutput(params=params, loss=problem_loss(problem, params), iterations=iters,
+                        converged=converged)
+
+
+def _iterate(setup: LMSetup, max_iter: int, tol: float, damping: float, opt: dict):
+    """The LM loop; returns ``x (nb * mp, P)``, iterations and converged flags ``(nb,)``."""
+    x0 = setup.problem.init
+    nb, mp, p_n = setup.nb, setup.mp, x0.shape[-1]
+    dev, dt = x0.device, x0.dtype
+    eps, tiny = torch.finfo(dt).eps, torch.finfo(dt).tiny
+    atol = opt["atol"] if opt["atol"] is not None else 3 * setup.n_res * eps * eps
+    lower, upper = setup.lower, setup.upper
+    x_out = clamp_box(x0.reshape(-1, p_n), lower, upper).reshape(nb, mp, p_n)
+    iters = torch.zeros(nb, dtype=torch.long, device=dev)
+    converged = torch.zeros(nb, dtype=torch.bool, device=dev)
+    ids = torch.arange(nb, device=dev)  # working problems -> original index
+    st = setup.evaluate(x_out.reshape(-1, p_n))
+    mu = torch.full((nb,), damping, dtype=dt, device=dev)
+    nu = torch.full_like(mu, 2.0)
+    active = torch.ones(nb, dtype=torch.bool, device=dev)
+    conv = torch.zeros_like(active)
+    it = torch.zeros_like(iters)
+    keys = ("x", "root", "total", "G", "D", "U")
+
+    def flush(sel: torch.Tensor) -> None:  # write working problems `sel` to the outputs
+        x_out[ids[sel]] = st["x"].reshape(-1, mp, p_n)[sel]
+        iters[ids[sel]] = it[sel]
+        converged[ids[sel]] = conv[sel]
+
+    for _ in range(max_iter):
+        xb, g, dmat = st["x"].reshape(-1, mp, p_n), st["G"], st["D"]
+        fr = (~(((xb <= lower) & (g > 0)) | ((xb >= upper) & (g < 0)))).to(dt)  # active set
+        dg = dmat.diagonal(dim1=-2, dim2=-1)
+        scale = dg + opt["diag_floor"] * dg.mean((-1, -2), keepdim=True).clamp_min(eps)
+        a_mat = dmat * (fr[..., :, None] * fr[..., None, :]) + torch.diag_embed(
+            mu[:, None, None] * scale * fr + (1 - fr))
+        u_mat = st["U"] * (fr[:, :-1, :, None] * fr[:, 1:, None, :])
+        step = -blocktri_solve(a_mat, u_mat, g * fr)
+        pred = (-(g * step) + mu[:, None, None] * scale * step * step).sum((-1, -2))
+        done = active & (pred <= tol * st["total"] + atol)
+        conv |= done
+        active &= ~done
+        n_act = int(active.sum())
+        if n_act == 0:
+            break
+        if opt["compact"] and n_act <= active.shape[0] // 2:
+            flush(~active)
+            keep = active.nonzero()[:, 0]
+            f = (keep[:, None] * mp + torch.arange(mp, device=dev)).reshape(-1)
+            for k in keys:
+                st[k] = st[k].index_select(0, f if k in ("x", "root") else keep)
+            step = step.index_select(0, keep)
+            pred, mu, nu, it, conv, ids = (t.index_select(0, keep) for t in
+                                           (pred, mu, nu, it, conv, ids))
+            setup = setup.subset(keep)
+            active = torch.ones(n_act, dtype=torch.bool, device=dev)
+        step = torch.where(active[:, None, None], step, torch.zeros_like(step))
+        new = setup.evaluate(_retract(setup.lay, st, step.reshape(-1, p_n), lower, upper))
+        gain = st["total"] - new["total"]
+        accept = active & (gain > opt["min_accept"] * pred) & (gain > 0)
+        rho = gain / pred.clamp_min(tiny)
+        mu = torch.where(accept, mu * torch.clamp(1 - (2 * rho - 1) ** 3, min=1 / 3),
+                         torch.where(active, mu * nu, mu)).clamp_min(1e-15)
+        nu = torch.where(accept, torch.full_like(nu, 2.0), torch.where(active, nu * 2, nu))
+        it += active.long()
+        acc_f = accept.repeat_interleave(mp)
+        for key in keys:
+            val, sel = new[key], acc_f if key in ("x", "root") else accept
+            st[key] = torch.where(sel.reshape((-1,) + (1,) * (val.dim() - 1)), val, st[key])
+        active &= mu <= opt["max_damping"]
+    flush(torch.ones_like(active))
+    return x_out.reshape(-1, p_n), iters, converged
+
+
+def lm_normal_equations(problem: IKProblem, params: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Cost and Gauss-Newton normal equations of :func:`solve_lm`'s residuals (for tests).
+
+    Args:
+        problem: The problem.
+        params: ``(B, M, P)``.
+    Returns:
+        dict with ``total`` (cost per independent problem), ``G`` (``J^T r``), ``D`` and ``U``
+        (block-tridiagonal ``J^T J``) in increment coordinates (global-frame root rotation,
+        then the Euler parameters), and the :func:`lm_state` entries.
+    """
+    with torch.no_grad():
+        return LMSetup(problem).evaluate(params.reshape(-1, params.shape[-1]))
+
+
+def clamp_box(x: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> torch.Tensor:
+    """Project ``x (..., P)`` onto the box ``[lower, upper]``."""
+    return torch.maximum(torch.minimum(x, upper), lower)
