@@ -72,7 +72,7 @@ PAPER_FIG6 = {
     "2_5": (2.92e-2, 2.57e-2, 2.57e-2, 2.57e-2, 3.15e-2, 4.22e-2, 7.57e-2, 7.47e-2, 9.87e-2,
             1.26e-1, 1.26e-1, 8.51e-2, 1.27e-1, 1.27e-1),
 }
-LAMBDA_GRID = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0)
+LAMBDA_GRID = (0.0, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.0)
 
 
 def evaluate(model: KinePose, data, idx: list[int], method: str, algorithm: str,
