@@ -114,6 +114,7 @@ class LMLayout:
                            torch.tensor(["xyz".index(c) for c in letters], device=dev),
                            torch.tensor([letters.index(c) for c in "xyz"], device=dev)))
         self.euler_groups = groups
+        self.all_xyz = [o for o, *_ in groups] == ["xyz"]
         self.euler_inverse = sk._euler_inverse.to(dev)
 
 
@@ -130,6 +131,27 @@ def _root_jinv(phi: torch.Tensor) -> torch.Tensor:
                      -phi[..., 1], phi[..., 0], z], -1).reshape(phi.shape + (3,))
     eye = torch.eye(3, dtype=phi.dtype, device=phi.device)
     return eye - 0.5 * k + beta[..., None, None] * (k @ k)
+
+
+def _xyz_rotations_and_axes(lay: LMLayout, x: torch.Tensor, angles: torch.Tensor):
+    """Fast path when every Euler joint uses extrinsic ``"xyz"`` (``R = Rz Ry Rx``): local
+    rotations ``(N, J, 3, 3)`` and Euler axes ``(N, J, 3, 3)`` (rows: axis of x, y, z, as
+    :func:`~kinepose_torch.rotations.euler_axis_frames`) from one cos/sin evaluation."""
+    a = angles[:, 1:]
+    c, s = torch.cos(a), torch.sin(a)
+    cx, cy, cz = c.unbind(-1)
+    sx, sy, sz = s.unbind(-1)
+    czsy, szsy = cz * sy, sz * sy
+    cycz, cysz = cy * cz, cy * sz
+    rot = torch.stack([cycz, czsy * sx - sz * cx, czsy * cx + sz * sx,
+                       cysz, szsy * sx + cz * cx, szsy * cx - cz * sx,
+                       -sy, cy * sx, cy * cx], -1).reshape(a.shape + (3,))
+    o, z = torch.ones_like(cx), torch.zeros_like(cx)
+    axes = torch.stack([cycz, cysz, -sy, -sz, cz, z, z, z, o], -1).reshape(a.shape + (3,))
+    n = x.shape[0]
+    rot = torch.cat([rotvec_to_rotmat(x[:, :3])[:, None], rot], 1)
+    axes = torch.cat([lay.root_rest.expand(n, 1, 3, 3), axes], 1)
+    return rot, axes
 
 
 def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -160,14 +182,17 @@ def lm_state(problem: IKProblem, lay: LMLayout, x: torch.Tensor, tl: torch.Tenso
     sk = problem.skeleton
     n, j_n = x.shape[0], sk.num_joints
     angles = sk.params_to_angles(x)
-    rot = sk.angles_to_local_rotations(angles)
+    if lay.all_xyz:
+        rot, axes = _xyz_rotations_and_axes(lay, x, angles)
+    else:
+        rot = sk.angles_to_local_rotations(angles)
+        parts = [lay.root_rest.expand(n, 1, 3, 3)]
+        for order, idx, cols, back in lay.euler_groups:
+            sel = angles.index_select(1, idx).index_select(-1, cols)
+            parts.append(euler_axis_frames(sel, order).index_select(-2, back))
+        axes = torch.cat(parts, 1).index_select(1, lay.euler_inverse)
     glob, pos = sk.forward_kinematics(rot)
     frame = glob @ rot.mT  # G_parent @ L_j: the frame the joint's Euler axes live in
-    parts = [lay.root_rest.expand(n, 1, 3, 3)]
-    for order, idx, cols, back in lay.euler_groups:
-        sel = angles.index_select(1, idx).index_select(-1, cols)
-        parts.append(euler_axis_frames(sel, order).index_select(-2, back))
-    axes = torch.cat(parts, 1).index_select(1, lay.euler_inverse)
     omega = (axes @ frame.mT).reshape(n, 3 * j_n, 3)  # world angular axis per (joint, axis)
     d = pos.index_select(1, lay.pairs[:, 1]) - pos.index_select(1, lay.pairs[:, 0])
     dn = d.norm(dim=-1).clamp_min(torch.finfo(x.dtype).tiny ** 0.25)
