@@ -142,14 +142,15 @@ def _reduce(d: torch.Tensor, u: torch.Tensor, b: torch.Tensor, ok: torch.Tensor)
     # Y = L^{-1} [A[o, l], A[o, r], b_o]; the Schur complement of the odd blocks is Y^T Y
     y = torch.linalg.solve_triangular(chol, torch.cat([u_left.mT, u_right, b[:, 1::2]], -1),
                                       upper=False)
-    s = y[..., :2 * p].mT @ y                          # (N, q, 2P, 2P+R)
+    s_l = y[..., :p].mT @ y                            # [S_ll, S_lr, s_lb]  (N, q, P, 2P+R)
+    s_r = y[..., p:2 * p].mT @ y[..., p:]              # [S_rr, s_rb]        (N, q, P, P+R)
     d_new = d_even.clone()
-    d_new[:, :q] -= s[..., :p, :p]
-    d_new[:, 1:] -= s[..., p:, p:2 * p]
+    d_new[:, :q] -= s_l[..., :p]
+    d_new[:, 1:] -= s_r[..., :p]
     b_new = b[:, 0::2].clone()
-    b_new[:, :q] -= s[..., :p, 2 * p:]
-    b_new[:, 1:] -= s[..., p:, 2 * p:]
-    x_even, ok = _reduce(d_new, -s[..., :p, p:2 * p], b_new, ok)
+    b_new[:, :q] -= s_l[..., 2 * p:]
+    b_new[:, 1:] -= s_r[..., p:]
+    x_even, ok = _reduce(d_new, -s_l[..., p:2 * p], b_new, ok)
     # back substitution: x_o = L^{-T} (Y_b - Y_l x_{2i} - Y_r x_{2i+2})
     z = y[..., 2 * p:] - y[..., :2 * p] @ torch.cat([x_even[:, :q], x_even[:, 1:]], -2)
     x_odd = torch.linalg.solve_triangular(chol.mT, z, upper=True)

@@ -154,11 +154,11 @@ def _xyz_rotations_and_axes(lay: LMLayout, x: torch.Tensor, angles: torch.Tensor
     return rot, axes
 
 
-def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """``a x b`` for ``(..., 3)`` tensors (faster than ``torch.linalg.cross`` here)."""
-    a0, a1, a2 = a.unbind(-1)
-    b0, b1, b2 = b.unbind(-1)
-    return torch.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+def _cross(a: torch.Tensor, b: torch.Tensor, dim: int = -1) -> torch.Tensor:
+    """``a x b`` along ``dim`` (size 3; faster than ``torch.linalg.cross`` here)."""
+    a0, a1, a2 = a.unbind(dim)
+    b0, b1, b2 = b.unbind(dim)
+    return torch.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], dim)
 
 
 def lm_state(problem: IKProblem, lay: LMLayout, x: torch.Tensor, tl: torch.Tensor,
@@ -198,17 +198,19 @@ def lm_state(problem: IKProblem, lay: LMLayout, x: torch.Tensor, tl: torch.Tenso
     dn = d.norm(dim=-1).clamp_min(torch.finfo(x.dtype).tiny ** 0.25)
     u = d / dn[..., None]
     r = sw[..., None] * (u - tl)
-    # dd/dtheta = omega x q with q = p_b - p_joint (etc.), then du = (I - u u^T) dd / |d|
-    q = pos.index_select(1, lay.ib) - pos.index_select(1, lay.ia)
-    om = omega.index_select(1, lay.kcol)
-    dd = _cross(om, q)
-    uk = u.index_select(1, lay.kv)
-    du = (dd - uk * (uk * dd).sum(-1, keepdim=True)) * (sw / dn).index_select(1, lay.kv)[..., None]
-    du = torch.cat([du, du.new_zeros(n, 1, 3)], 1)
-    jac = du.index_select(1, lay.gather1)
+    # dd/dtheta = omega x q with q = p_b - p_joint (etc.), then du = (I - u u^T) dd / |d|.
+    # Frames-last layout (K, 3, N): every gather below copies whole rows of N frames.
+    pos_t = pos.permute(1, 2, 0).contiguous()
+    q = pos_t.index_select(0, lay.ib) - pos_t.index_select(0, lay.ia)
+    dd = _cross(omega.permute(1, 2, 0).contiguous().index_select(0, lay.kcol), q, 1)
+    uk = u.permute(1, 2, 0).contiguous().index_select(0, lay.kv)
+    coef = (sw / dn).T.contiguous().index_select(0, lay.kv)
+    du = (dd - uk * (uk * dd).sum(1, keepdim=True)) * coef[:, None]
+    du = torch.cat([du, du.new_zeros(1, 3, n)], 0)
+    jac = du.index_select(0, lay.gather1)
     if lay.gather2 is not None:
-        jac = jac + du.index_select(1, lay.gather2)
-    jac = jac.view(n, x.shape[1], 3 * lay.n_vec)
+        jac = jac + du.index_select(0, lay.gather2)
+    jac = jac.view(x.shape[1], 3 * lay.n_vec, n).permute(2, 0, 1).contiguous()
     rf = r.reshape(n, -1, 1)
     out = dict(x=x, cost=(r * r).sum((-1, -2)), h=jac @ jac.mT, g=(jac @ rf)[..., 0],
                root=rot[:, 0], r=r, jac=jac)
