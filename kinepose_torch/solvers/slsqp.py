@@ -1,0 +1,104 @@
+"""The paper's solver as a reference: scipy SLSQP, one problem at a time.
+
+Each of the ``B`` problems is minimised by :func:`scipy.optimize.minimize` with
+``method="SLSQP"`` (Kraft 1988) in float64, with the ROM box as bounds (none for the root's
+rotation vector) and the exact autograd gradient of :func:`problem_loss`. The Python loop over
+problems is inherent to scipy; use it for reference results, not for speed.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+
+import torch
+
+from ..problem import IKProblem, SolverOutput, problem_loss
+from .lbfgs import take_problems
+
+__all__ = ["solve_slsqp"]
+
+
+def _as_float64(problem: IKProblem) -> IKProblem:
+    """A float64 copy of the problem (the skeleton is copied, never converted in place)."""
+    if problem.init.dtype == torch.float64 and problem.skeleton.lower.dtype == torch.float64:
+        return problem
+    fields = {}
+    for f in dataclasses.fields(problem):
+        v = getattr(problem, f.name)
+        if torch.is_tensor(v) and v.is_floating_point():
+            fields[f.name] = v.detach().to(torch.float64)
+    fields["skeleton"] = copy.deepcopy(problem.skeleton).to(torch.float64)
+    return dataclasses.replace(problem, **fields)
+
+
+def solve_slsqp(problem: IKProblem, max_iter: int = 200, ftol: float = 1e-10,
+                smooth: bool = False) -> SolverOutput:
+    """Solve each problem with scipy's SLSQP under the ROM bounds (paper, Sec. 3.3.3).
+
+    Args:
+        problem: ``B`` problems of ``M`` frames, ``P`` params.
+        max_iter: SLSQP iteration limit per problem.
+        ftol: SLSQP's precision goal on the objective.
+        smooth: Minimise squared angles instead (reported loss: angles, as always).
+    Returns:
+        :class:`SolverOutput` on the problem's device and dtype: params ``(B, M, P)`` in the
+        ROM box, loss ``(B,)`` (:func:`problem_loss`), iterations ``(B,)`` (SLSQP's ``nit``),
+        converged ``(B,)`` (scipy's ``success``; False if scipy raised or returned a
+        non-finite point). A problem never ends worse than its (clamped) start.
+    """
+    import numpy as np
+    from scipy.optimize import minimize
+
+    if max_iter < 1:
+        raise ValueError(f"max_iter must be >= 1, got {max_iter}")
+    if not problem.init.is_floating_point() or problem.init.dim() != 3:
+        raise ValueError(f"problem.init: expected a float (B, M, P) tensor, got "
+                         f"{tuple(problem.init.shape)} {problem.init.dtype}")
+    p64 = _as_float64(problem)
+    b, m, p = p64.init.shape
+    lo, hi = p64.lower.cpu().numpy(), p64.upper.cpu().numpy()
+    bounds = [(float(a) if math.isfinite(a) else None, float(c) if math.isfinite(c) else None)
+              for a, c in zip(np.tile(lo, m), np.tile(hi, m), strict=True)]
+    init = p64.skeleton.clamp_params(torch.nan_to_num(p64.init))
+    out = init.clone()
+    iters = torch.zeros(b, dtype=torch.long)
+    conv = torch.zeros(b, dtype=torch.bool)
+    for i in range(b):
+        sub = take_problems(p64, torch.tensor([i], device=init.device))
+
+        def fun(x: np.ndarray, sub: IKProblem = sub) -> tuple[float, np.ndarray]:
+            t = torch.as_tensor(x, dtype=torch.float64, device=init.device)
+            t = t.reshape(1, m, p).requires_grad_(True)
+            with torch.enable_grad():
+                f = problem_loss(sub, t, squared=smooth).sum()
+                (g,) = torch.autograd.grad(f, t)
+            fv = float(f.detach())
+            if not math.isfinite(fv):  # let SLSQP back off instead of raising
+                return 1e10, np.zeros(m * p)
+            return fv, np.nan_to_num(g.detach().cpu().numpy().reshape(-1))
+
+        x0 = init[i].detach().cpu().numpy().reshape(-1)
+        try:
+            res = minimize(fun, x0, jac=True, method="SLSQP", bounds=bounds,
+                           options={"maxiter": max_iter, "ftol": ftol})
+        except (ValueError, ArithmeticError, RuntimeError, np.linalg.LinAlgError):
+            continue
+        x = np.clip(res.x, np.tile(lo, m), np.tile(hi, m))
+        if not np.all(np.isfinite(x)):
+            continue
+        out[i] = torch.as_tensor(x, dtype=torch.float64, device=init.device).reshape(m, p)
+        iters[i] = int(getattr(res, "nit", 0))
+        conv[i] = bool(res.success)
+    with torch.no_grad():
+        loss = problem_loss(p64, out)
+        start = problem_loss(p64, init)
+        worse = ~(loss <= start)
+        out = torch.where(worse[:, None, None], init, out)
+        loss = torch.where(worse, start, loss)
+        conv = conv.to(loss.device) & ~worse & torch.isfinite(loss)
+    dt, dev = problem.init.dtype, problem.init.device
+    return SolverOutput(params=problem.skeleton.clamp_params(out.to(dev, dt)),
+                        loss=loss.to(dev, dt), iterations=iters.to(dev),
+                        converged=conv.to(dev))
