@@ -75,7 +75,8 @@ def run(name: str, b: int, m: int, dtype, lam: float, args, **opts) -> None:
             best, cpu = dt, dc
     err = orientation_error(sk, out.params, gt)
     it = out.iterations.float()
-    print(f"| {name} | {str(dtype)[6:]} | {opts.get('num_threads', 1)} | {best:.3f} | {cpu:.3f} | "
+    threads = opts.get("num_threads") or torch.get_num_threads()
+    print(f"| {name} | {str(dtype)[6:]} | {threads} | {best:.3f} | {cpu:.3f} | "
           f"{it.mean():.1f} / {int(it.max())} | {out.converged.float().mean():.3f} | "
           f"{out.loss.mean():.2e} | {err.mean():.2e} | {err.mean(-1).max():.2e} |")
 
@@ -85,7 +86,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--perturb", type=float, default=0.3)
-    ap.add_argument("--lam", type=float, default=0.5)
+    ap.add_argument("--lam", type=float, default=0.05)
     ap.add_argument("--quick", action="store_true", help="only the two headline rows")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -98,8 +99,8 @@ def main() -> None:
     run("temporal B=1 M=900", 1, 900, torch.float32, args.lam, args)
     if args.quick:
         return
-    run("frames B=900 M=1", 900, 1, torch.float32, 0.0, args, num_threads=2)
-    run("temporal B=1 M=900", 1, 900, torch.float32, args.lam, args, num_threads=2)
+    run("frames B=900 M=1", 900, 1, torch.float32, 0.0, args, num_threads=1)
+    run("temporal B=1 M=900", 1, 900, torch.float32, args.lam, args, num_threads=1)
     run("frames B=900 M=1", 900, 1, torch.float64, 0.0, args)
     run("temporal B=1 M=900", 1, 900, torch.float64, args.lam, args)
     run("temporal B=30 M=30", 30, 30, torch.float32, args.lam, args)

@@ -34,7 +34,7 @@ from .blocktri import blocktri_solve, lapack_threads
 
 __all__ = ["solve_lm", "lm_normal_equations", "LMLayout", "LMSetup", "lm_state"]
 
-_DEFAULTS = dict(atol=None, diag_floor=1e-6, max_damping=1e10, min_accept=0.0, num_threads=1,
+_DEFAULTS = dict(atol=None, diag_floor=1e-6, max_damping=1e10, min_accept=0.0, num_threads=None,
                  compact=True)
 
 
@@ -361,9 +361,11 @@ def solve_lm(problem: IKProblem, max_iter: int = 50, tol: float = 1e-10,
             ``max_damping`` (default ``1e10``: a problem whose damping exceeds it stops, not
             converged), ``min_accept`` (default ``0``: a step is accepted when the actual
             cost reduction is positive and exceeds ``min_accept`` times the predicted one),
-            ``num_threads`` (default ``1``: torch intra-op threads while solving, restored
-            afterwards; ``None`` keeps the caller's setting. The work is thousands of small
-            ops, where extra threads only add synchronisation: see experiments/bench_lm.py),
+            ``num_threads`` (default ``None``: keep the caller's torch intra-op threads; an
+            int sets them while solving and restores them afterwards. The small batched
+            LAPACK calls always run single-threaded, see :mod:`.blocktri`. On a 2-core CPU
+            2 threads were ~1.4x faster than 1 when the machine was otherwise idle, but
+            up to 20x slower when it was oversubscribed: see experiments/bench_lm.py),
             ``compact`` (default ``True``: drop finished problems from the working batch).
     Returns:
         :class:`~kinepose_torch.problem.SolverOutput`: ``params (B, M, P)`` inside the ROM box
@@ -381,7 +383,8 @@ def solve_lm(problem: IKProblem, max_iter: int = 50, tol: float = 1e-10,
         raise ValueError(f"max_iter: expected an int >= 0, got {max_iter!r}")
     if not tol >= 0 or not damping > 0:
         raise ValueError(f"tol must be >= 0 and damping > 0, got tol={tol!r}, damping={damping!r}")
-    with lapack_threads(opt["num_threads"] or torch.get_num_threads()), torch.no_grad():
+    threads = opt["num_threads"] if opt["num_threads"] is not None else torch.get_num_threads()
+    with lapack_threads(threads), torch.no_grad():
         setup = LMSetup(problem)
         x, iters, converged = _iterate(setup, int(max_iter), float(tol), float(damping), opt)
     b, m, p_n = problem.init.shape
