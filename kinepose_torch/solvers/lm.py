@@ -426,10 +426,14 @@ def _iterate(setup: LMSetup, max_iter: int, tol: float, damping: float, opt: dic
         fr = (~(((xb <= lower) & (g > 0)) | ((xb >= upper) & (g < 0)))).to(dt)  # active set
         dg = dmat.diagonal(dim1=-2, dim2=-1)
         scale = dg + opt["diag_floor"] * dg.mean((-1, -2), keepdim=True).clamp_min(eps)
-        a_mat = dmat * (fr[..., :, None] * fr[..., None, :]) + torch.diag_embed(
-            mu[:, None, None] * scale * fr + (1 - fr))
-        u_mat = st["U"] * (fr[:, :-1, :, None] * fr[:, 1:, None, :])
-        step = -blocktri_solve(a_mat, u_mat, g * fr)
+        if bool(fr.all()):  # no variable on a bound: skip the masking
+            a_mat, u_mat, rhs = dmat.clone(), st["U"], g
+        else:
+            a_mat = dmat * (fr[..., :, None] * fr[..., None, :])
+            u_mat = st["U"] * (fr[:, :-1, :, None] * fr[:, 1:, None, :])
+            rhs = g * fr
+        a_mat.diagonal(dim1=-2, dim2=-1).add_(mu[:, None, None] * scale * fr + (1 - fr))
+        step = -blocktri_solve(a_mat, u_mat, rhs)
         pred = (-(g * step) + mu[:, None, None] * scale * step * step).sum((-1, -2))
         done = active & (pred <= tol * st["total"] + atol)
         conv |= done
@@ -457,10 +461,13 @@ def _iterate(setup: LMSetup, max_iter: int, tol: float, damping: float, opt: dic
                          torch.where(active, mu * nu, mu)).clamp_min(1e-15)
         nu = torch.where(accept, torch.full_like(nu, 2.0), torch.where(active, nu * 2, nu))
         it += active.long()
-        acc_f = accept.repeat_interleave(mp)
-        for key in keys:
-            val, sel = new[key], acc_f if key in ("x", "root") else accept
-            st[key] = torch.where(sel.reshape((-1,) + (1,) * (val.dim() - 1)), val, st[key])
+        if bool(accept.all()):
+            st = {k: new[k] for k in keys}
+        else:
+            acc_f = accept.repeat_interleave(mp)
+            for key in keys:
+                val, sel = new[key], acc_f if key in ("x", "root") else accept
+                st[key] = torch.where(sel.reshape((-1,) + (1,) * (val.dim() - 1)), val, st[key])
         active &= mu <= opt["max_damping"]
     flush(torch.ones_like(active))
     return x_out.reshape(-1, p_n), iters, converged
