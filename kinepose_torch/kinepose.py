@@ -144,7 +144,8 @@ class KinePose(nn.Module):
     def fit(self, points, keypoint_format: str | KeypointFormat | list[str] | None = None,
             mode: str = "sequence", warm_start: bool = False, patch_size: int = 5,
             temporal_weight: float = 0.5, method: str = "lm", init: str = "analytic",
-            confidence=None, max_iter: int | None = None, **solver_options) -> FitResult:
+            confidence=None, max_iter: int | None = None, num_threads: int | None = 1,
+            **solver_options) -> FitResult:
         """Fit the skeleton to keypoint sequences.
 
         Args:
@@ -160,12 +161,31 @@ class KinePose(nn.Module):
                 rest-pose start) or ``"previous"`` (frame mode: as ``warm_start=True``).
             confidence: optional ``(T, K)`` / ``(B, T, K)`` weights in [0, 1].
             max_iter: solver iteration cap (solver default if None).
+            num_threads: torch intra-op threads while fitting (restored afterwards). Default
+                1: the solvers run thousands of small batched ops, where more threads mostly
+                add synchronisation — measured up to 20x slower on a busy 2-core machine
+                (``experiments/bench_lm.py``). ``None`` keeps torch's setting (worth it for
+                very large batches on many cores).
             **solver_options: passed to the solver.
         Returns:
             :class:`FitResult`.
         Raises:
             ValueError: bad shapes, no finite keypoint, unknown mode/method/init.
         """
+        threads = torch.get_num_threads()
+        if num_threads is not None:
+            if not (isinstance(num_threads, int) and num_threads >= 1):
+                raise ValueError(f"num_threads: a positive int or None, got {num_threads!r}")
+            torch.set_num_threads(num_threads)
+        try:
+            return self._fit(points, keypoint_format, mode, warm_start, patch_size,
+                             temporal_weight, method, init, confidence, max_iter,
+                             solver_options)
+        finally:
+            torch.set_num_threads(threads)
+
+    def _fit(self, points, keypoint_format, mode, warm_start, patch_size, temporal_weight,
+             method, init, confidence, max_iter, solver_options) -> FitResult:
         t0 = time.perf_counter()
         kp, conf, squeeze = self._check_points(points, confidence)
         if mode not in MODES:

@@ -35,7 +35,7 @@ from .blocktri import blocktri_solve, lapack_threads
 __all__ = ["solve_lm", "lm_normal_equations", "LMLayout", "LMSetup", "lm_state"]
 
 _DEFAULTS = dict(atol=None, diag_floor=1e-6, max_damping=1e10, min_accept=0.0, num_threads=None,
-                 compact=True)
+                 compact=True, robust=3, robust_eps=1e-3, huber=3.0)
 
 
 class LMLayout:
@@ -222,35 +222,60 @@ def lm_state(problem: IKProblem, lay: LMLayout, x: torch.Tensor, tl: torch.Tenso
 
 
 def _temporal(lay: LMLayout, st: dict, b: int, m: int, c2: torch.Tensor, c2p: torch.Tensor,
-              prev: torch.Tensor | None):
+              prev: torch.Tensor | None, tw: torch.Tensor | None = None,
+              twp: torch.Tensor | None = None):
     """Temporal cost ``(B,)``, gradient ``(B, M, P)``, diagonal ``(B, M, P, P)`` and upper
-    ``(B, M-1, P, P)`` contributions of the forward-difference residuals."""
+    ``(B, M-1, P, P)`` contributions of the forward-difference residuals.
+
+    ``tw (B, M-1, 3J)`` / ``twp (B, 3J)``: optional per-angle weights of the differences
+    (robust reweighting), multiplying ``c2`` / ``c2p``.
+    """
     a = st["angles"].reshape(b, m, -1)
     jr = st["jr"].reshape(b, m, 3, 3)
-    p_n = lay.angle_select.shape[1]
+    n_a = a.shape[-1]
     e = a[:, 1:] - a[:, :-1]
-    cost = c2 * (e * e).sum((-1, -2))
-    z = a.new_zeros(b, 1, a.shape[-1])
-    cnt = a.new_zeros(b, m)
-    cnt[:, 1:] += c2[:, None]
-    cnt[:, :-1] += c2[:, None]
+    c2w = c2[:, None, None].expand(b, m - 1, n_a) if tw is None else c2[:, None, None] * tw
+    cost = (c2w * e * e).sum((-1, -2))
+    z = a.new_zeros(b, 1, n_a)
+    cnt = a.new_zeros(b, m, n_a)
+    cnt[:, 1:] += c2w
+    cnt[:, :-1] += c2w
     if prev is not None:
         e0 = (a[:, 0] - prev)[:, None]
-        cost = cost + c2p * (e0 * e0).sum((-1, -2))
-        cnt[:, 0] += c2p
-        before = torch.cat([c2p[:, None, None] * e0, c2[:, None, None] * e], 1)
+        c2pw = (c2p[:, None] * (1.0 if twp is None else twp)).expand(b, n_a)
+        cost = cost + (c2pw * e0[:, 0] * e0[:, 0]).sum(-1)
+        cnt[:, 0] += c2pw
+        before = torch.cat([c2pw[:, None] * e0, c2w * e], 1)
     else:
-        before = torch.cat([z, c2[:, None, None] * e], 1)
-    ga = before - torch.cat([c2[:, None, None] * e, z], 1)
+        before = torch.cat([z, c2w * e], 1)
+    ga = before - torch.cat([c2w * e, z], 1)
     g = ga @ lay.angle_select
     g[..., :3] += (jr.mT @ ga[..., :3, None])[..., 0]
-    jtj = jr.mT @ jr
-    diag = torch.diag_embed(cnt[..., None] * lay.angle_counts)
-    diag[..., :3, :3] += cnt[..., None, None] * jtj
-    upper = torch.diag_embed(lay.angle_counts).expand(b, m - 1, p_n, p_n) * (
-        -c2[:, None, None, None])
-    upper[..., :3, :3] -= c2[:, None, None, None] * (jr[:, :-1].mT @ jr[:, 1:])
+    diag = torch.diag_embed(cnt @ lay.angle_select)
+    diag[..., :3, :3] += (jr.mT * cnt[..., None, :3]) @ jr
+    upper = -torch.diag_embed(c2w @ lay.angle_select)
+    upper[..., :3, :3] -= (jr[:, :-1].mT * c2w[..., None, :3]) @ jr[:, 1:]
     return cost, g, diag, upper
+
+
+def _temporal_weights(setup: LMSetup, x: torch.Tensor, huber: float):
+    """Huber weights ``(B, M-1, 3J)`` (and ``(B, 3J)`` for the stitch) of the temporal
+    differences: 1 for per-joint changes up to ``huber`` times the problem's median change,
+    ``threshold / |change|`` above (jumps, e.g. a knee straightening, cost linearly)."""
+    sk = setup.problem.skeleton
+    b, m = setup.nb, setup.mp
+    a = sk.params_to_angles(x).reshape(b, m, -1, 3)
+    nrm = (a[:, 1:] - a[:, :-1]).norm(dim=-1)  # (B, M-1, J)
+    moving = nrm > 1e-9
+    med = torch.stack([nrm[i][moving[i]].median() if bool(moving[i].any())
+                       else nrm.new_ones(()) for i in range(b)])
+    thr = (huber * med).clamp_min(1e-6)[:, None, None]
+    tw = (thr / nrm.clamp_min(1e-12)).clamp(max=1.0).repeat_interleave(3, -1)
+    twp = None
+    if setup.prev is not None:
+        n0 = (a[:, 0] - setup.prev.reshape(b, -1, 3)).norm(dim=-1)
+        twp = (thr[:, 0] / n0.clamp_min(1e-12)).clamp(max=1.0).repeat_interleave(3, -1)
+    return tw, twp
 
 
 def _retract(lay: LMLayout, st: dict, step: torch.Tensor, lower, upper) -> torch.Tensor:
@@ -297,7 +322,7 @@ class LMSetup:
                          0).sqrt()
         self.tl = torch.nan_to_num(tl, nan=0.0).reshape(b * m, -1, 3)
         self.sw = sw.reshape(b * m, -1)
-        self.prev = self.c2 = self.c2p = None
+        self.prev = self.c2 = self.c2p = self.tw = self.twp = None
         if temporal:
             pmask = torch.zeros(b, dtype=torch.bool, device=x0.device)
             if has_prev:
@@ -315,7 +340,7 @@ class LMSetup:
         new.__dict__.update(self.__dict__)
         f = (keep[:, None] * self.mp + torch.arange(self.mp, device=keep.device)).reshape(-1)
         new.tl, new.sw, new.nb = self.tl.index_select(0, f), self.sw.index_select(0, f), len(keep)
-        for k in ("prev", "c2", "c2p"):
+        for k in ("prev", "c2", "c2p", "tw", "twp"):
             if getattr(self, k) is not None:
                 setattr(new, k, getattr(self, k).index_select(0, keep))
         return new
@@ -329,7 +354,8 @@ class LMSetup:
         st["G"] = st["g"].reshape(nb, mp, p_n)
         st["D"] = st["h"].reshape(nb, mp, p_n, p_n)
         if self.temporal:
-            ct, gt, dt, ut = _temporal(self.lay, st, nb, mp, self.c2, self.c2p, self.prev)
+            ct, gt, dt, ut = _temporal(self.lay, st, nb, mp, self.c2, self.c2p, self.prev,
+                                       self.tw, self.twp)
             st["total"], st["G"], st["D"] = st["total"] + ct, st["G"] + gt, st["D"] + dt
             st["U"] = ut
         else:
@@ -337,7 +363,7 @@ class LMSetup:
         return st
 
 
-def solve_lm(problem: IKProblem, max_iter: int = 50, tol: float = 1e-10,
+def solve_lm(problem: IKProblem, max_iter: int = 20, tol: float = 1e-6,
              damping: float = 1e-3, **kw) -> SolverOutput:
     """Batched projected Levenberg-Marquardt on the least-squares counterpart of the paper's loss.
 
@@ -366,7 +392,15 @@ def solve_lm(problem: IKProblem, max_iter: int = 50, tol: float = 1e-10,
             LAPACK calls always run single-threaded, see :mod:`.blocktri`. On a 2-core CPU
             2 threads were ~1.4x faster than 1 when the machine was otherwise idle, but
             up to 20x slower when it was oversubscribed: see experiments/bench_lm.py),
-            ``compact`` (default ``True``: drop finished problems from the working batch).
+            ``compact`` (default ``True``: drop finished problems from the working batch),
+            ``robust`` (default ``3``: number of iteratively-reweighted rounds after the
+            least-squares solve; each reweights every loss vector by ``1 / max(chord,
+            robust_eps)`` so that the data term tends to the paper's sum of angles (L1):
+            exact where the data are consistent, robust to outlier keypoints),
+            ``robust_eps`` (default ``1e-3``), ``huber`` (default ``3``: in the robust rounds
+            the temporal differences get Huber weights, quadratic up to ``huber`` times the
+            problem's median per-joint change and linear above, so that a limb
+            straightening in one frame is not smoothed away; ``0`` keeps them quadratic).
     Returns:
         :class:`~kinepose_torch.problem.SolverOutput`: ``params (B, M, P)`` inside the ROM box
         (root rotation vectors of norm <= pi), ``loss`` = :func:`problem_loss` (the paper's
@@ -387,6 +421,16 @@ def solve_lm(problem: IKProblem, max_iter: int = 50, tol: float = 1e-10,
     with lapack_threads(threads), torch.no_grad():
         setup = LMSetup(problem)
         x, iters, converged = _iterate(setup, int(max_iter), float(tol), float(damping), opt)
+        base = setup.sw
+        for _ in range(int(opt["robust"])):  # IRLS: chord^2 / chord -> the paper's L1 angles
+            st = lm_state(problem, setup.lay, x, setup.tl, base, False)
+            chord = torch.where(base > 0, st["r"].norm(dim=-1) / base.clamp_min(1e-30), 0.0)
+            setup.sw = base * chord.clamp_min(float(opt["robust_eps"])).rsqrt()
+            if setup.temporal and opt["huber"]:
+                setup.tw, setup.twp = _temporal_weights(setup, x, float(opt["huber"]))
+            x, more, converged = _iterate(setup, int(max_iter), float(tol), float(damping), opt,
+                                          x0=x)
+            iters = iters + more
     b, m, p_n = problem.init.shape
     params = x.reshape(b, m, p_n)
     if not setup.temporal:
@@ -396,9 +440,11 @@ def solve_lm(problem: IKProblem, max_iter: int = 50, tol: float = 1e-10,
                         converged=converged)
 
 
-def _iterate(setup: LMSetup, max_iter: int, tol: float, damping: float, opt: dict):
-    """The LM loop; returns ``x (nb * mp, P)``, iterations and converged flags ``(nb,)``."""
-    x0 = setup.problem.init
+def _iterate(setup: LMSetup, max_iter: int, tol: float, damping: float, opt: dict,
+             x0: torch.Tensor | None = None):
+    """The LM loop from ``x0`` (default the problem's init); returns ``x (nb * mp, P)``,
+    iterations and converged flags ``(nb,)``."""
+    x0 = setup.problem.init if x0 is None else x0.reshape(setup.problem.init.shape)
     nb, mp, p_n = setup.nb, setup.mp, x0.shape[-1]
     dev, dt = x0.device, x0.dtype
     eps, tiny = torch.finfo(dt).eps, torch.finfo(dt).tiny
