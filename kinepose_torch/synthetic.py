@@ -30,6 +30,9 @@ scale; a direction-only solver is blind to the last.
 
 All randomness comes from the caller's ``torch.Generator`` (default: a CPU generator seeded
 with ``seed``); the paper set and the ablation set draw from different child streams.
+
+Keypoint synthesis (:func:`keypoints_from_fk`, the Nose point, the optional realism) lives in
+:mod:`.synthetic_keypoints` and is re-exported here.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ import torch
 from .keypoints import load_keypoint_format
 from .rotations import euler_to_rotmat
 from .skeleton import Skeleton
+from .synthetic_keypoints import _realistic_keypoints, keypoints_from_fk
 
 __all__ = [
     "SPEEDS",
@@ -167,43 +171,6 @@ def hinge_params(skeleton: Skeleton) -> list[int]:
             if float(skeleton.lower[p]) == 0.0 or float(skeleton.upper[p]) == 0.0:
                 out.append(p)
     return out
-
-
-def keypoints_from_fk(skeleton: Skeleton, global_rotations: torch.Tensor,
-                      positions: torch.Tensor, keypoint_names: tuple[str, ...] | list[str]
-                      ) -> torch.Tensor:
-    """Keypoints ``(..., K, 3)`` from FK output: each joint's position at its target keypoint.
-
-    ``"Nose"`` (no chain joint) is carried by the Neck frame (see module doc). Other names
-    without a joint are NaN.
-
-    Args:
-        skeleton: The chain.
-        global_rotations: ``(..., J, 3, 3)``.
-        positions: ``(..., J, 3)``.
-        keypoint_names: ``K`` names.
-    """
-    by_kp = {kp: skeleton.index(j) for j, kp in skeleton.config.targets.items()}
-    nan = torch.full_like(positions[..., 0, :], float("nan"))
-    cols = []
-    for name in keypoint_names:
-        if name in by_kp:
-            cols.append(positions[..., by_kp[name], :])
-        elif name == "Nose" and {"Neck", "Head"} <= set(skeleton.joint_names):
-            cols.append(_nose(skeleton, global_rotations, positions))
-        else:
-            cols.append(nan)
-    return torch.stack(cols, dim=-2)
-
-
-def _nose(skeleton: Skeleton, g: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
-    n, h = skeleton.index("Neck"), skeleton.index("Head")
-    rest_p = skeleton.rest_positions.to(p)
-    seg = rest_p[h] - rest_p[n]
-    fwd = torch.tensor([1.0, 0.0, 0.0], dtype=p.dtype, device=p.device)
-    offset_rest = 0.5 * seg + 0.9 * seg.norm() * fwd  # global rest coordinates
-    carry = g[..., n, :, :] @ skeleton.rest_rotations.to(p)[n].transpose(-1, -2)
-    return p[..., n, :] + (carry @ offset_rest[:, None])[..., 0]
 
 
 def _smooth_signals(shape: tuple[int, ...], frames: int, g: torch.Generator) -> torch.Tensor:
@@ -366,39 +333,6 @@ def generate_sequences(skeleton: Skeleton, speeds: list[str] | tuple[str, ...] =
                         gt_positions=fk.positions.to(**f), speed=speed_labels, kind=kind,
                         max_step=max_step.to(**f), twin=twin.to(device),
                         extended_mask=ext_mask.to(device), keypoint_names=tuple(names))
-
-
-def _realistic_keypoints(sk: Skeleton, g_rot: torch.Tensor, pos: torch.Tensor,
-                         names: tuple[str, ...], g: torch.Generator, noise_std: float,
-                         limb_jitter: float, scale: float | tuple[float, float]
-                         ) -> torch.Tensor:
-    """FK keypoints with optional limb-length jitter, global scale and noise."""
-    kp = keypoints_from_fk(sk, g_rot, pos, names)
-    kw = dict(generator=g, dtype=torch.float64, device=g.device)
-    if limb_jitter > 0:
-        eps = 1.0 + limb_jitter * torch.randn(pos.shape[:-1], **kw)  # (S, T, J)
-        new = [pos[..., 0, :]]
-        for j in range(1, sk.num_joints):  # parents precede children
-            p = sk.parents[j]
-            new.append(new[p] + eps[..., j, None] * (pos[..., j, :] - pos[..., p, :]))
-        jittered = torch.stack(new, -2)
-        kp_j = keypoints_from_fk(sk, g_rot, jittered, names)
-        if "Nose" in names and "Neck" in sk.joint_names:  # carried by the jittered neck
-            k, n = names.index("Nose"), sk.index("Neck")
-            e = 1.0 + limb_jitter * torch.randn(pos.shape[:-2], **kw)
-            kp_j[..., k, :] = jittered[..., n, :] + e[..., None] * (kp[..., k, :] -
-                                                                    pos[..., n, :])
-        kp = kp_j
-    if isinstance(scale, tuple):
-        lo, hi = scale
-        s = lo + (hi - lo) * torch.rand(kp.shape[0], **kw)
-        kp = kp * s[:, None, None, None]
-    elif scale != 1.0:
-        kp = kp * scale
-    if noise_std > 0:
-        sig = noise_std * (s[:, None, None, None] if isinstance(scale, tuple) else scale)
-        kp = kp + sig * torch.randn(kp.shape, **kw)
-    return kp
 
 
 def _child(generator: torch.Generator | None, seed: int, stream: int) -> torch.Generator:

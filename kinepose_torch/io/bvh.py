@@ -1,5 +1,7 @@
 """BVH (Biovision hierarchy): reader, writer, and a skeleton from a BVH hierarchy.
 
+:func:`skeleton_from_bvh` lives in :mod:`.bvh_skeleton` and is re-exported here.
+
 BVH conventions used throughout: every joint's rest frame is the file's world frame; a joint's
 ``OFFSET`` is its position relative to its parent in the parent's frame; rotation channels
 are *intrinsic* in file order (``Zrotation Xrotation Yrotation`` = ``Rz @ Rx @ Ry``, scipy
@@ -12,18 +14,16 @@ from __future__ import annotations
 
 import math
 import os
-import warnings
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from ..config import SkeletonConfig, parse_skeleton_config
 from ..kinematics import unwrap_euler
 from ..rotations import rotmat_to_euler, rotmat_to_rotvec
 from .atomic import atomic_write, check_writable
+from .bvh_skeleton import skeleton_from_bvh
 from .tables import _check_fps, _motion
 
 __all__ = ["BvhMotion", "read_bvh", "write_bvh", "skeleton_from_bvh", "unit_scale"]
@@ -426,61 +426,3 @@ def write_bvh(path: str | os.PathLike, skeleton, *, fps: float, local_rotations=
         fh.write("\n".join(out) + "\n")
         np.savetxt(fh, data, fmt=f"%.{decimals}f", delimiter=" ")
 
-
-def skeleton_from_bvh(source: str | os.PathLike | BvhMotion, rom=None, units: str | None = None,
-                      name: str | None = None, loss_vectors: bool = True) -> SkeletonConfig:
-    """A skeleton config from a BVH hierarchy, so a character's own chain can be fitted.
-
-    Rest positions are the summed OFFSETs (BVH rest pose, axes = identity); each joint with
-    rotation channels becomes an ``euler`` joint with the channels' intrinsic order (missing
-    axes appended as non-DOFs), the root a free ``root`` joint, joints without rotation
-    channels and End Sites ``fixed`` joints. With this skeleton, ``BvhMotion.joint_angles()``
-    are its ``angles`` and ``BvhMotion.local_rotations()`` its local rotations. Position
-    channels of non-root joints are ignored (with a warning).
-
-    Args:
-        source: A ``.bvh`` path or a :class:`BvhMotion`.
-        rom: ``None`` (full, +-pi on every channel axis), one ``(lo, hi)`` for all, or a
-            mapping joint name -> {axis: (lo, hi)} (radians; joints absent stay full).
-        units: Length units of the file (stored in the config; e.g. ``"cm"``).
-        name: Skeleton name (default: the file stem).
-        loss_vectors: Add ``targets`` (each joint -> a keypoint of the same name) and one
-            local loss vector per parent -> child link of nonzero length (end sites included).
-    """
-    mot = source if isinstance(source, BvhMotion) else read_bvh(source)
-    pos = np.zeros_like(mot.offsets)
-    for j, p in enumerate(mot.parents):
-        pos[j] = mot.offsets[j] + (pos[p] if p >= 0 else 0.0)
-    orders = mot.rotation_orders
-    if rom is not None and not isinstance(rom, Mapping):
-        rom = {n: {a: tuple(rom) for a in "xyz"} for n in mot.joint_names}
-    rom = dict(rom or {})
-    unknown = set(rom) - set(mot.joint_names)
-    if unknown:
-        raise ValueError(f"rom: unknown joint(s) {sorted(unknown)}")
-    joints = []
-    for j, jn in enumerate(mot.joint_names):
-        d = {"name": jn, "parent": None if j == 0 else mot.joint_names[mot.parents[j]],
-             "position": [float(v) for v in pos[j]]}
-        if j > 0 and any(c.endswith("position") for c in mot.channels[j]):
-            warnings.warn(f"{mot.source}: position channels of joint {jn!r} are ignored",
-                          stacklevel=2)
-        o = orders[j]
-        if j == 0:
-            d["type"] = "root"
-        elif not o:
-            d["type"] = "fixed"
-        else:
-            d["type"] = "euler"
-            d["euler"] = o + "".join(c for c in "XYZ" if c not in o)
-            given = rom.get(jn, {})
-            d["rom"] = {a.lower(): list(given.get(a.lower(), (-math.pi, math.pi))) for a in o}
-        joints.append(d)
-    data = {"name": name or Path(mot.source).stem, "units": units or "unknown", "joints": joints}
-    if loss_vectors:
-        tol = 1e-9 * max(1.0, float(np.abs(mot.offsets).max()))
-        data["targets"] = {n: n for n in mot.joint_names}
-        data["loss_vectors"] = {"local": [[mot.joint_names[p], mot.joint_names[j]]
-                                          for j, p in enumerate(mot.parents)
-                                          if p >= 0 and np.linalg.norm(mot.offsets[j]) > tol]}
-    return parse_skeleton_config(data, source=mot.source)

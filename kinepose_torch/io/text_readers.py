@@ -1,0 +1,208 @@
+"""Line-oriented text keypoint parsers used by :func:`.readers.read_keypoints`.
+
+The KinePose ``.txt`` format (``x y z`` lines, frames optionally separated by blank lines),
+``.csv`` in its tidy (one row per frame and keypoint) and wide (one row per frame, with or
+without header) layouts, and OpenSim ``.trc`` marker files; the layouts are described in
+:mod:`.readers`. Each parser takes ``(path, fmt, **options)`` and returns ``(points (T, K, 3),
+confidence (T, K) | None, names | None, meta)``; empty fields are NaN and malformed input
+raises ``ValueError`` naming the file and line.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..keypoints import KeypointFormat
+
+_CONF_KEYS = ("confidence", "scores", "score", "visibility", "conf")
+
+
+def _float(text: str, where: str) -> float:
+    if text.strip() == "":
+        return math.nan
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{where}: not a number: {text!r}") from None
+
+
+def _read_text(path: Path, fmt: KeypointFormat | None, num_keypoints: int | None = None,
+               **_: Any) -> tuple[Any, ...]:
+    k = fmt.num_keypoints if fmt is not None else (num_keypoints or 17)
+    blocks: list[tuple[int, list[list[float]]]] = []  # (first line, rows)
+    current: list[list[float]] = []
+    start = 1
+    for lineno, line in enumerate(path.read_text().splitlines() + [""], 1):
+        text = line.split("#", 1)[0].strip()
+        if not text:
+            if current:
+                blocks.append((start, current))
+                current = []
+            continue
+        fields = text.replace(",", " ").split()
+        if len(fields) != 3:
+            raise ValueError(f"{path}:{lineno}: expected 3 numbers 'x y z', got "
+                             f"{len(fields)} fields")
+        if not current:
+            start = lineno
+        current.append([_float(f, f"{path}:{lineno}") for f in fields])
+    if not blocks:
+        raise ValueError(f"{path}: no keypoints found")
+    if len(blocks) == 1:
+        rows = blocks[0][1]
+        if len(rows) % k:
+            raise ValueError(f"{path}: {len(rows)} lines is not a multiple of {k} keypoints "
+                             "per frame")
+        return np.asarray(rows).reshape(-1, k, 3), None, None, {}
+    for start, rows in blocks:
+        if len(rows) != k:
+            raise ValueError(f"{path}:{start}: the frame starting here has {len(rows)} lines, "
+                             f"expected {k}")
+    return np.asarray([b for _, b in blocks], dtype=float), None, None, {}
+
+
+def _find(header: list[str], names: tuple[str, ...]) -> int | None:
+    low = [h.strip().lower() for h in header]
+    for n in names:
+        if n in low:
+            return low.index(n)
+    return None
+
+
+def _read_csv(path: Path, fmt: KeypointFormat | None, num_keypoints: int | None = None,
+              **_: Any) -> tuple[Any, ...]:
+    with open(path, newline="") as fh:
+        rows = [r for r in csv.reader(fh)]
+    numbered = [(i, r) for i, r in enumerate(rows, 1) if any(c.strip() for c in r)]
+    if not numbered:
+        raise ValueError(f"{path}: empty CSV")
+    first_line, header = numbered[0]
+    try:
+        [float(c) for c in header]
+        has_header = False
+    except ValueError:
+        has_header = True
+    if not has_header:
+        width = len(header)
+        k = fmt.num_keypoints if fmt is not None else (num_keypoints or width // 3)
+        if width != 3 * k:
+            raise ValueError(f"{path}:{first_line}: {width} columns, expected 3 * {k} (x, y, z "
+                             "per keypoint) in a CSV without header")
+        pts, conf, _, meta = _wide(path, numbered, [(f"kp{i}", 3 * i, 3 * i + 1, 3 * i + 2, None)
+                                                    for i in range(k)], None)
+        return pts, conf, None, {**meta, "layout": "wide"}
+    body = numbered[1:]
+    ix, iy, iz = (_find(header, (a,)) for a in ("x", "y", "z"))
+    if None not in (ix, iy, iz):
+        return _tidy(path, header, body, (ix, iy, iz), fmt) + ({"layout": "tidy"},)
+    cols: dict[str, dict[str, int]] = {}
+    for c, h in enumerate(header):
+        h = h.strip()
+        for sep in ("_", ".", ":"):
+            base, _, q = h.rpartition(sep)
+            ql = q.lower()
+            if base and ql in ("x", "y", "z", "confidence", "visibility", "score", "c"):
+                cols.setdefault(base, {})[ql if ql in "xyz" else "c"] = c
+                break
+    spec = []
+    for name, d in cols.items():
+        if set("xyz") - set(d):
+            if set(d) - {"c"}:
+                raise ValueError(f"{path}:{first_line}: keypoint {name!r} lacks column(s) "
+                                 f"{sorted(set('xyz') - set(d))}")
+            continue
+        spec.append((name, d["x"], d["y"], d["z"], d.get("c")))
+    if not spec:
+        raise ValueError(f"{path}:{first_line}: header has neither tidy columns (frame, "
+                         "keypoint, x, y, z) nor wide columns (<name>_x, <name>_y, <name>_z)")
+    pts, conf, names, meta = _wide(path, body, spec, _find(header, ("time", "t")))
+    return pts, conf, names, {**meta, "layout": "wide"}
+
+
+def _wide(path: Path, body: list, spec: list, time_col: int | None) -> tuple[Any, ...]:
+    pts = np.full((len(body), len(spec), 3), np.nan)
+    conf = np.full((len(body), len(spec)), np.nan) if any(s[4] is not None for s in spec) else None
+    times = []
+    for t, (lineno, row) in enumerate(body):
+        where = f"{path}:{lineno}"
+        need = max(max(c for c in s[1:] if c is not None) for s in spec)
+        if len(row) <= need:
+            raise ValueError(f"{where}: {len(row)} columns, expected at least {need + 1}")
+        for k, (_, cx, cy, cz, cc) in enumerate(spec):
+            pts[t, k] = [_float(row[c], where) for c in (cx, cy, cz)]
+            if cc is not None:
+                conf[t, k] = _float(row[cc], where)
+        if time_col is not None:
+            times.append(_float(row[time_col], where))
+    return pts, conf, [s[0] for s in spec], ({"time": np.asarray(times)} if times else {})
+
+
+def _tidy(path: Path, header: list[str], body: list, ixyz: tuple, fmt: KeypointFormat | None
+          ) -> tuple[Any, ...]:
+    fi = _find(header, ("frame", "frame_index", "frame_id", "frame#"))
+    ki = _find(header, ("keypoint", "joint", "name", "landmark", "marker"))
+    ci = _find(header, _CONF_KEYS)
+    if fi is None or ki is None:
+        raise ValueError(f"{path}: tidy CSV needs columns 'frame' and 'keypoint' (or 'joint'); "
+                         f"header: {header}")
+    records, frames, names = [], {}, {}
+    for lineno, row in body:
+        where = f"{path}:{lineno}"
+        if len(row) < len(header):
+            raise ValueError(f"{where}: {len(row)} columns, header has {len(header)}")
+        f = _float(row[fi], where)
+        if not math.isfinite(f) or f != int(f):
+            raise ValueError(f"{where}: column 'frame' must be an integer, got {row[fi]!r}")
+        name = row[ki].strip()
+        frames.setdefault(int(f), len(frames))
+        names.setdefault(name, len(names))
+        vals = [_float(row[c], where) for c in ixyz]
+        records.append((int(f), name, vals, _float(row[ci], where) if ci is not None else None))
+    order = sorted(frames)
+    fpos = {f: i for i, f in enumerate(order)}
+    pts = np.full((len(order), len(names), 3), np.nan)
+    conf = np.full(pts.shape[:2], np.nan) if ci is not None else None
+    for f, name, vals, c in records:
+        pts[fpos[f], names[name]] = vals
+        if conf is not None:
+            conf[fpos[f], names[name]] = c
+    return pts, conf, list(names)
+
+
+def _read_trc(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ...]:
+    lines = path.read_text().splitlines()
+    if len(lines) < 5 or not lines[0].startswith("PathFileType"):
+        raise ValueError(f"{path}:1: not a TRC file (expected 'PathFileType' on line 1)")
+    split = (lambda s: s.split("\t")) if "\t" in lines[3] else (lambda s: s.split())
+    keys, vals = lines[1].split(), lines[2].split()
+    if len(keys) != len(vals):
+        raise ValueError(f"{path}:3: {len(vals)} header values for {len(keys)} names on line 2")
+    head = dict(zip(keys, vals, strict=True))
+    for k in ("DataRate", "NumMarkers"):
+        if k not in head:
+            raise ValueError(f"{path}:2: key {k!r} missing from the header")
+    n = int(_float(head["NumMarkers"], f"{path}:3"))
+    names = [s.strip() for s in split(lines[3])[2:] if s.strip()]
+    if len(names) != n:
+        raise ValueError(f"{path}:4: {len(names)} marker names, NumMarkers says {n}")
+    rows, times = [], []
+    for lineno, line in enumerate(lines[5:], 6):
+        if not line.strip():
+            continue
+        f = split(line)
+        f = f + [""] * (2 + 3 * n - len(f))  # trailing missing markers may be cut off
+        if len(f) > 2 + 3 * n and any(x.strip() for x in f[2 + 3 * n:]):
+            raise ValueError(f"{path}:{lineno}: {len(f)} fields, expected {2 + 3 * n}")
+        times.append(_float(f[1], f"{path}:{lineno}"))
+        rows.append([_float(x, f"{path}:{lineno}") for x in f[2:2 + 3 * n]])
+    if not rows:
+        raise ValueError(f"{path}: no data rows")
+    meta = {"fps": _float(head["DataRate"], f"{path}:3"), "time": np.asarray(times)}
+    if "Units" in head:
+        meta["units"] = head["Units"].strip().lower()
+    return np.asarray(rows).reshape(len(rows), n, 3), None, names, meta
