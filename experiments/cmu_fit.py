@@ -44,7 +44,7 @@ def retarget(motion, frames: int, out: Path, method: str) -> dict:
     pos = motion.joint_positions()[:frames] * CMU_UNIT_M
     pts = to_skeleton_frame(pos, fmt=fmt, units="m")
     sk = kp.load_skeleton("kinepose19", dtype=torch.float32)
-    cfg, report = scale_skeleton(sk, pts, fmt)
+    cfg, report = scale_skeleton(sk, pts, fmt, units="m")
     sk = kp.Skeleton(cfg, dtype=torch.float32)
     kpt = torch.as_tensor(pts, dtype=torch.float32)
     res = {}

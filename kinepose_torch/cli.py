@@ -14,7 +14,7 @@ _EPILOG = """examples:
   kinepose demo                         fit the paper's synthetic protocol, print accuracy, speed
   kinepose formats                                list keypoint formats (and their axes / units)
   kinepose fit pose.npy --format h36m17 --out motion.bvh
-  kinepose fit pose.npy --out motion.mot --mode patch --patch 5 --lambda 0.5 --fps 50
+  kinepose fit pose.npy --out motion.mot --mode patch --patch 5 --lambda 0.1 --fps 50
   kinepose fit folder_of_npy/ --out results/ --ext bvh     batch mode over a folder
   kinepose plot motion.npz --out plots/           angle curves with ROM bands, loss, 3D views
 """
@@ -36,8 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--mode", default="sequence", choices=["frame", "patch", "sequence"],
                    help="algorithm (default: sequence)")
     d.add_argument("--patch", type=int, default=5, help="patch size M for --mode patch")
-    d.add_argument("--lambda", dest="lam", type=float, default=0.5,
-                   help="temporal weight lambda (motion-scaled; default 0.5)")
+    d.add_argument("--lambda", dest="lam", type=float, default=0.1,
+                   help="temporal weight lambda (motion-scaled; default 0.1)")
     d.add_argument("--frames", type=int, default=30, help="frames per sequence (default 30)")
     d.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     d.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")

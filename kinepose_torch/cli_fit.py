@@ -36,8 +36,8 @@ def add_fit_parsers(sub) -> None:
     f.add_argument("--warm-start", action="store_true", help="frame mode: start from the "
                    "previous frame (paper 1b)")
     f.add_argument("--patch", type=int, default=None, help="patch size M (implies --mode patch)")
-    f.add_argument("--lambda", dest="lam", type=float, default=0.5,
-                   help="temporal weight lambda, motion-scaled (default 0.5)")
+    f.add_argument("--lambda", dest="lam", type=float, default=0.1,
+                   help="temporal weight lambda, motion-scaled (default 0.1)")
     f.add_argument("--method", default="lm", choices=["lm", "lbfgs", "slsqp"],
                    help="solver (default lm)")
     f.add_argument("--fps", type=float, default=None,
@@ -140,7 +140,7 @@ def fit_file(path: Path, out: Path, args: argparse.Namespace, quiet: bool = Fals
         from .scaling import scale_skeleton
         from .skeleton import Skeleton
 
-        cfg, scale_report = scale_skeleton(sk, pts, fmt)
+        cfg, scale_report = scale_skeleton(sk, pts, fmt, units="m")
         sk = Skeleton(cfg, dtype=dtype)
         if args.save_skeleton:
             from .scaling import write_skeleton_yaml
@@ -175,6 +175,10 @@ def fit_file(path: Path, out: Path, args: argparse.Namespace, quiet: bool = Fals
               f"(fit {res.time_s:.2f} s, {res.fps:,.0f} frames/s, {mode}/{args.method}); "
               f"mean link-direction error {summary['link_error_deg']:.2f} deg; "
               f"{summary['frames_on_bound']} frames with a DOF on a ROM bound")
+        top = sorted(summary["frames_on_bound_per_dof"].items(), key=lambda kv: -kv[1])[:5]
+        if top:
+            print("  frames on a bound per DOF (top 5): "
+                  + ", ".join(f"{n} {c}" for n, c in top))
     return summary
 
 

@@ -9,11 +9,12 @@ Algorithms, chosen by keyword (names fixed: scripts and users call them):
 * ``mode="sequence"`` — the whole clip as one temporal problem.
 
 ``temporal_weight`` (lambda) is scaled per clip so that one default serves slow and fast
-motion and any frame rate: the weight handed to the solver is
-``lambda * (pi / 200) / s``, with ``s`` the clip's typical per-frame angular speed of the
-target link directions (:func:`~kinepose_torch.losses.motion_scale`, radians/frame). At the
-paper's speed b (pi/200 per frame) this is the paper's lambda; slower clips get a larger
-weight, faster ones a smaller one, as the paper's per-speed ablation found.
+motion and any frame rate: the weight handed to the solver is ``lambda * (pi / 200) / s``,
+with ``s`` the clip's typical per-frame angular speed of the target link directions
+(:func:`~kinepose_torch.losses.motion_scale`, radians/frame). At the paper's speed b
+(pi/200 per frame) it is lambda itself; slower clips get a larger weight and faster ones a
+smaller one, as in the paper's per-speed ablation. The default 0.1 is the value picked by
+the lambda ablation of ``experiments/paper_tables.py`` on its 12 ablation sequences.
 """
 
 from __future__ import annotations
@@ -143,7 +144,7 @@ class KinePose(nn.Module):
 
     def fit(self, points, keypoint_format: str | KeypointFormat | list[str] | None = None,
             mode: str = "sequence", warm_start: bool = False, patch_size: int = 5,
-            temporal_weight: float = 0.5, method: str = "lm", init: str = "analytic",
+            temporal_weight: float = 0.1, method: str = "lm", init: str = "analytic",
             confidence=None, max_iter: int | None = None, num_threads: int | None = 1,
             **solver_options) -> FitResult:
         """Fit the skeleton to keypoint sequences.
