@@ -123,7 +123,12 @@ def lambda_ablation(model, data, methods, algorithms, grid, dtype, options, log)
         for r in rows:
             by_lam.setdefault(r["lambda"], []).append(r[f"E_{sp}"])
         best_per_speed[sp] = min(by_lam, key=lambda k: sum(by_lam[k]) / len(by_lam[k]))
+    best_per_alg = {}
+    for alg in algorithms:
+        by_lam = {r["lambda"]: r["E_mean"] for r in rows if r["algorithm"] == alg}
+        best_per_alg[alg] = min(by_lam, key=by_lam.get)
     return {"rows": rows, "best_lambda": best, "best_lambda_per_speed": best_per_speed,
+            "best_lambda_per_algorithm": best_per_alg,
             "grid": list(grid), "methods": list(methods), "algorithms": list(algorithms)}
 
 
@@ -216,11 +221,14 @@ def main(argv: list[str] | None = None) -> dict:
         report["ablation"] = lambda_ablation(model, abl, abl_methods, abl_algs, grid, dtype,
                                              options, log)
         lam = report["ablation"]["best_lambda"]
+        per_alg = dict(report["ablation"]["best_lambda_per_algorithm"])
+        per_alg.setdefault("2_3", per_alg.get("2_5", lam))
         log(f"  -> lambda = {lam} (best per speed: "
-            f"{report['ablation']['best_lambda_per_speed']})")
+            f"{report['ablation']['best_lambda_per_speed']}, per algorithm: {per_alg})")
     else:
-        lam = args.lam
+        lam, per_alg = args.lam, {}
     report["lambda"] = lam
+    report["lambda_per_algorithm"] = per_alg
 
     results: dict = {}
     for method in methods:
@@ -232,7 +240,8 @@ def main(argv: list[str] | None = None) -> dict:
             for sp in SPEED_LABELS:
                 idx = [i for kind in ("bent", "extended")
                        for i in data.indices(sp, kind)[:n_grp]]
-                r = evaluate(model, data, idx, method, alg, lam, dtype, options)
+                r = evaluate(model, data, idx, method, alg, per_alg.get(alg, lam), dtype,
+                             options)
                 r["kind"] = [data.kind[i] for i in idx]
                 cell[sp] = r
                 log(f"{method:6s} {alg:4s} speed {sp}: fps {r['fps']:.3g}  "

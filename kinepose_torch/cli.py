@@ -36,8 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--mode", default="sequence", choices=["frame", "patch", "sequence"],
                    help="algorithm (default: sequence)")
     d.add_argument("--patch", type=int, default=5, help="patch size M for --mode patch")
-    d.add_argument("--lambda", dest="lam", type=float, default=0.1,
-                   help="temporal weight lambda (motion-scaled; default 0.1)")
+    d.add_argument("--lambda", dest="lam", type=float, default=None,
+                   help="temporal weight lambda (motion-scaled; default 0.5 sequence, 0.1 patch)")
     d.add_argument("--frames", type=int, default=30, help="frames per sequence (default 30)")
     d.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     d.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")

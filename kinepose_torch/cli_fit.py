@@ -36,8 +36,8 @@ def add_fit_parsers(sub) -> None:
     f.add_argument("--warm-start", action="store_true", help="frame mode: start from the "
                    "previous frame (paper 1b)")
     f.add_argument("--patch", type=int, default=None, help="patch size M (implies --mode patch)")
-    f.add_argument("--lambda", dest="lam", type=float, default=0.1,
-                   help="temporal weight lambda, motion-scaled (default 0.1)")
+    f.add_argument("--lambda", dest="lam", type=float, default=None,
+                   help="temporal weight lambda, motion-scaled (default 0.5 sequence, 0.1 patch)")
     f.add_argument("--method", default="lm", choices=["lm", "lbfgs", "slsqp"],
                    help="solver (default lm)")
     f.add_argument("--fps", type=float, default=None,

@@ -13,8 +13,9 @@ motion and any frame rate: the weight handed to the solver is ``lambda * (pi / 2
 with ``s`` the clip's typical per-frame angular speed of the target link directions
 (:func:`~kinepose_torch.losses.motion_scale`, radians/frame). At the paper's speed b
 (pi/200 per frame) it is lambda itself; slower clips get a larger weight and faster ones a
-smaller one, as in the paper's per-speed ablation. The default 0.1 is the value picked by
-the lambda ablation of ``experiments/paper_tables.py`` on its 12 ablation sequences.
+smaller one, as in the paper's per-speed ablation. The defaults (0.5 for ``sequence``, 0.1
+for ``patch``) are the values picked per algorithm by the lambda ablation of
+``experiments/paper_tables.py`` on its 12 ablation sequences.
 """
 
 from __future__ import annotations
@@ -42,10 +43,12 @@ from .problem import IKProblem, build_problem, frame_losses, problem_loss
 from .skeleton import Skeleton
 from .solvers import METHODS, get_solver
 
-__all__ = ["KinePose", "FitResult", "MODES", "REFERENCE_SPEED"]
+__all__ = ["KinePose", "FitResult", "MODES", "REFERENCE_SPEED", "DEFAULT_TEMPORAL_WEIGHT"]
 
 MODES = ("frame", "patch", "sequence")
 REFERENCE_SPEED = math.pi / 200  # rad/frame at which temporal_weight equals the paper's lambda
+#: Default lambda per mode: the optima of the lambda ablation (experiments/paper_tables.py)
+DEFAULT_TEMPORAL_WEIGHT = {"sequence": 0.5, "patch": 0.1}
 
 
 @dataclass
@@ -144,7 +147,7 @@ class KinePose(nn.Module):
 
     def fit(self, points, keypoint_format: str | KeypointFormat | list[str] | None = None,
             mode: str = "sequence", warm_start: bool = False, patch_size: int = 5,
-            temporal_weight: float = 0.1, method: str = "lm", init: str = "analytic",
+            temporal_weight: float | None = None, method: str = "lm", init: str = "analytic",
             confidence=None, max_iter: int | None = None, num_threads: int | None = 1,
             **solver_options) -> FitResult:
         """Fit the skeleton to keypoint sequences.
@@ -156,7 +159,8 @@ class KinePose(nn.Module):
             mode: ``"frame"``, ``"patch"`` or ``"sequence"`` (see module doc).
             warm_start: Frame mode: start each frame from the previous frame's answer (1b).
             patch_size: Patch mode: frames per patch M.
-            temporal_weight: lambda of Eq. 10, motion-scaled (see module doc).
+            temporal_weight: lambda of Eq. 10, motion-scaled (see module doc); default
+                :data:`DEFAULT_TEMPORAL_WEIGHT` of the mode (0.5 sequence, 0.1 patch).
             method: ``"lm"``, ``"lbfgs"`` or ``"slsqp"``.
             init: ``"analytic"`` (swing/twist from link directions), ``"rest"`` (the paper's
                 rest-pose start) or ``"previous"`` (frame mode: as ``warm_start=True``).
@@ -197,6 +201,8 @@ class KinePose(nn.Module):
             raise ValueError(f"init: must be 'analytic', 'rest' or 'previous', got {init!r}")
         if mode == "patch" and (not isinstance(patch_size, int) or patch_size < 1):
             raise ValueError(f"patch_size: must be a positive int, got {patch_size!r}")
+        if temporal_weight is None:
+            temporal_weight = DEFAULT_TEMPORAL_WEIGHT.get(mode, 0.0)
         if not (isinstance(temporal_weight, (int, float)) and temporal_weight >= 0):
             raise ValueError(f"temporal_weight: must be a number >= 0, got {temporal_weight!r}")
         kp, conf, names = self._canonical(kp, conf, keypoint_format)

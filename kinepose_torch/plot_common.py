@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from .io.atomic import check_writable
+
 _INSTALL = 'matplotlib is needed for plotting: pip install "kinepose_torch[plot]"'
 _COLORS = {"L": "tab:blue", "R": "tab:red", "C": "0.15"}
 _IMAGES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
@@ -64,11 +66,7 @@ def _target(path: str | os.PathLike, overwrite: bool, suffixes: Sequence[str]) -
     p = Path(path)
     if p.suffix.lower() not in suffixes:
         raise ValueError(f"path: {str(p)!r} must end with one of {list(suffixes)}")
-    if not p.parent.is_dir():
-        raise ValueError(f"path: folder {str(p.parent)!r} does not exist")
-    if p.exists() and not overwrite:
-        raise FileExistsError(f"{str(p)!r} exists; pass overwrite=True to replace it")
-    return p
+    return check_writable(p, overwrite)
 
 
 @contextlib.contextmanager

@@ -71,10 +71,14 @@ def test_tree_levels():
 
 def test_fk_vs_scipy(skeleton, make_params, gen):
     cfg = skeleton.config
-    params = make_params(skeleton, (16,), gen)
-    out = skeleton(params)
-    angles = skeleton.params_to_angles(params).numpy()
-    for b in range(16):
+    _assert_matches_scipy(skeleton, cfg, make_params(skeleton, (16,), gen))
+
+
+def _assert_matches_scipy(sk, cfg, params):
+    """Our FK equals the independent scipy FK for every row of ``params (B, P)``."""
+    out = sk(params)
+    angles = sk.params_to_angles(params).numpy()
+    for b in range(params.shape[0]):
         rot, pos = scipy_fk(cfg, angles[b])
         np.testing.assert_allclose(out.global_rotations[b].numpy(), rot, atol=1e-12)
         np.testing.assert_allclose(out.positions[b].numpy(), pos, atol=1e-12)
@@ -90,12 +94,7 @@ def test_fk_vs_scipy_user_chain():
     sk = Skeleton(cfg, dtype=torch.float64)
     g = torch.Generator().manual_seed(1)
     params = torch.rand(5, sk.num_params, generator=g, dtype=torch.float64) * 2 - 1
-    out = sk(params)
-    angles = sk.params_to_angles(params).numpy()
-    for b in range(5):
-        rot, pos = scipy_fk(cfg, angles[b])
-        np.testing.assert_allclose(out.global_rotations[b].numpy(), rot, atol=1e-12)
-        np.testing.assert_allclose(out.positions[b].numpy(), pos, atol=1e-12)
+    _assert_matches_scipy(sk, cfg, params)
 
 
 # --------------------------------------------------------------------------- pytorch-kinematics

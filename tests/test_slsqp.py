@@ -7,46 +7,23 @@ import pytest
 import torch
 
 from kinepose_torch import load_skeleton
-from kinepose_torch.keypoints import load_keypoint_format
-from kinepose_torch.problem import build_problem, problem_loss
-from kinepose_torch.rotations import geodesic_angle
+from kinepose_torch.problem import problem_loss
 from kinepose_torch.solvers.lbfgs import solve_lbfgs
 from kinepose_torch.solvers.slsqp import solve_slsqp
+from tests.solver_cases import in_box, mpjas
+from tests.solver_cases import make_problem as _make_problem
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("scipy") is None,
                                 reason="scipy not installed")
 torch.set_num_threads(2)
 
 
-def make_problem(sk, b=2, m=1, seed=5, noise=0.25, lam=0.0, prev=False):
-    """Bent GT poses inside the ROMs, exact keypoints, init = GT + noise (clamped)."""
-    g = torch.Generator().manual_seed(seed)
-    dt = sk.lower.dtype
-    lo, hi = sk.lower.clone(), sk.upper.clone()
-    lo[:3], hi[:3] = -1.0, 1.0
-    gt = lo + (hi - lo) * (0.1 + 0.8 * torch.rand(b, 1, sk.num_params, generator=g, dtype=dt))
-    if m > 1:
-        gt = sk.clamp_params(gt + 0.03 * torch.randn(b, m, sk.num_params, generator=g,
-                                                     dtype=dt).cumsum(1))
-    t = sk.target_indices(list(load_keypoint_format("h36m17").keypoints))
-    kp = torch.zeros(b, m, 17, 3, dtype=dt)
-    kp[..., t[t >= 0], :] = sk(gt).positions[..., t >= 0, :]
-    init = sk.clamp_params(gt + noise * torch.randn(gt.shape, generator=g, dtype=dt))
-    previous = None
-    if prev:
-        previous = sk.clamp_params(gt[:, 0] + 0.02 * torch.randn(b, sk.num_params, generator=g,
-                                                                  dtype=dt))
-    return build_problem(sk, kp, t, init=init, temporal_weight=lam, previous=previous), gt
+def make_problem(sk, b=2, **kw):
+    """Two problems by default (SLSQP solves them one by one)."""
+    return _make_problem(sk, b=b, **kw)
 
 
-def mpjas(sk, a, b):
-    j = torch.tensor(sk.reoriented_joints)
-    return geodesic_angle(sk(a).global_rotations[..., j, :, :],
-                          sk(b).global_rotations[..., j, :, :]).mean(-1)
 
-
-def in_box(sk, params):
-    return bool(((params >= sk.lower) & (params <= sk.upper)).all())
 
 
 @pytest.fixture(scope="module")
