@@ -171,7 +171,9 @@ class KinePose(nn.Module):
                 add synchronisation — measured up to 20x slower on a busy 2-core machine
                 (``experiments/bench_lm.py``). ``None`` keeps torch's setting (worth it for
                 very large batches on many cores).
-            **solver_options: passed to the solver.
+            **solver_options: passed to the solver, except ``preoptimize`` (temporal modes:
+                start from a frame-mode fit — the paper's Algorithm 1 before 2 — rather than
+                from the analytic init; default True for ``patch``, False for ``sequence``).
         Returns:
             :class:`FitResult`.
         Raises:
@@ -209,6 +211,7 @@ class KinePose(nn.Module):
         sk = self._skeleton_for(kp.dtype, kp.device)
         targets = sk.target_indices(names)
         opts = dict(solver_options)
+        preoptimize = bool(opts.pop("preoptimize", mode == "patch"))
         if max_iter is not None:
             opts["max_iter"] = max_iter
         solve = get_solver(method)
@@ -246,7 +249,7 @@ class KinePose(nn.Module):
         else:
             frame_prob = _reshape(full, B * T)
             frame_prob.init = start(frame_prob)
-            if mode == "sequence" and not opts.pop("preoptimize", False):
+            if not preoptimize:
                 pre = frame_prob.init.reshape(B, T, -1)
             else:
                 pre = run(frame_prob, True).reshape(B, T, -1)
