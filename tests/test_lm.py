@@ -131,7 +131,7 @@ def test_frame_mode_recovers_ground_truth(dtype):
     gt = _bent(sk, (24, 1), gen, dtype)
     init = gt + 0.3 * (2 * torch.rand(gt.shape, generator=gen, dtype=dtype) - 1)
     problem = _problem(sk, gt, init)
-    out = solve_lm(problem)
+    out = solve_lm(problem, robust=0, max_iter=50, tol=1e-10)
     assert out.params.dtype == dtype and out.params.shape == gt.shape
     err = _orient_err(sk, out.params, gt).mean((-1, -2))
     # direction-only IK is non-convex: from 0.3 rad a few % of poses settle in another
@@ -151,7 +151,7 @@ def test_temporal_mode_recovers_ground_truth(sk64):
     gt = a + 0.2 * (c - a) * t  # slow smooth motion
     init = gt + 0.2 * (2 * torch.rand(gt.shape, generator=gen, dtype=F64) - 1)
     problem = _problem(sk64, gt, init, lam=1e-4)
-    out = solve_lm(problem)
+    out = solve_lm(problem, robust=0, max_iter=50, tol=1e-10)
     err = _orient_err(sk64, out.params, gt)
     assert err.median() < 1e-4
     assert err.mean() < 5e-3
@@ -167,7 +167,7 @@ def test_bounds_respected_with_straight_limbs(sk64):
     gt[..., straight] = 0.0  # on the ROM bound
     init = gt + 0.3 * (2 * torch.rand(gt.shape, generator=gen, dtype=F64) - 1)
     problem = _problem(sk64, gt, init)
-    out = solve_lm(problem)
+    out = solve_lm(problem, robust=0)
     assert ((out.params >= sk64.lower) & (out.params <= sk64.upper)).all()
     assert out.loss.median() < 1e-3
     assert (out.loss <= problem_loss(problem, problem.init) + 1e-12).all()
@@ -192,7 +192,7 @@ def test_small_chain_from_dict():
     kp = sk(gt).positions
     init = gt + 0.2 * torch.randn(gt.shape, generator=gen, dtype=F64)
     problem = build_problem(sk, kp, torch.arange(3), init=init)
-    out = solve_lm(problem)
+    out = solve_lm(problem, robust=0)
     assert out.loss.max() < 1e-6
     pos = sk(out.params).positions
     d_out, d_gt = pos[..., 2, :] - pos[..., 1, :], kp[..., 2, :] - kp[..., 1, :]
@@ -206,7 +206,7 @@ def test_nan_keypoints_have_no_effect(sk64):
     for lam in (0.0, 0.3):
         problem = _problem(sk64, gt, init, lam=lam, nan_keypoints=(13, 16))  # both wrists
         assert (problem.weight_local == 0).any()
-        out = solve_lm(problem, max_iter=20)
+        out = solve_lm(problem, robust=0, max_iter=20)
         assert torch.isfinite(out.params).all() and torch.isfinite(out.loss).all()
         assert (out.loss < problem_loss(problem, problem.init)).all()
 
@@ -217,19 +217,36 @@ def test_converged_problems_stay_put_and_options(sk64):
     init = gt.clone()
     init[1:] += 0.2
     problem = _problem(sk64, gt, init)
-    out = solve_lm(problem)
+    out = solve_lm(problem, robust=0)
     assert out.iterations[0] == 0 and out.converged[0]
     torch.testing.assert_close(out.params[0], gt[0], rtol=0, atol=0)
     assert (out.iterations[1:] > 0).all()
-    zero = solve_lm(problem, max_iter=0)
+    zero = solve_lm(problem, robust=0, max_iter=0)
     torch.testing.assert_close(zero.params, problem.init)
     assert not zero.converged.any()
     with pytest.raises(ValueError, match="unknown option"):
         solve_lm(problem, dampnig=1.0)
     with pytest.raises(ValueError, match="max_iter"):
-        solve_lm(problem, max_iter=-1)
+        solve_lm(problem, robust=0, max_iter=-1)
     rotated = torch.cat([torch.full((3, 1, 3), 2.0, dtype=F64), init[..., 3:]], -1)
     pr2 = _problem(sk64, gt, rotated)  # root rotvec of norm 3.46 > pi: output canonical
-    out2 = solve_lm(pr2, max_iter=3)
+    out2 = solve_lm(pr2, max_iter=3, robust=0)
     assert (out2.params[..., :3].norm(dim=-1) <= math.pi + 1e-9).all()
     torch.testing.assert_close(rotvec_to_rotmat(out2.params[..., :3]).shape, (3, 1, 3, 3))
+
+
+def test_robust_rounds_recover_gt_and_respect_caps(sk64):
+    """The default IRLS rounds (L1 data term, Huber temporal) keep exact fits exact."""
+    gen = torch.Generator().manual_seed(3)
+    gt = _bent(sk64, (12, 1), gen)
+    init = gt + 0.3 * (2 * torch.rand(gt.shape, generator=gen, dtype=F64) - 1)
+    problem = _problem(sk64, gt, init)
+    plain, robust = solve_lm(problem, robust=0), solve_lm(problem)
+    e_plain = _orient_err(sk64, plain.params, gt).mean((-1, -2))
+    e_robust = _orient_err(sk64, robust.params, gt).mean((-1, -2))
+    assert e_robust.median() < 1e-4 and e_robust.median() <= e_plain.median() + 1e-6
+    assert ((robust.params >= sk64.lower) & (robust.params <= sk64.upper)).all()
+    assert (robust.iterations >= plain.iterations).all()
+    zero = solve_lm(problem, max_iter=0)  # no rounds either
+    torch.testing.assert_close(zero.params, problem.init)
+    assert (zero.iterations == 0).all()

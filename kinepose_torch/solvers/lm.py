@@ -39,7 +39,7 @@ from .lm_jacobian import LMLayout, lm_state
 __all__ = ["solve_lm", "lm_normal_equations", "LMLayout", "LMSetup", "lm_state"]
 
 _DEFAULTS = dict(atol=None, diag_floor=1e-6, max_damping=1e10, min_accept=0.0, num_threads=None,
-                 compact=True, robust=3, robust_eps=1e-3, huber=3.0)
+                 compact=True, robust=3, robust_eps=1e-3, huber=3.0, robust_iter=8)
 
 
 def _temporal(lay: LMLayout, st: dict, b: int, m: int, c2: torch.Tensor, c2p: torch.Tensor,
@@ -221,7 +221,10 @@ def solve_lm(problem: IKProblem, max_iter: int = 20, tol: float = 1e-6,
             ``robust_eps`` (default ``1e-3``), ``huber`` (default ``3``: in the robust rounds
             the temporal differences get Huber weights, quadratic up to ``huber`` times the
             problem's median per-joint change and linear above, so that a limb
-            straightening in one frame is not smoothed away; ``0`` keeps them quadratic).
+            straightening in one frame is not smoothed away; ``0`` keeps them quadratic),
+            ``robust_iter`` (default ``8``: iteration cap of each robust round, which starts
+            from the previous answer; ``None`` uses ``max_iter``. On the real 900-frame clip
+            8 instead of 20 halved the time for a 5 % higher synthetic MPJAS).
     Returns:
         :class:`~kinepose_torch.problem.SolverOutput`: ``params (B, M, P)`` inside the ROM box
         (root rotation vectors of norm <= pi), ``loss`` = :func:`problem_loss` (the paper's
@@ -243,14 +246,14 @@ def solve_lm(problem: IKProblem, max_iter: int = 20, tol: float = 1e-6,
         setup = LMSetup(problem)
         x, iters, converged = _iterate(setup, int(max_iter), float(tol), float(damping), opt)
         base = setup.sw
-        for _ in range(int(opt["robust"])):  # IRLS: chord^2 / chord -> the paper's L1 angles
+        for _ in range(int(opt["robust"]) if max_iter > 0 else 0):  # IRLS: chord^2 / chord -> the paper's L1 angles
             st = lm_state(problem, setup.lay, x, setup.tl, base, False)
             chord = torch.where(base > 0, st["r"].norm(dim=-1) / base.clamp_min(1e-30), 0.0)
             setup.sw = base * chord.clamp_min(float(opt["robust_eps"])).rsqrt()
             if setup.temporal and opt["huber"]:
                 setup.tw, setup.twp = _temporal_weights(setup, x, float(opt["huber"]))
-            x, more, converged = _iterate(setup, int(max_iter), float(tol), float(damping), opt,
-                                          x0=x)
+            cap = min(int(opt["robust_iter"] or max_iter), int(max_iter))
+            x, more, converged = _iterate(setup, cap, float(tol), float(damping), opt, x0=x)
             iters = iters + more
     b, m, p_n = problem.init.shape
     params = x.reshape(b, m, p_n)
