@@ -246,7 +246,8 @@ def solve_lm(problem: IKProblem, max_iter: int = 20, tol: float = 1e-6,
         setup = LMSetup(problem)
         x, iters, converged = _iterate(setup, int(max_iter), float(tol), float(damping), opt)
         base = setup.sw
-        for _ in range(int(opt["robust"]) if max_iter > 0 else 0):  # IRLS: chord^2 / chord -> the paper's L1 angles
+        # IRLS rounds: chord^2 / chord -> the paper's L1 angles
+        for _ in range(int(opt["robust"]) if max_iter > 0 else 0):
             st = lm_state(problem, setup.lay, x, setup.tl, base, False)
             chord = torch.where(base > 0, st["r"].norm(dim=-1) / base.clamp_min(1e-30), 0.0)
             setup.sw = base * chord.clamp_min(float(opt["robust_eps"])).rsqrt()
