@@ -154,7 +154,7 @@ def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: 
             t = (frame.transpose(-1, -2) @ t.transpose(-1, -2)).transpose(-1, -2)
             w = torch.stack(ws, dim=-1)
             rot = _kabsch(v, t, w)
-            if p < 0:
+            if p < 0 and skeleton.joint_types[0] == "root":
                 angles[..., j, :] = rotmat_to_rotvec(rot)
             else:
                 angles[..., j, :] = _project(skeleton, j, rot, v, t, w)

@@ -123,3 +123,22 @@ def test_rest_init_and_previous(data):
     for init in ("rest", "previous"):
         res = model.fit(ds.keypoints[0, :3], mode="frame", init=init)
         assert torch.isfinite(res.params).all()
+
+
+def test_constrained_root_chain(data):
+    """A chain whose first joint is a bounded Euler joint: analytic init projects into its
+    ROM, lbfgs fits it, lm refuses with a clear message."""
+    from kinepose_torch.config import load_skeleton_config
+
+    sk, ds = data
+    cfg = load_skeleton_config("kinepose19").to_dict()
+    cfg["joints"][0].update(type="euler", rom={"x": [-3.1, 3.1], "y": [-1.5, 1.5],
+                                               "z": [-3.1, 3.1]})
+    euler_root = kp.Skeleton(kp.parse_skeleton_config(cfg), dtype=torch.float64)
+    model = kp.KinePose(euler_root)
+    with pytest.raises(ValueError, match="type 'root'"):
+        model.fit(ds.keypoints[0, :2], mode="frame")
+    res = model.fit(ds.keypoints[0, :2], mode="frame", method="lbfgs", max_iter=30)
+    assert torch.isfinite(res.params).all()
+    assert torch.all(res.params >= euler_root.lower - 1e-9)
+    assert torch.all(res.params <= euler_root.upper + 1e-9)

@@ -31,6 +31,10 @@ class LMLayout:
 
     def __init__(self, problem: IKProblem):
         sk = problem.skeleton
+        if sk.joint_types[0] != "root":
+            raise ValueError(f"solve_lm: the first joint {sk.joint_names[0]!r} must be of type "
+                             f"'root' (a free rotation), got {sk.joint_types[0]!r}; use "
+                             "method='lbfgs' or 'slsqp' for chains with a constrained root")
         dev = problem.init.device
         pairs = torch.cat([problem.local_pairs, problem.global_pairs]).long().cpu()
         self.n_local = int(problem.local_pairs.shape[0])
