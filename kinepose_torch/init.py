@@ -131,7 +131,7 @@ def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: 
         group = skeleton.config.joints[j].dof_group
         if plan and group in done_groups:
             angles[..., j, :] = done_groups[group]
-            rot = skeleton.angles_to_local_rotations(angles)[..., j, :, :]
+            rot = _local_rotation(skeleton, j, angles[..., j, :])
         elif plan and plan["cons"]:
             vs, ts, ws = [], [], []
             for kind, idx, v, w in plan["cons"]:
@@ -158,12 +158,20 @@ def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: 
                 angles[..., j, :] = rotmat_to_rotvec(rot)
             else:
                 angles[..., j, :] = _project(skeleton, j, rot, v, t, w)
-                rot = skeleton.angles_to_local_rotations(angles)[..., j, :, :]
+                rot = _local_rotation(skeleton, j, angles[..., j, :])
             if group is not None:
                 done_groups[group] = angles[..., j, :].clone()
         g[j] = frame @ rot
     params = skeleton.angles_to_params(angles)
     return torch.maximum(torch.minimum(params, upper), lower)
+
+
+def _local_rotation(sk: Skeleton, j: int, xyz: torch.Tensor) -> torch.Tensor:
+    """Local rotation ``(..., 3, 3)`` of Euler joint ``j`` from its x, y, z angles ``(..., 3)``
+    (one joint only: the init must not rebuild every joint's rotation for each joint)."""
+    order = sk.euler_orders[j]
+    sel = torch.tensor(["xyz".index(c) for c in order.lower()], device=xyz.device)
+    return euler_to_rotmat(xyz.index_select(-1, sel), order)
 
 
 def _project(sk: Skeleton, j: int, rot: torch.Tensor, v: torch.Tensor, t: torch.Tensor,
@@ -198,8 +206,7 @@ def _project(sk: Skeleton, j: int, rot: torch.Tensor, v: torch.Tensor, t: torch.
         for i, c in enumerate(order.lower()):
             xyz[..., "xyz".index(c)] = cand[..., i]
         xyz = _clamp_axes(xyz, lo, hi, dofs, fixed)
-        sel = torch.tensor(["xyz".index(c) for c in order.lower()], device=xyz.device)
-        r = euler_to_rotmat(xyz.index_select(-1, sel), order)
+        r = _local_rotation(sk, j, xyz)
         err = ((r - rot) ** 2).sum((-1, -2))
         if best is None:
             best, best_err = xyz, err

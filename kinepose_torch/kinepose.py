@@ -262,10 +262,10 @@ class KinePose(nn.Module):
 
         with torch.no_grad():
             out = sk(params)
-            fl = frame_losses(full, params)
+            fl = frame_losses(full, params, positions=out.positions)
             full.init = params
             full.temporal_weight = lam if mode in ("patch", "sequence") else torch.zeros_like(lam)
-            loss = problem_loss(full, params)
+            loss = problem_loss(full, params, frame_loss=fl)
         res = FitResult(params=params, angles=sk.params_to_angles(params),
                         local_rotations=out.local_rotations,
                         global_rotations=out.global_rotations, positions=out.positions,

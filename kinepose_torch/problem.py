@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .losses import direction_loss, temporal_energy
+from .losses import direction_loss, link_vectors, temporal_energy, vector_weights
 from .skeleton import Skeleton
 
 __all__ = ["IKProblem", "SolverOutput", "problem_loss", "frame_losses", "build_problem"]
@@ -83,21 +83,23 @@ class SolverOutput:
     converged: torch.Tensor
 
 
-def frame_losses(problem: IKProblem, params: torch.Tensor, squared: bool = False) -> torch.Tensor:
-    """``L_frame`` (Eq. 9) per frame, ``(B, M)``, for parameters ``(B, M, P)``."""
-    pos = problem.skeleton(params).positions
-    sk_local = pos.index_select(-2, problem.local_pairs[:, 1]) - pos.index_select(
-        -2, problem.local_pairs[:, 0])
-    out = direction_loss(sk_local, problem.target_local, problem.weight_local, squared)
+def frame_losses(problem: IKProblem, params: torch.Tensor, squared: bool = False,
+                 positions: torch.Tensor | None = None) -> torch.Tensor:
+    """``L_frame`` (Eq. 9) per frame, ``(B, M)``, for parameters ``(B, M, P)``.
+
+    ``positions`` ``(B, M, J, 3)``: the FK of ``params`` when the caller already has it.
+    """
+    pos = problem.skeleton(params).positions if positions is None else positions
+    out = direction_loss(link_vectors(pos, problem.local_pairs), problem.target_local,
+                         problem.weight_local, squared)
     if problem.global_pairs.shape[0]:
-        sk_global = pos.index_select(-2, problem.global_pairs[:, 1]) - pos.index_select(
-            -2, problem.global_pairs[:, 0])
-        out = out + direction_loss(sk_global, problem.target_global, problem.weight_global,
-                                   squared)
+        out = out + direction_loss(link_vectors(pos, problem.global_pairs),
+                                   problem.target_global, problem.weight_global, squared)
     return out
 
 
-def problem_loss(problem: IKProblem, params: torch.Tensor, squared: bool = False) -> torch.Tensor:
+def problem_loss(problem: IKProblem, params: torch.Tensor, squared: bool = False,
+                 frame_loss: torch.Tensor | None = None) -> torch.Tensor:
     """The paper's objective per problem, ``(B,)``.
 
     ``L_frame`` for ``M = 1`` without a previous frame (Eq. 9), else ``L_temporal`` (Eq. 10):
@@ -108,8 +110,9 @@ def problem_loss(problem: IKProblem, params: torch.Tensor, squared: bool = False
         problem: The problems.
         params: ``(B, M, P)``.
         squared: squared angles in the frame term (a smooth variant).
+        frame_loss: ``(B, M)`` :func:`frame_losses` of ``params`` when already computed.
     """
-    fl = frame_losses(problem, params, squared).mean(-1)
+    fl = (frame_losses(problem, params, squared) if frame_loss is None else frame_loss).mean(-1)
     lam = problem.temporal_weight.to(params)
     if not bool((lam > 0).any()):
         return fl
@@ -141,8 +144,6 @@ def build_problem(skeleton: Skeleton, keypoints: torch.Tensor, targets: torch.Te
         temporal_weight: lambda per problem (scalar or ``(B,)``), already motion-scaled.
         previous, previous_mask: see :class:`IKProblem`.
     """
-    from .losses import link_vectors, vector_weights
-
     _check_inputs(skeleton, keypoints, targets, confidence, init, temporal_weight, previous,
                   previous_mask)
     valid = torch.isfinite(keypoints).all(-1)

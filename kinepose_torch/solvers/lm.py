@@ -87,9 +87,8 @@ def _temporal_weights(setup: LMSetup, x: torch.Tensor, huber: float):
     b, m = setup.nb, setup.mp
     a = sk.params_to_angles(x).reshape(b, m, -1, 3)
     nrm = (a[:, 1:] - a[:, :-1]).norm(dim=-1)  # (B, M-1, J)
-    moving = nrm > 1e-9
-    med = torch.stack([nrm[i][moving[i]].median() if bool(moving[i].any())
-                       else nrm.new_ones(()) for i in range(b)])
+    moving = torch.where(nrm > 1e-9, nrm, torch.nan).reshape(b, -1)
+    med = torch.nan_to_num(moving.nanmedian(dim=-1).values, nan=1.0)  # 1 if nothing moves
     thr = (huber * med).clamp_min(1e-6)[:, None, None]
     tw = (thr / nrm.clamp_min(1e-12)).clamp(max=1.0).repeat_interleave(3, -1)
     twp = None
