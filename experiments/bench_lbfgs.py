@@ -17,11 +17,11 @@ from pathlib import Path
 import torch
 
 from kinepose_torch import load_skeleton
-from kinepose_torch.keypoints import load_keypoint_format
-from kinepose_torch.problem import build_problem
-from kinepose_torch.rotations import geodesic_angle
-from kinepose_torch.solvers.lbfgs import solve_lbfgs
-from kinepose_torch.solvers.slsqp import solve_slsqp
+from kinepose_torch.core.rotations import geodesic_angle
+from kinepose_torch.ik.problem import build_problem
+from kinepose_torch.ik.solvers.lbfgs import solve_lbfgs
+from kinepose_torch.ik.solvers.slsqp import solve_slsqp
+from kinepose_torch.keypoints.formats import load_keypoint_format
 
 
 def make_problem(sk, b, seed=0, noise=0.25):

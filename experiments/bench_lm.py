@@ -1,4 +1,4 @@
-"""Benchmark of :func:`kinepose_torch.solvers.lm.solve_lm` on synthetic H36M-17 keypoints.
+"""Benchmark of :func:`kinepose_torch.ik.solvers.lm.solve_lm` on synthetic H36M-17 keypoints.
 
 Scenarios (float32 unless stated): frame-by-frame IK of 900 independent frames (B=900, M=1)
 and a temporal fit of one 900-frame clip (B=1, M=900), from ground truth perturbed by up to
@@ -19,10 +19,10 @@ import time
 import torch
 
 from kinepose_torch import load_skeleton
-from kinepose_torch.keypoints import load_keypoint_format
-from kinepose_torch.problem import build_problem
-from kinepose_torch.rotations import geodesic_angle
-from kinepose_torch.solvers.lm import solve_lm
+from kinepose_torch.core.rotations import geodesic_angle
+from kinepose_torch.ik.problem import build_problem
+from kinepose_torch.ik.solvers.lm import solve_lm
+from kinepose_torch.keypoints.formats import load_keypoint_format
 
 
 def smooth_params(sk, b: int, m: int, gen: torch.Generator, dtype) -> torch.Tensor:

@@ -36,8 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import PeakMemory, machine_info, machine_line, md_table, timed, write_json  # noqa: E402
 
 from kinepose_torch import KinePose, load_keypoint_format, load_skeleton  # noqa: E402
-from kinepose_torch.metrics import frames_on_bound, link_direction_error, mpjas  # noqa: E402
-from kinepose_torch.synthetic import generate_sequences  # noqa: E402
+from kinepose_torch.eval.metrics import frames_on_bound, link_direction_error, mpjas  # noqa: E402
+from kinepose_torch.eval.synthetic import generate_sequences  # noqa: E402
 
 REAL_CLIP = Path(__file__).resolve().parents[2] / "shared" / "data" / "videopose3d_h36m17.npy"
 MODES = {"frame": {"mode": "frame"}, "sequence": {"mode": "sequence"}}

@@ -25,11 +25,11 @@ import numpy as np
 import torch
 
 import kinepose_torch as kp
-from kinepose_torch.frames import to_skeleton_frame
+from kinepose_torch.eval.metrics import link_direction_error, link_twist_axes, swing_twist_error
 from kinepose_torch.io import read_bvh, skeleton_from_bvh, write_bvh
-from kinepose_torch.keypoints import CANONICAL_NAMES, joint_points, to_canonical
-from kinepose_torch.metrics import link_direction_error, link_twist_axes, swing_twist_error
-from kinepose_torch.scaling import scale_skeleton
+from kinepose_torch.keypoints.formats import CANONICAL_NAMES, joint_points, to_canonical
+from kinepose_torch.keypoints.reference_frames import to_skeleton_frame
+from kinepose_torch.keypoints.scaling import scale_skeleton
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine_info  # noqa: E402

@@ -1,6 +1,6 @@
 """Reproduce the paper's assessment: Table 1, Table 2, Fig. 6 and the lambda ablation.
 
-The 24 sequences of :func:`kinepose_torch.synthetic.paper_sequences` (3 speeds x {bent,
+The 24 sequences of :func:`kinepose_torch.eval.synthetic.paper_sequences` (3 speeds x {bent,
 extended & bent} x 4, 30 frames) are fitted from their keypoints only, by each method and
 algorithm:
 
@@ -36,8 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine_info, machine_line, md_table, sci, write_json, write_text  # noqa: E402
 
 from kinepose_torch import KinePose, load_skeleton  # noqa: E402
-from kinepose_torch.metrics import link_twist_axes, mpjas, swing_twist_error  # noqa: E402
-from kinepose_torch.synthetic import ablation_sequences, paper_sequences  # noqa: E402
+from kinepose_torch.eval.metrics import link_twist_axes, mpjas, swing_twist_error  # noqa: E402
+from kinepose_torch.eval.synthetic import ablation_sequences, paper_sequences  # noqa: E402
 
 ALGORITHMS: dict[str, dict] = {
     "1a": {"mode": "frame", "warm_start": False},

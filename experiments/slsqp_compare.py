@@ -19,8 +19,8 @@ from pathlib import Path
 import torch
 
 import kinepose_torch as kp
-from kinepose_torch.metrics import mpjas
-from kinepose_torch.synthetic import paper_sequences
+from kinepose_torch.eval.metrics import mpjas
+from kinepose_torch.eval.synthetic import paper_sequences
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine_info  # noqa: E402

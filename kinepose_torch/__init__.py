@@ -7,14 +7,14 @@ any 3D pose estimator (KinePose, IMVIP 2022), in PyTorch.
 >>> result.global_rotations.shape       # (T, 19, 3, 3)
 """
 
-from .config import JointConfig, SkeletonConfig, load_skeleton_config, parse_skeleton_config
-from .init import analytic_init
-from .keypoints import KeypointFormat, load_keypoint_format
-from .kinepose import MODES, FitResult, KinePose
-from .losses import KinePoseLoss, direction_loss, temporal_energy
-from .problem import IKProblem, SolverOutput, build_problem, problem_loss
-from .skeleton import FKOutput, Skeleton, load_skeleton
-from .solvers import METHODS, get_solver
+from .core.config import JointConfig, SkeletonConfig, load_skeleton_config, parse_skeleton_config
+from .core.skeleton import FKOutput, Skeleton, load_skeleton
+from .ik.fitter import MODES, FitResult, KinePose
+from .ik.initialization import analytic_init
+from .ik.losses import KinePoseLoss, direction_loss, temporal_energy
+from .ik.problem import IKProblem, SolverOutput, build_problem, problem_loss
+from .ik.solvers import METHODS, get_solver
+from .keypoints.formats import KeypointFormat, load_keypoint_format
 
 __version__ = "0.1.0"
 

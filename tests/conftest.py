@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from kinepose_torch.keypoints import load_keypoint_format
-from kinepose_torch.skeleton import Skeleton, load_skeleton
+from kinepose_torch.core.skeleton import Skeleton, load_skeleton
+from kinepose_torch.keypoints.formats import load_keypoint_format
 
 _DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 

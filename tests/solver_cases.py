@@ -2,9 +2,9 @@
 
 import torch
 
-from kinepose_torch.keypoints import load_keypoint_format
-from kinepose_torch.problem import build_problem
-from kinepose_torch.rotations import geodesic_angle
+from kinepose_torch.core.rotations import geodesic_angle
+from kinepose_torch.ik.problem import build_problem
+from kinepose_torch.keypoints.formats import load_keypoint_format
 
 
 def make_problem(sk, b=3, m=1, seed=5, noise=0.25, lam=0.0, prev=False, straight=False):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from kinepose_torch.solvers.blocktri import blocktri_matvec, blocktri_solve, blocktri_to_dense
+from kinepose_torch.ik.solvers.blocktri import blocktri_matvec, blocktri_solve, blocktri_to_dense
 
 F64 = torch.float64
 

@@ -1,11 +1,11 @@
-"""Sigmoid ROM reparameterisation (kinepose_torch.solvers.bounds)."""
+"""Sigmoid ROM reparameterisation (kinepose_torch.ik.solvers.bounds)."""
 
 import pytest
 import torch
 
 from kinepose_torch import load_skeleton
-from kinepose_torch.problem import build_problem, problem_loss
-from kinepose_torch.solvers.bounds import box_penalty, box_to_sigmoid, sigmoid_to_box, widen_box
+from kinepose_torch.ik.problem import build_problem, problem_loss
+from kinepose_torch.ik.solvers.bounds import box_penalty, box_to_sigmoid, sigmoid_to_box, widen_box
 
 LO = torch.tensor([-float("inf"), -2.0, 0.0, -0.05])
 HI = torch.tensor([float("inf"), 1.0, 2.4, 0.05])
@@ -45,7 +45,7 @@ def test_gradients_finite_at_bounds_and_identity():
                    sk.clamp_params(torch.full((1, 1, sk.num_params), -9.0, dtype=torch.float64))):
         kp = torch.randn(1, 1, 17, 3, generator=torch.Generator().manual_seed(0),
                          dtype=torch.float64)
-        from kinepose_torch.keypoints import load_keypoint_format
+        from kinepose_torch.keypoints.formats import load_keypoint_format
         t = sk.target_indices(list(load_keypoint_format("h36m17").keypoints))
         pr = build_problem(sk, kp, t, init=params)
         u = box_to_sigmoid(params, lo, hi).requires_grad_(True)

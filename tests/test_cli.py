@@ -7,9 +7,9 @@ import pytest
 import torch
 
 import kinepose_torch as kp
-from kinepose_torch.cli import main
+from kinepose_torch.cli.main import main
+from kinepose_torch.eval.synthetic import paper_sequences
 from kinepose_torch.io import read_bvh, read_mot, read_npz
-from kinepose_torch.synthetic import paper_sequences
 
 
 @pytest.fixture(scope="module")

@@ -9,12 +9,12 @@ import pytest
 import torch
 import yaml
 
-from kinepose_torch.config import (
+from kinepose_torch.core.config import (
     SkeletonConfig,
     load_skeleton_config,
     parse_skeleton_config,
 )
-from kinepose_torch.skeleton import Skeleton, load_skeleton
+from kinepose_torch.core.skeleton import Skeleton, load_skeleton
 
 ROT_AXES = [[0, 1, 0], [0, 0, 1], [1, 0, 0]]  # a proper rotation (cyclic permutation)
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from kinepose_torch.config import load_skeleton_config
-from kinepose_torch.fk import tree_levels
-from kinepose_torch.skeleton import Skeleton, load_skeleton
+from kinepose_torch.core.config import load_skeleton_config
+from kinepose_torch.core.fk import tree_levels
+from kinepose_torch.core.skeleton import Skeleton, load_skeleton
 
 BATCH_SHAPES = [(), (1,), (4,), (2, 3)]
 
@@ -88,7 +88,7 @@ def test_fk_vs_scipy_user_chain():
     """Per-joint orders (extrinsic and intrinsic), rotated rest frames, branching."""
     from test_config import user_chain
 
-    from kinepose_torch.config import parse_skeleton_config
+    from kinepose_torch.core.config import parse_skeleton_config
 
     cfg = parse_skeleton_config(user_chain())
     sk = Skeleton(cfg, dtype=torch.float64)

@@ -1,4 +1,4 @@
-"""Batched (L-)BFGS solver on sigmoid ROM boxes (kinepose_torch.solvers.lbfgs)."""
+"""Batched (L-)BFGS solver on sigmoid ROM boxes (kinepose_torch.ik.solvers.lbfgs)."""
 
 import dataclasses
 
@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from kinepose_torch import Skeleton, load_skeleton, parse_skeleton_config
-from kinepose_torch.problem import build_problem, problem_loss
-from kinepose_torch.solvers.lbfgs import solve_lbfgs, take_problems
+from kinepose_torch.ik.problem import build_problem, problem_loss
+from kinepose_torch.ik.solvers.lbfgs import solve_lbfgs, take_problems
 from tests.solver_cases import in_box, make_problem, mpjas
 
 torch.set_num_threads(2)

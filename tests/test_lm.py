@@ -1,4 +1,4 @@
-"""Batched projected Levenberg-Marquardt (kinepose_torch.solvers.lm)."""
+"""Batched projected Levenberg-Marquardt (kinepose_torch.ik.solvers.lm)."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ import pytest
 import torch
 
 from kinepose_torch import load_skeleton, parse_skeleton_config
-from kinepose_torch.keypoints import load_keypoint_format
-from kinepose_torch.problem import build_problem, problem_loss
-from kinepose_torch.rotations import geodesic_angle, rotvec_to_rotmat
-from kinepose_torch.skeleton import Skeleton
-from kinepose_torch.solvers.blocktri import blocktri_to_dense
-from kinepose_torch.solvers.lm import LMSetup, solve_lm
+from kinepose_torch.core.rotations import geodesic_angle, rotvec_to_rotmat
+from kinepose_torch.core.skeleton import Skeleton
+from kinepose_torch.ik.problem import build_problem, problem_loss
+from kinepose_torch.ik.solvers.blocktri import blocktri_to_dense
+from kinepose_torch.ik.solvers.lm import LMSetup, solve_lm
+from kinepose_torch.keypoints.formats import load_keypoint_format
 
 F64 = torch.float64
 

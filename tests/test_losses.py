@@ -7,7 +7,8 @@ import math
 import pytest
 import torch
 
-from kinepose_torch.losses import (
+from kinepose_torch.core.rotations import rotvec_to_rotmat
+from kinepose_torch.ik.losses import (
     KinePoseLoss,
     direction_loss,
     link_vectors,
@@ -17,7 +18,6 @@ from kinepose_torch.losses import (
     temporal_loss,
     vector_weights,
 )
-from kinepose_torch.rotations import rotvec_to_rotmat
 
 F64 = torch.float64
 

@@ -1,4 +1,4 @@
-"""Tests for kinepose_torch.metrics (MPJAS, swing/twist, link errors, ROM checks)."""
+"""Tests for kinepose_torch.eval.metrics (MPJAS, swing/twist, link errors, ROM checks)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ import math
 import pytest
 import torch
 
-from kinepose_torch.metrics import (
+from kinepose_torch.core.rotations import euler_to_rotmat, rotvec_to_rotmat
+from kinepose_torch.eval.metrics import (
     frames_on_bound,
     link_direction_error,
     link_twist_axes,
@@ -16,7 +17,6 @@ from kinepose_torch.metrics import (
     rom_violations,
     swing_twist_error,
 )
-from kinepose_torch.rotations import euler_to_rotmat, rotvec_to_rotmat
 
 
 @pytest.fixture

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
+from kinepose_torch.core.rotations import euler_to_rotmat
 from kinepose_torch.io.opensim import mot_column_names, read_mot, write_mot
-from kinepose_torch.rotations import euler_to_rotmat
 
 
 @pytest.fixture()

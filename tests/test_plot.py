@@ -1,4 +1,4 @@
-"""Tests for kinepose_torch.plot: files written are valid images, never clobbered, bad input."""
+"""Tests for kinepose_torch.viz.plot: files written are valid images, never clobbered, bad input."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import torch
 
-from kinepose_torch import plot
-from kinepose_torch.skeleton import load_skeleton
+from kinepose_torch.core.skeleton import load_skeleton
+from kinepose_torch.viz import plot
 
 pytest.importorskip("matplotlib")
 Image = pytest.importorskip("PIL.Image")
@@ -252,7 +252,7 @@ def test_missing_matplotlib_message(tmp_path, monkeypatch):
 
 
 def test_module_imports_no_matplotlib_at_top_level():
-    """``import kinepose_torch.plot`` itself stays light (tests/test_import.py covers the
+    """``import kinepose_torch.viz.plot`` itself stays light (tests/test_import.py covers the
     package): matplotlib appears only in imports inside functions."""
     tree = ast.parse(Path(plot.__file__).read_text())
     top = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from kinepose_torch.losses import KinePoseLoss, temporal_energy
-from kinepose_torch.problem import (
+from kinepose_torch.ik.losses import KinePoseLoss, temporal_energy
+from kinepose_torch.ik.problem import (
     IKProblem,
     SolverOutput,
     build_problem,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from kinepose_torch.rotations import (
+from kinepose_torch.core.rotations import (
     angle_between,
     euler_axis_frames,
     euler_to_rotmat,

@@ -12,8 +12,8 @@ import pytest
 import torch
 
 from kinepose_torch import Skeleton, load_skeleton, load_skeleton_config
-from kinepose_torch.keypoints import CANONICAL_NAMES
-from kinepose_torch.scaling import robust_length, scale_skeleton, write_skeleton_yaml
+from kinepose_torch.keypoints.formats import CANONICAL_NAMES
+from kinepose_torch.keypoints.scaling import robust_length, scale_skeleton, write_skeleton_yaml
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from kinepose_torch.config import parse_skeleton_config
-from kinepose_torch.rotations import euler_axis_frames
-from kinepose_torch.skeleton import FKOutput, Skeleton, load_skeleton
+from kinepose_torch.core.config import parse_skeleton_config
+from kinepose_torch.core.rotations import euler_axis_frames
+from kinepose_torch.core.skeleton import FKOutput, Skeleton, load_skeleton
 
 F64 = torch.float64
 
@@ -139,7 +139,7 @@ def test_geometric_jacobian_from_euler_axis_frames(skeleton, make_params, gen):
 
 def test_independent_spine_option():
     """Without the dof_group the two spine joints are independent (31 params)."""
-    from kinepose_torch.config import load_skeleton_config
+    from kinepose_torch.core.config import load_skeleton_config
 
     d = load_skeleton_config("kinepose19").to_dict()
     for jd in d["joints"]:

@@ -1,4 +1,4 @@
-"""SLSQP reference solver (kinepose_torch.solvers.slsqp), and agreement with L-BFGS."""
+"""SLSQP reference solver (kinepose_torch.ik.solvers.slsqp), and agreement with L-BFGS."""
 
 import dataclasses
 import importlib.util
@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from kinepose_torch import load_skeleton
-from kinepose_torch.problem import problem_loss
-from kinepose_torch.solvers.lbfgs import solve_lbfgs
-from kinepose_torch.solvers.slsqp import solve_slsqp
+from kinepose_torch.ik.problem import problem_loss
+from kinepose_torch.ik.solvers.lbfgs import solve_lbfgs
+from kinepose_torch.ik.solvers.slsqp import solve_slsqp
 from tests.solver_cases import in_box, mpjas
 from tests.solver_cases import make_problem as _make_problem
 

@@ -1,4 +1,4 @@
-"""Tests for the paper-protocol synthetic generator (kinepose_torch.synthetic)."""
+"""Tests for the paper-protocol synthetic generator (kinepose_torch.eval.synthetic)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import pytest
 import torch
 
-from kinepose_torch.rotations import rotvec_to_rotmat
-from kinepose_torch.synthetic import (
+from kinepose_torch.core.rotations import rotvec_to_rotmat
+from kinepose_torch.eval.synthetic import (
     SPEEDS,
     ablation_sequences,
     extended_phase_mask,

@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from kinepose_torch import Skeleton
+from kinepose_torch.core.rotations import rotmat_to_euler
 from kinepose_torch.io.urdf import skeleton_from_urdf, skeleton_to_urdf, urdf_joint_values
-from kinepose_torch.rotations import rotmat_to_euler
 
 pk = pytest.importorskip("pytorch_kinematics")
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..kinematics import unwrap_euler
-from ..rotations import rotmat_to_euler, rotmat_to_rotvec
+from ..core.motion import unwrap_euler
+from ..core.rotations import rotmat_to_euler, rotmat_to_rotvec
 from .atomic import atomic_write, check_writable
 from .bvh_skeleton import skeleton_from_bvh
 from .tables import _check_fps, _motion
@@ -359,7 +359,7 @@ def write_bvh(path: str | os.PathLike, skeleton, *, fps: float, local_rotations=
 
     Args:
         path: Output ``.bvh``.
-        skeleton: The :class:`~kinepose_torch.skeleton.Skeleton`.
+        skeleton: The :class:`~kinepose_torch.core.skeleton.Skeleton`.
         fps: Frames per second.
         root_positions: optional ``(T, 3)`` root translation, skeleton units (e.g. the
             keypoints' pelvis).

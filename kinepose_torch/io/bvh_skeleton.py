@@ -1,7 +1,7 @@
 """A skeleton config from a BVH hierarchy, so a character's own chain can be fitted.
 
 :func:`skeleton_from_bvh` turns a file's joints into a
-:class:`~kinepose_torch.config.SkeletonConfig`: rest positions from the summed OFFSETs, each
+:class:`~kinepose_torch.core.config.SkeletonConfig`: rest positions from the summed OFFSETs, each
 joint's rotation channels as an intrinsic ``euler`` joint (BVH conventions as in :mod:`.bvh`),
 the root free, channel-less joints and End Sites fixed, and optionally one local loss vector
 per link. Re-exported by :mod:`.bvh`; it reads files with :func:`.bvh.read_bvh`, imported at
@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..config import SkeletonConfig, parse_skeleton_config
+from ..core.config import SkeletonConfig, parse_skeleton_config
 
 if TYPE_CHECKING:
     from .bvh import BvhMotion

@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..kinematics import unwrap_euler
-from ..rotations import rotmat_to_euler
+from ..core.motion import unwrap_euler
+from ..core.rotations import rotmat_to_euler
 from .atomic import atomic_write, check_writable
 from .bvh import unit_scale
 from .tables import _check_fps, _motion
@@ -88,7 +88,7 @@ def write_mot(path: str | os.PathLike, skeleton, *, fps: float, params=None, ang
 
     Args:
         path: Output file.
-        skeleton: The :class:`~kinepose_torch.skeleton.Skeleton`.
+        skeleton: The :class:`~kinepose_torch.core.skeleton.Skeleton`.
         fps: Frames per second.
         root_positions: optional ``(T, 3)`` root translation, skeleton units (written in m).
         column_names: Override the DOF column names (length as :func:`mot_column_names`).

@@ -41,8 +41,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..kinematics import angular_velocity, complete_motion
-from ..rotations import rotmat_to_rotvec
+from ..core.motion import angular_velocity, complete_motion
+from ..core.rotations import rotmat_to_rotvec
 from .atomic import atomic_write, check_writable
 
 __all__ = ["write_npz", "read_npz", "write_csv", "read_csv", "write_motion_csv"]
@@ -98,7 +98,7 @@ def write_npz(path: str | os.PathLike, skeleton, *, fps: float, params=None, ang
 
     Args:
         path: Output file (``.npz``).
-        skeleton: The :class:`~kinepose_torch.skeleton.Skeleton` the motion belongs to.
+        skeleton: The :class:`~kinepose_torch.core.skeleton.Skeleton` the motion belongs to.
         fps: Frames per second.
         root_positions: optional ``(T, 3)`` root translation, skeleton units.
         extra: More arrays to store (names must not clash with the standard keys).

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..keypoints import KeypointFormat
+from ..keypoints.formats import KeypointFormat
 
 _CONF_KEYS = ("confidence", "scores", "score", "visibility", "conf")
 

@@ -28,8 +28,8 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import torch
 
-from ..config import SkeletonConfig, parse_skeleton_config
-from ..rotations import rotmat_to_euler
+from ..core.config import SkeletonConfig, parse_skeleton_config
+from ..core.rotations import rotmat_to_euler
 
 __all__ = ["skeleton_to_urdf", "skeleton_from_urdf", "urdf_joint_values"]
 
@@ -55,7 +55,7 @@ def skeleton_to_urdf(skeleton, name: str | None = None, root: str = "euler",
     """URDF text of a skeleton (layout in the module doc).
 
     Args:
-        skeleton: The :class:`~kinepose_torch.skeleton.Skeleton`.
+        skeleton: The :class:`~kinepose_torch.core.skeleton.Skeleton`.
         name: Robot name (default: the skeleton's).
         root: ``"euler"`` (three continuous joints for the root's rotation) or ``"fixed"``.
         effort, velocity: Values of every ``<limit>``'s ``effort`` and ``velocity``.

@@ -1,0 +1,5 @@
+"""The ``kinepose`` command line (``kinepose demo|fit|formats|plot``)."""
+
+from .main import main
+
+__all__ = ["main"]

@@ -1,0 +1,224 @@
+"""Analytic swing(-and-twist) initialisation from link directions.
+
+Direction-only IK is non-convex: where the solver starts decides which minimum it reaches.
+This module computes a good start for every frame at once, top-down through the tree (a
+Python loop over joints, batched over frames):
+
+* each joint's rotation is the weighted Wahba / Kabsch fit of its rest link vectors to the
+  target directions of the loss vectors that start at it (the root uses the local and global
+  vectors from the pelvis), regularised towards "no rotation" so that a single vector gives
+  the minimal (swing) rotation;
+* a joint followed by a 1-DOF hinge whose ROM is one-signed (knee, elbow) also aligns the
+  hinge axis with the normal of the two target links' plane — this fixes the twist of a
+  bent limb analytically; for a nearly straight limb (twist ambiguous) the weight fades out;
+* the rotation is projected onto the joint's DOFs (exact optimal angle for 1-DOF joints,
+  Cardan angles with non-DOF axes zeroed otherwise) and clamped into its ROM.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from ..core.rotations import euler_to_rotmat, rotmat_to_euler, rotmat_to_rotvec
+from ..core.skeleton import Skeleton
+
+__all__ = ["analytic_init"]
+
+_REG = 1e-3  # weight of the "no rotation" regulariser
+_GLOBAL_W = 0.5  # weight of global (root-stemming) vectors in the root's fit
+_GLOBAL_PATH_ROM = 0.5  # rad: global vectors whose path can bend more than this are skipped
+
+
+def _plan(sk: Skeleton) -> list[dict]:
+    """Per joint: which loss vectors constrain it (pure Python, from the skeleton)."""
+    rest_pos = sk.rest_positions.double()
+    rest_rot = sk.rest_rotations.double()
+    local = [tuple(map(int, p)) for p in sk.local_pairs.tolist()]
+    glob = [tuple(map(int, p)) for p in sk.global_pairs.tolist()]
+    plans = []
+    for j in range(sk.num_joints):
+        if not bool(sk.dof_mask[j].any()):
+            plans.append({})
+            continue
+        frame = rest_rot[j]
+        cons = []  # (kind, index, rest vector in j's rest frame, weight)
+        for li, (a, b) in enumerate(local):
+            if a == j:
+                cons.append(("local", li, frame.T @ (rest_pos[b] - rest_pos[a]), 1.0))
+        if sk.parents[j] < 0:
+            for gi, (a, b) in enumerate(glob):
+                if a == j and _path_rom(sk, a, b) <= _GLOBAL_PATH_ROM:
+                    cons.append(("global", gi, frame.T @ (rest_pos[b] - rest_pos[a]), _GLOBAL_W))
+        hinge = None
+        own = [c for c in cons if c[0] == "local"]
+        if len(own) == 1 and int(sk.dof_mask[j].sum()) >= 2:
+            c = local[own[0][1]][1]
+            dofs = sk.dof_mask[c].nonzero().flatten().tolist()
+            nxt = [li for li, (a, _) in enumerate(local) if a == c]
+            if sk.parents[c] == j and len(dofs) == 1 and nxt:
+                k = sk.param_index[c, dofs[0]]
+                lo, hi = float(sk.lower[k]), float(sk.upper[k])
+                sign = 1.0 if lo >= 0 < hi else (-1.0 if hi <= 0 > lo else 0.0)
+                if sign != 0.0:
+                    axis = (frame.T @ rest_rot[c])[:, dofs[0]]
+                    hinge = (own[0][1], nxt[0], axis, sign)
+        plans.append({"cons": cons, "hinge": hinge})
+    return plans
+
+
+def _path_rom(sk: Skeleton, a: int, b: int) -> float:
+    """Largest total rotation the joints strictly between ``a`` and ``b`` can add (rad)."""
+    total, j = 0.0, sk.parents[b]
+    while j >= 0 and j != a:
+        for k in sk.param_index[j][sk.dof_mask[j]].tolist():
+            total += max(abs(float(sk.lower[k])), abs(float(sk.upper[k])))
+        j = sk.parents[j]
+    return total
+
+
+def _kabsch(v: torch.Tensor, t: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """Rotation ``(..., 3, 3)`` minimising ``sum w |R v - t|^2 + reg |R - I|^2``.
+
+    Args:
+        v: ``(C, 3)`` rest vectors; t: ``(..., C, 3)`` targets (same frame); w: ``(..., C)``.
+    """
+    h = torch.einsum("...c,ci,...cj->...ij", w, v, t)
+    h = h + _REG * torch.eye(3, dtype=h.dtype, device=h.device)
+    u, _, vh = torch.linalg.svd(h)
+    d = torch.det(vh.transpose(-1, -2) @ u.transpose(-1, -2))
+    diag = torch.ones(h.shape[:-1], dtype=h.dtype, device=h.device)
+    diag = torch.cat([diag[..., :2], d[..., None]], dim=-1)
+    return vh.transpose(-1, -2) @ torch.diag_embed(diag) @ u.transpose(-1, -2)
+
+
+def _unit(x: torch.Tensor) -> torch.Tensor:
+    return x / x.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+
+
+@torch.no_grad()
+def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: torch.Tensor,
+                  target_global: torch.Tensor, weight_global: torch.Tensor) -> torch.Tensor:
+    """Initial parameters from target link directions.
+
+    Args:
+        skeleton: The chain.
+        target_local: ``(..., L, 3)`` unit target directions of the local loss vectors.
+        weight_local: ``(..., L)`` their weights (0 = missing).
+        target_global: ``(..., A, 3)`` unit target directions of the global vectors.
+        weight_global: ``(..., A)`` their weights.
+    Returns:
+        ``(..., P)`` parameters inside the ROM box.
+    """
+    plans = getattr(skeleton, "_init_plan", None)
+    if plans is None:
+        plans = _plan(skeleton)
+        skeleton._init_plan = plans  # cached: pure function of the skeleton's data
+    dt, dev = target_local.dtype, target_local.device
+    batch = target_local.shape[:-2]
+    J = skeleton.num_joints
+    eye = torch.eye(3, dtype=dt, device=dev)
+    g = [None] * J  # global frames after rotation
+    angles = torch.zeros(batch + (J, 3), dtype=dt, device=dev)
+    rest_local = skeleton.rest_local_rotations.to(dt)
+    lower = skeleton.lower.to(dt)
+    upper = skeleton.upper.to(dt)
+    done_groups: dict[str, torch.Tensor] = {}
+    for j in range(J):
+        p = skeleton.parents[j]
+        frame = rest_local[j] if p < 0 else g[p] @ rest_local[j]  # frame before R_j
+        plan = plans[j]
+        rot = eye.expand(batch + (3, 3))
+        group = skeleton.config.joints[j].dof_group
+        if plan and group in done_groups:
+            angles[..., j, :] = done_groups[group]
+            rot = _local_rotation(skeleton, j, angles[..., j, :])
+        elif plan and plan["cons"]:
+            vs, ts, ws = [], [], []
+            for kind, idx, v, w in plan["cons"]:
+                tgt = target_local if kind == "local" else target_global
+                wt = weight_local if kind == "local" else weight_global
+                vs.append(v.to(dt).to(dev))
+                ts.append(tgt[..., idx, :])
+                ws.append(wt[..., idx] * w)
+            if plan["hinge"] is not None:
+                i1, i2, axis, sign = plan["hinge"]
+                n = torch.linalg.cross(target_local[..., i1, :], target_local[..., i2, :])
+                s = n.norm(dim=-1)
+                ramp = ((s - 0.03) / 0.12).clamp(0, 1) * weight_local[..., i1] * weight_local[
+                    ..., i2]
+                vs.append(axis.to(dt).to(dev))
+                ts.append(sign * _unit(n))
+                ws.append(ramp)
+            v = torch.stack(vs)  # (C, 3)
+            t = torch.stack(ts, dim=-2)  # (..., C, 3) global
+            t = (frame.transpose(-1, -2) @ t.transpose(-1, -2)).transpose(-1, -2)
+            w = torch.stack(ws, dim=-1)
+            rot = _kabsch(v, t, w)
+            if p < 0 and skeleton.joint_types[0] == "root":
+                angles[..., j, :] = rotmat_to_rotvec(rot)
+            else:
+                angles[..., j, :] = _project(skeleton, j, rot, v, t, w)
+                rot = _local_rotation(skeleton, j, angles[..., j, :])
+            if group is not None:
+                done_groups[group] = angles[..., j, :].clone()
+        g[j] = frame @ rot
+    params = skeleton.angles_to_params(angles)
+    return torch.maximum(torch.minimum(params, upper), lower)
+
+
+def _local_rotation(sk: Skeleton, j: int, xyz: torch.Tensor) -> torch.Tensor:
+    """Local rotation ``(..., 3, 3)`` of Euler joint ``j`` from its x, y, z angles ``(..., 3)``
+    (one joint only: the init must not rebuild every joint's rotation for each joint)."""
+    order = sk.euler_orders[j]
+    sel = torch.tensor(["xyz".index(c) for c in order.lower()], device=xyz.device)
+    return euler_to_rotmat(xyz.index_select(-1, sel), order)
+
+
+def _project(sk: Skeleton, j: int, rot: torch.Tensor, v: torch.Tensor, t: torch.Tensor,
+             w: torch.Tensor) -> torch.Tensor:
+    """Joint ``j``'s angles ``(..., 3)`` (x, y, z) for a desired local rotation, in ROM."""
+    dofs = sk.dof_mask[j].nonzero().flatten().tolist()
+    lo = torch.zeros(3, dtype=rot.dtype, device=rot.device)
+    hi = torch.zeros(3, dtype=rot.dtype, device=rot.device)
+    for a in dofs:
+        k = sk.param_index[j, a]
+        lo[a], hi[a] = sk.lower[k], sk.upper[k]
+    fixed = sk.fixed_values[j].to(rot)
+    if len(dofs) == 1:
+        a = dofs[0]
+        e = torch.zeros(3, dtype=rot.dtype, device=rot.device)
+        e[a] = 1.0
+        vp = v - (v @ e)[:, None] * e  # (C, 3) components perpendicular to the axis
+        tp = t - (t @ e)[..., None] * e
+        num = (w * (torch.linalg.cross(vp.expand_as(tp), tp) @ e)).sum(-1)
+        den = (w * (vp * tp).sum(-1)).sum(-1)
+        ang = fixed.expand(rot.shape[:-2] + (3,)).clone()
+        ang[..., a] = torch.atan2(num, den)
+        return _clamp_axes(ang, lo, hi, dofs, fixed)
+    order = sk.euler_orders[j]
+    eul = rotmat_to_euler(rot, order)  # in order's letters
+    # the other Tait-Bryan solution: (a + pi, pi - b, c + pi), wrapped
+    alt = torch.stack([eul[..., 0] + torch.pi, torch.pi - eul[..., 1], eul[..., 2] + torch.pi], -1)
+    alt = torch.remainder(alt + torch.pi, 2 * torch.pi) - torch.pi
+    best, best_err = None, None
+    for cand in (eul, alt):
+        xyz = torch.zeros_like(cand)
+        for i, c in enumerate(order.lower()):
+            xyz[..., "xyz".index(c)] = cand[..., i]
+        xyz = _clamp_axes(xyz, lo, hi, dofs, fixed)
+        r = _local_rotation(sk, j, xyz)
+        err = ((r - rot) ** 2).sum((-1, -2))
+        if best is None:
+            best, best_err = xyz, err
+        else:
+            better = (err < best_err)[..., None]
+            best = torch.where(better, xyz, best)
+    return best
+
+
+def _clamp_axes(ang: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor, dofs: list[int],
+                fixed: torch.Tensor) -> torch.Tensor:
+    out = fixed.expand(ang.shape).clone()
+    for a in dofs:
+        out[..., a] = ang[..., a].clamp(float(lo[a]), float(hi[a]))
+    return out

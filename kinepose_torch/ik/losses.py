@@ -1,0 +1,185 @@
+"""The KinePose losses (paper Eq. 6-10) as pure functions, and :class:`KinePoseLoss`.
+
+Only directions are compared, so limb lengths and the overall scale of the keypoints do not
+matter. Angles are ``atan2(|a x b|, a . b)`` (finite gradients at aligned vectors).
+Confidence weights: a loss vector's weight is the product of its two keypoints' weights; a
+NaN keypoint has weight 0.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from ..core.rotations import angle_between, safe_norm
+
+__all__ = [
+    "link_vectors",
+    "vector_weights",
+    "direction_loss",
+    "temporal_delta",
+    "temporal_energy",
+    "temporal_loss",
+    "motion_scale",
+    "KinePoseLoss",
+]
+
+
+def link_vectors(points: torch.Tensor, pairs: torch.Tensor) -> torch.Tensor:
+    """Vectors ``points[b] - points[a]`` for index pairs.
+
+    Args:
+        points: ``(..., N, 3)``.
+        pairs: ``(L, 2)`` long, rows ``(a, b)``.
+    Returns:
+        ``(..., L, 3)`` (not normalised).
+    """
+    return points.index_select(-2, pairs[:, 1]) - points.index_select(-2, pairs[:, 0])
+
+
+def vector_weights(confidence: torch.Tensor, pairs: torch.Tensor) -> torch.Tensor:
+    """Weights ``(..., L)`` of loss vectors from keypoint confidences ``(..., K)``."""
+    return confidence.index_select(-1, pairs[:, 0]) * confidence.index_select(-1, pairs[:, 1])
+
+
+def direction_loss(pred: torch.Tensor, target: torch.Tensor,
+                   weights: torch.Tensor | None = None, squared: bool = False) -> torch.Tensor:
+    """Mean angle between predicted and target vectors (Eq. 6 / Eq. 7), radians.
+
+    Args:
+        pred: ``(..., L, 3)`` chain vectors (any length).
+        target: ``(..., L, 3)`` keypoint vectors (any length).
+        weights: optional ``(..., L)`` non-negative weights; the mean is weighted.
+        squared: mean of squared angles instead (a smooth variant for least squares).
+    Returns:
+        ``(...)`` per-frame loss.
+    """
+    ang = angle_between(pred, target)
+    if squared:
+        ang = ang * ang
+    if weights is None:
+        return ang.mean(-1)
+    w = weights.to(ang)
+    return (w * ang).sum(-1) / w.sum(-1).clamp_min(torch.finfo(ang.dtype).eps)
+
+
+def temporal_delta(angles: torch.Tensor, previous: torch.Tensor | None = None,
+                   time_dim: int = -3) -> torch.Tensor:
+    """Per-frame joint-angle change of Eq. 8 over a patch of frames.
+
+    Forward difference at the first frame, central ``(x[m+1] - x[m-1]) / 2`` inside,
+    backward at the last. With ``previous`` (the last frame of the previous patch, Fig. 5) it
+    is prepended as a fixed frame, which stitches the patch to its predecessor.
+
+    Args:
+        angles: ``(..., M, J, 3)`` per-joint angles (or ``(..., M, P)`` with ``time_dim=-2``).
+        previous: optional frame before the patch, ``angles`` without the time dim.
+        time_dim: the (negative) frame dimension.
+    Returns:
+        Differences with ``M`` frames (``M + 1`` with ``previous``).
+    """
+    if previous is not None:
+        angles = torch.cat([previous.unsqueeze(time_dim).to(angles), angles], dim=time_dim)
+    if angles.shape[time_dim] < 2:
+        return torch.zeros_like(angles)
+    x = angles.movedim(time_dim, 0)
+    first = x[1:2] - x[0:1]
+    last = x[-1:] - x[-2:-1]
+    mid = (x[2:] - x[:-2]) * 0.5
+    return torch.cat([first, mid, last], dim=0).movedim(0, time_dim)
+
+
+def temporal_energy(angles: torch.Tensor, previous: torch.Tensor | None = None) -> torch.Tensor:
+    """``E_dTheta`` of Eq. 8: mean over frames of the summed per-joint change norms.
+
+    Args:
+        angles: ``(..., M, J, 3)`` per-joint angles, radians.
+        previous: optional ``(..., J, 3)`` last frame of the previous patch.
+    Returns:
+        ``(...)`` energy (radians).
+    """
+    d = temporal_delta(angles, previous)
+    return safe_norm(d).sum(-1).mean(-1)
+
+
+def temporal_loss(frame_losses: torch.Tensor, energy: torch.Tensor, weight: float) -> torch.Tensor:
+    """``L_temporal`` of Eq. 10: ``mean_m L_frame,m + weight * E_dTheta``.
+
+    Args:
+        frame_losses: ``(..., M)`` per-frame ``L_frame``.
+        energy: ``(...)`` from :func:`temporal_energy`.
+        weight: lambda (already scaled, see :func:`motion_scale`).
+    """
+    return frame_losses.mean(-1) + weight * energy
+
+
+def motion_scale(directions: torch.Tensor, floor: float = 2e-3) -> torch.Tensor:
+    """Typical per-frame angular speed of target link directions, radians/frame.
+
+    ``temporal_weight`` is divided by this, so that one lambda serves slow and fast clips
+    and any frame rate: the temporal term is then measured in units of "frames of typical
+    motion". Median over frames of the mean over links, floored at ``floor``.
+
+    Args:
+        directions: ``(..., T, L, 3)`` target link vectors.
+    Returns:
+        ``(...)`` scale (radians per frame).
+    """
+    if directions.shape[-3] < 2:
+        return directions.new_full(directions.shape[:-3], floor)
+    step = angle_between(directions[..., 1:, :, :], directions[..., :-1, :, :])
+    step = torch.nan_to_num(step, nan=0.0).mean(-1)
+    return step.median(dim=-1).values.clamp_min(floor)
+
+
+class KinePoseLoss(nn.Module):
+    """``L_frame`` (Eq. 9) between a chain's joint positions and keypoints, as a module.
+
+    Usable as a differentiable training loss (gradients flow to both the chain's positions
+    or parameters and the keypoints).
+
+    Args:
+        local_pairs: ``(L, 2)`` joint index pairs of the local vectors.
+        global_pairs: ``(A, 2)`` joint index pairs of the global vectors.
+        targets: ``(J,)`` keypoint index of each joint (``-1``: none).
+        squared: use squared angles.
+    """
+
+    def __init__(self, local_pairs: torch.Tensor, global_pairs: torch.Tensor,
+                 targets: torch.Tensor, squared: bool = False):
+        super().__init__()
+        self.register_buffer("local_pairs", local_pairs.long())
+        self.register_buffer("global_pairs", global_pairs.long())
+        self.register_buffer("local_kp", targets.long()[local_pairs.long()])
+        self.register_buffer("global_kp", targets.long()[global_pairs.long()])
+        if (self.local_kp < 0).any() or (self.global_kp < 0).any():
+            raise ValueError("targets: every loss-vector joint needs a keypoint")
+        self.squared = squared
+
+    def target_vectors(self, keypoints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Local ``(..., L, 3)`` and global ``(..., A, 3)`` keypoint vectors."""
+        return link_vectors(keypoints, self.local_kp), link_vectors(keypoints, self.global_kp)
+
+    def forward(self, positions: torch.Tensor, keypoints: torch.Tensor,
+                confidence: torch.Tensor | None = None) -> torch.Tensor:
+        """Per-frame ``L_frame``.
+
+        Args:
+            positions: ``(..., J, 3)`` chain joint positions.
+            keypoints: ``(..., K, 3)`` keypoints (any scale; NaN = missing).
+            confidence: optional ``(..., K)`` weights in [0, 1].
+        Returns:
+            ``(...)`` loss, radians.
+        """
+        valid = torch.isfinite(keypoints).all(-1)
+        conf = valid.to(positions.dtype) if confidence is None else (
+            torch.nan_to_num(confidence.to(positions.dtype), nan=0.0).clamp_min(0) * valid)
+        kp = torch.nan_to_num(keypoints.to(positions.dtype), nan=0.0)
+        tl, tg = self.target_vectors(kp)
+        wl, wg = vector_weights(conf, self.local_kp), vector_weights(conf, self.global_kp)
+        pl = link_vectors(positions, self.local_pairs)
+        pg = link_vectors(positions, self.global_pairs)
+        out = direction_loss(pl, tl, wl, self.squared)
+        if self.global_pairs.shape[0]:
+            out = out + direction_loss(pg, tg, wg, self.squared)
+        return out

@@ -1,0 +1,198 @@
+"""The IK problem handed to every solver, and the paper's objective on it.
+
+A batch of ``B`` independent problems, each a patch of ``M`` consecutive frames (``M = 1``:
+frame-by-frame IK). Solvers take an :class:`IKProblem` and return a :class:`SolverOutput`;
+:mod:`kinepose_torch.ik.fitter` builds problems from keypoints and stitches the answers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from ..core.skeleton import Skeleton
+from .losses import direction_loss, link_vectors, temporal_energy, vector_weights
+
+__all__ = ["IKProblem", "SolverOutput", "problem_loss", "frame_losses", "build_problem"]
+
+
+@dataclass
+class IKProblem:
+    """``B`` problems of ``M`` frames each.
+
+    Attributes:
+        skeleton: The chain (buffers on the problem's device and dtype).
+        local_pairs: ``(L, 2)`` joint index pairs (from, to) of the local vectors (Eq. 6).
+        global_pairs: ``(A, 2)`` joint index pairs of the global vectors (Eq. 7).
+        target_local: ``(B, M, L, 3)`` unit target directions from the keypoints.
+        target_global: ``(B, M, A, 3)`` unit target directions.
+        weight_local: ``(B, M, L)`` confidence weights (0 = missing).
+        weight_global: ``(B, M, A)`` confidence weights.
+        init: ``(B, M, P)`` initial parameters, inside the ROM box.
+        temporal_weight: ``(B,)`` lambda already divided by the motion scale (0 = frames
+            independent).
+        previous: optional ``(B, P)`` fixed parameters of the frame before the patch (patch
+            stitching, paper Fig. 5).
+        previous_mask: optional ``(B,)`` bool, which problems have a ``previous`` frame.
+    """
+
+    skeleton: Skeleton
+    local_pairs: torch.Tensor
+    global_pairs: torch.Tensor
+    target_local: torch.Tensor
+    target_global: torch.Tensor
+    weight_local: torch.Tensor
+    weight_global: torch.Tensor
+    init: torch.Tensor
+    temporal_weight: torch.Tensor
+    previous: torch.Tensor | None = None
+    previous_mask: torch.Tensor | None = None
+
+    @property
+    def batch(self) -> int:
+        return self.init.shape[0]
+
+    @property
+    def frames(self) -> int:
+        return self.init.shape[1]
+
+    @property
+    def lower(self) -> torch.Tensor:
+        return self.skeleton.lower.to(self.init)
+
+    @property
+    def upper(self) -> torch.Tensor:
+        return self.skeleton.upper.to(self.init)
+
+
+@dataclass
+class SolverOutput:
+    """What a solver returns.
+
+    Attributes:
+        params: ``(B, M, P)`` solution, inside the ROM box.
+        loss: ``(B,)`` objective at the solution (:func:`problem_loss`).
+        iterations: ``(B,)`` long, iterations used per problem.
+        converged: ``(B,)`` bool, whether the solver's stopping test was met.
+    """
+
+    params: torch.Tensor
+    loss: torch.Tensor
+    iterations: torch.Tensor
+    converged: torch.Tensor
+
+
+def frame_losses(problem: IKProblem, params: torch.Tensor, squared: bool = False,
+                 positions: torch.Tensor | None = None) -> torch.Tensor:
+    """``L_frame`` (Eq. 9) per frame, ``(B, M)``, for parameters ``(B, M, P)``.
+
+    ``positions`` ``(B, M, J, 3)``: the FK of ``params`` when the caller already has it.
+    """
+    pos = problem.skeleton(params).positions if positions is None else positions
+    out = direction_loss(link_vectors(pos, problem.local_pairs), problem.target_local,
+                         problem.weight_local, squared)
+    if problem.global_pairs.shape[0]:
+        out = out + direction_loss(link_vectors(pos, problem.global_pairs),
+                                   problem.target_global, problem.weight_global, squared)
+    return out
+
+
+def problem_loss(problem: IKProblem, params: torch.Tensor, squared: bool = False,
+                 frame_loss: torch.Tensor | None = None) -> torch.Tensor:
+    """The paper's objective per problem, ``(B,)``.
+
+    ``L_frame`` for ``M = 1`` without a previous frame (Eq. 9), else ``L_temporal`` (Eq. 10):
+    mean over frames of ``L_frame`` plus ``temporal_weight * E_dTheta`` (Eq. 8, per-joint
+    angle changes, stitched to ``previous`` where given).
+
+    Args:
+        problem: The problems.
+        params: ``(B, M, P)``.
+        squared: squared angles in the frame term (a smooth variant).
+        frame_loss: ``(B, M)`` :func:`frame_losses` of ``params`` when already computed.
+    """
+    fl = (frame_losses(problem, params, squared) if frame_loss is None else frame_loss).mean(-1)
+    lam = problem.temporal_weight.to(params)
+    if not bool((lam > 0).any()):
+        return fl
+    sk = problem.skeleton
+    angles = sk.params_to_angles(params)
+    energy = temporal_energy(angles)
+    if problem.previous is not None:
+        prev = sk.params_to_angles(problem.previous.to(params))
+        stitched = temporal_energy(angles, prev)
+        mask = problem.previous_mask if problem.previous_mask is not None else torch.ones(
+            params.shape[0], dtype=torch.bool, device=params.device)
+        energy = torch.where(mask, stitched, energy)
+    return fl + lam * energy
+
+
+def build_problem(skeleton: Skeleton, keypoints: torch.Tensor, targets: torch.Tensor,
+                  confidence: torch.Tensor | None = None, init: torch.Tensor | None = None,
+                  temporal_weight: float | torch.Tensor = 0.0,
+                  previous: torch.Tensor | None = None,
+                  previous_mask: torch.Tensor | None = None) -> IKProblem:
+    """An :class:`IKProblem` from keypoint patches.
+
+    Args:
+        skeleton: The chain.
+        keypoints: ``(B, M, K, 3)`` keypoints (any scale; NaN = missing).
+        targets: ``(J,)`` keypoint index per joint (:meth:`Skeleton.target_indices`).
+        confidence: optional ``(B, M, K)`` weights in [0, 1].
+        init: optional ``(B, M, P)`` start (default: rest pose); clamped into the ROMs.
+        temporal_weight: lambda per problem (scalar or ``(B,)``), already motion-scaled.
+        previous, previous_mask: see :class:`IKProblem`.
+    """
+    _check_inputs(skeleton, keypoints, targets, confidence, init, temporal_weight, previous,
+                  previous_mask)
+    valid = torch.isfinite(keypoints).all(-1)
+    conf = valid.to(keypoints.dtype) if confidence is None else (
+        torch.nan_to_num(confidence.to(keypoints.dtype), nan=0.0).clamp_min(0) * valid)
+    kp = torch.nan_to_num(keypoints, nan=0.0)
+    lkp = targets[skeleton.local_pairs]
+    gkp = targets[skeleton.global_pairs]
+
+    def unit(v: torch.Tensor) -> torch.Tensor:
+        n = v.norm(dim=-1, keepdim=True)
+        return torch.where(n > 0, v / n.clamp_min(torch.finfo(v.dtype).tiny), torch.zeros_like(v))
+
+    tl, tg = unit(link_vectors(kp, lkp)), unit(link_vectors(kp, gkp))
+    wl = vector_weights(conf, lkp) * (tl.abs().sum(-1) > 0)
+    wg = vector_weights(conf, gkp) * (tg.abs().sum(-1) > 0)
+    b, m = keypoints.shape[:2]
+    if init is None:
+        init = skeleton.rest_params((b, m), dtype=keypoints.dtype, device=keypoints.device)
+    lam = torch.as_tensor(temporal_weight, dtype=keypoints.dtype, device=keypoints.device)
+    return IKProblem(skeleton=skeleton, local_pairs=skeleton.local_pairs,
+                     global_pairs=skeleton.global_pairs, target_local=tl, target_global=tg,
+                     weight_local=wl, weight_global=wg, init=skeleton.clamp_params(init),
+                     temporal_weight=lam.expand(b).clone(), previous=previous,
+                     previous_mask=previous_mask)
+
+
+def _check_inputs(skeleton: Skeleton, keypoints, targets, confidence, init, temporal_weight,
+                  previous, previous_mask) -> None:
+    """``ValueError`` naming the argument whose shape does not fit ``keypoints (B, M, K, 3)``."""
+    if not torch.is_tensor(keypoints) or keypoints.dim() != 4 or keypoints.shape[-1] != 3:
+        raise ValueError(f"keypoints: expected shape (B, M, K, 3), got "
+                         f"{tuple(getattr(keypoints, 'shape', ()))}")
+    b, m, k = keypoints.shape[:3]
+    p = skeleton.num_params
+    if not torch.is_tensor(targets) or tuple(targets.shape) != (skeleton.num_joints,):
+        raise ValueError(f"targets: expected shape ({skeleton.num_joints},), got "
+                         f"{tuple(getattr(targets, 'shape', ()))}")
+    if int(targets.max()) >= k:
+        raise ValueError(f"targets: keypoint index {int(targets.max())} out of range for K={k}")
+    pairs = torch.cat([skeleton.local_pairs, skeleton.global_pairs]).to(targets.device)
+    if bool((targets[pairs] < 0).any()):  # -1 would silently index the last keypoint
+        raise ValueError("targets: every joint of a loss vector needs a keypoint (not -1)")
+    want = {"confidence": (confidence, (b, m, k)), "init": (init, (b, m, p)),
+            "previous": (previous, (b, p)), "previous_mask": (previous_mask, (b,))}
+    for name, (x, shape) in want.items():
+        if x is not None and tuple(x.shape) != shape:
+            raise ValueError(f"{name}: expected shape {shape}, got {tuple(x.shape)}")
+    lam = torch.as_tensor(temporal_weight)
+    if lam.dim() > 1 or (lam.dim() == 1 and lam.shape[0] not in (1, b)):
+        raise ValueError(f"temporal_weight: expected a scalar or shape ({b},), got "
+                         f"{tuple(lam.shape)}")

@@ -1,0 +1,320 @@
+"""L-BFGS on sigmoid-reparameterised ROM boxes: a batched solver and ``torch.optim`` baseline.
+
+The default backend runs ``B`` independent L-BFGS solves at once: per-problem histories
+``(B, m, n)``, a per-problem two-loop recursion, per-problem step sizes from a batched weak
+Wolfe line search (bisection / doubling, Lewis & Overton 2013, which copes with the kinks of
+the angle losses), per-problem stopping tests; converged or failed problems freeze and drop
+out of the evaluations. A non-finite value in one problem only affects that problem.
+``backend="torch"`` runs :class:`torch.optim.LBFGS` (strong Wolfe) on the summed loss of all
+problems: one history and one step length for the whole batch (the naive approach, kept for
+comparison).
+
+Bounds: ``x = lo' + (hi' - lo') sigmoid(u)`` on the ROM box widened by ``margin``, the loss
+evaluated at the point clamped into the true box plus ``penalty * excess**2``
+(:mod:`kinepose_torch.ik.solvers.bounds`). Outputs are always inside the true box.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+
+from ..problem import IKProblem, SolverOutput, problem_loss
+from .bounds import box_penalty, box_to_sigmoid, sigmoid_to_box, widen_box
+
+__all__ = ["solve_lbfgs", "take_problems"]
+
+_BATCH_FIELDS = ("target_local", "target_global", "weight_local", "weight_global", "init",
+                 "temporal_weight", "previous", "previous_mask")
+
+
+def take_problems(problem: IKProblem, index: torch.Tensor) -> IKProblem:
+    """The sub-batch ``index`` (``(k,)`` long) of ``problem`` (shares the skeleton)."""
+    if index.numel() == problem.batch and bool(
+            (index == torch.arange(problem.batch, device=index.device)).all()):
+        return problem
+    fields = {}
+    for name in _BATCH_FIELDS:
+        v = getattr(problem, name)
+        if v is not None:
+            fields[name] = v.index_select(0, index.to(v.device))
+    return dataclasses.replace(problem, **fields)
+
+
+class _Objective:
+    """Loss of ``u (k, n)`` for a sub-batch, with its gradient; counts evaluations."""
+
+    def __init__(self, problem: IKProblem, margin: float, squared: bool, penalty: float):
+        self.problem = problem
+        self.shape = problem.init.shape[1:]
+        self.lower, self.upper = problem.lower, problem.upper
+        self.wlower, self.wupper = widen_box(self.lower, self.upper, margin)
+        self.squared, self.penalty = squared, penalty
+        self.calls = 0
+        self.problem_evals = 0
+
+    def to_u(self, params: torch.Tensor) -> torch.Tensor:
+        """``(B, M, P)`` params to ``(B, M * P)`` unconstrained values."""
+        u = box_to_sigmoid(params, self.wlower, self.wupper)
+        return u.reshape(params.shape[0], -1)
+
+    def to_params(self, u: torch.Tensor) -> torch.Tensor:
+        """``(k, n)`` to params ``(k, M, P)`` clamped into the true box."""
+        x = sigmoid_to_box(u.reshape((-1,) + tuple(self.shape)), self.wlower, self.wupper)
+        return box_penalty(x, self.lower, self.upper)[0]
+
+    def value(self, u: torch.Tensor, index: torch.Tensor | None = None) -> torch.Tensor:
+        """Objective ``(k,)`` (differentiable in ``u``)."""
+        sub = self.problem if index is None else take_problems(self.problem, index)
+        x = sigmoid_to_box(u.reshape((-1,) + tuple(self.shape)), self.wlower, self.wupper)
+        clamped, excess = box_penalty(x, self.lower, self.upper)
+        return problem_loss(sub, clamped, squared=self.squared) + self.penalty * excess.sum(-1)
+
+    def __call__(self, u: torch.Tensor, index: torch.Tensor | None = None
+                 ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Objective ``(k,)`` and gradient ``(k, n)``; non-finite entries become ``inf``/0."""
+        self.calls += 1
+        self.problem_evals += u.shape[0]
+        with torch.enable_grad():
+            u = u.detach().requires_grad_(True)
+            f = self.value(u, index)
+            (g,) = torch.autograd.grad(f.sum(), u)
+        f, g = f.detach(), g.detach()
+        bad = ~(torch.isfinite(f) & torch.isfinite(g).all(-1))
+        f = torch.where(bad, torch.full_like(f, float("inf")), f)
+        g = torch.where(bad[:, None], torch.zeros_like(g), g)
+        return f, g
+
+
+def _two_loop(g: torch.Tensor, s: torch.Tensor, y: torch.Tensor, rho: torch.Tensor
+              ) -> torch.Tensor:
+    """Batched L-BFGS direction ``-H g`` from histories (newest last; ``rho = 0``: empty)."""
+    q = g.clone()
+    m = s.shape[1]
+    alpha = torch.zeros_like(rho)
+    for i in range(m - 1, -1, -1):
+        alpha[:, i] = rho[:, i] * (s[:, i] * q).sum(-1)
+        q = q - alpha[:, i, None] * y[:, i]
+    sy = (s[:, -1] * y[:, -1]).sum(-1)
+    yy = (y[:, -1] * y[:, -1]).sum(-1)
+    gamma = torch.where(rho[:, -1] > 0, sy / yy.clamp_min(torch.finfo(g.dtype).tiny),
+                        torch.ones_like(sy))
+    r = gamma[:, None] * q
+    for i in range(m):
+        beta = rho[:, i] * (y[:, i] * r).sum(-1)
+        r = r + (alpha[:, i] - beta)[:, None] * s[:, i]
+    return -r
+
+
+def _wolfe(obj: _Objective, u, f, g, d, gd, t0, index, max_ls: int, c1=1e-4, c2=0.9):
+    """Batched weak Wolfe search by bisection/doubling; returns accepted ``t, f, g, ok``.
+
+    ``ok`` is False where no point with sufficient decrease was found (``t = 0``).
+    """
+    k = u.shape[0]
+    lo = torch.zeros_like(f)
+    hi = torch.full_like(f, float("inf"))
+    t = t0.clone()
+    t_acc, f_acc, g_acc = torch.zeros_like(f), f.clone(), g.clone()
+    searching = torch.ones(k, dtype=torch.bool, device=u.device)
+    dmax = d.abs().amax(-1)
+    tiny = torch.finfo(u.dtype).eps
+    for _ in range(max_ls):
+        s_idx = searching.nonzero().squeeze(1)
+        if s_idx.numel() == 0:
+            break
+        ts = t[s_idx]
+        ft, gt = obj(u[s_idx] + ts[:, None] * d[s_idx], index[s_idx])
+        armijo = ft <= f[s_idx] + c1 * ts * gd[s_idx]
+        curv = (gt * d[s_idx]).sum(-1) >= c2 * gd[s_idx]
+        acc = armijo & (ts > t_acc[s_idx])
+        a_idx = s_idx[acc]
+        t_acc[a_idx], f_acc[a_idx], g_acc[a_idx] = ts[acc], ft[acc], gt[acc]
+        hi[s_idx] = torch.where(armijo, hi[s_idx], ts)
+        lo[s_idx] = torch.where(armijo & ~curv, ts, lo[s_idx])
+        h, lw = hi[s_idx], lo[s_idx]
+        t[s_idx] = torch.where(torch.isfinite(h), 0.5 * (lw + h), 2.0 * lw)
+        collapsed = torch.isfinite(h) & ((h - lw) * dmax[s_idx] <= tiny * 10)
+        searching[s_idx] = ~((armijo & curv) | collapsed)
+    return t_acc, f_acc, g_acc, t_acc > 0
+
+
+def _bfgs_update(h: torch.Tensor, s: torch.Tensor, y: torch.Tensor, fresh: torch.Tensor
+                 ) -> torch.Tensor:
+    """Batched dense inverse-Hessian BFGS update ``(k, n, n)`` (fresh rows: scaled identity)."""
+    sy = (s * y).sum(-1)
+    yy = (y * y).sum(-1)
+    eye = torch.eye(h.shape[-1], dtype=h.dtype, device=h.device)
+    h = torch.where(fresh[:, None, None], (sy / yy.clamp_min(torch.finfo(h.dtype).tiny))
+                    [:, None, None] * eye, h)
+    rho = 1.0 / sy.clamp_min(torch.finfo(h.dtype).tiny)
+    hy = (h @ y[..., None])[..., 0]
+    yhy = (y * hy).sum(-1)
+    outer = s[:, :, None] * hy[:, None, :]
+    coef = (rho * rho * yhy + rho)[:, None, None]
+    return h - rho[:, None, None] * (outer + outer.transpose(1, 2)) + coef * (
+        s[:, :, None] * s[:, None, :])
+
+
+def _batched_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int | None,
+                   tol: float, gtol: float, max_ls: int, step0: float):
+    b, n = u.shape
+    dev = u.device
+    dense = history is None
+    m = 1 if dense else history
+    f, g = obj(u)
+    active = torch.isfinite(f)
+    s_hist = u.new_zeros(b, m, n)
+    y_hist = u.new_zeros(b, m, n)
+    rho = u.new_zeros(b, m)
+    eye = torch.eye(n, dtype=u.dtype, device=dev)
+    hess = eye.expand(b, n, n).clone() if dense else None
+    fresh = torch.ones(b, dtype=torch.bool, device=dev)  # dense: H is an unscaled identity
+    iters = torch.zeros(b, dtype=torch.long, device=dev)
+    converged = torch.zeros(b, dtype=torch.bool, device=dev)
+    eps = torch.finfo(u.dtype).eps
+    converged |= active & (g.abs().amax(-1) <= gtol)
+    active &= ~converged
+    for _ in range(max_iter):
+        idx = active.nonzero().squeeze(1)
+        if idx.numel() == 0:
+            break
+        ua, fa, ga = u[idx], f[idx], g[idx]
+        sa, ya, ra = s_hist[idx], y_hist[idx], rho[idx]
+        if dense:
+            ha, fr = hess[idx], fresh[idx]
+            d = -(ha @ ga[..., None])[..., 0]
+        else:
+            d = _two_loop(ga, sa, ya, ra)
+        gd = (ga * d).sum(-1)
+        restart = ~(gd < 0)
+        d = torch.where(restart[:, None], -ga, d)
+        gd = torch.where(restart, -(ga * ga).sum(-1), gd)
+        if dense:
+            fr = fr | restart
+            empty = fr
+        else:
+            ra = torch.where(restart[:, None], torch.zeros_like(ra), ra)
+            empty = (ra == 0).all(-1)
+        t0 = torch.where(empty, (step0 / d.abs().amax(-1).clamp_min(eps)).clamp(max=1.0),
+                         torch.ones_like(fa))
+        t, fn, gn, ok = _wolfe(obj, ua, fa, ga, d, gd, t0, idx, max_ls)
+        s = t[:, None] * d
+        y = gn - ga
+        sy, yy = (s * y).sum(-1), (y * y).sum(-1)
+        upd = ok & (sy > eps * yy)
+        if dense:
+            fr = fr | ~ok  # failed step: forget the curvature estimate
+            hn = _bfgs_update(ha, s, y, fr)
+            ha = torch.where(upd[:, None, None], hn, torch.where(fr[:, None, None], eye, ha))
+            hess[idx], fresh[idx] = ha, fr & ~upd
+        else:
+            ra = torch.where(~ok[:, None], torch.zeros_like(ra), ra)  # failed: drop memory
+            sa = torch.where(upd[:, None, None], torch.cat([sa[:, 1:], s[:, None]], 1), sa)
+            ya = torch.where(upd[:, None, None], torch.cat([ya[:, 1:], y[:, None]], 1), ya)
+            new_rho = 1.0 / sy.clamp_min(torch.finfo(u.dtype).tiny)
+            ra = torch.where(upd[:, None], torch.cat([ra[:, 1:], new_rho[:, None]], 1), ra)
+            s_hist[idx], y_hist[idx], rho[idx] = sa, ya, ra
+        u[idx] = ua + s
+        f[idx], g[idx] = fn, gn
+        iters[idx] += 1
+        # relative test (losses near 0 on clean data, squared ones even nearer)
+        small_f = ok & ((fa - fn) <= tol * torch.maximum(fa.abs(), fn.abs()))
+        small_g = ok & (gn.abs().amax(-1) <= gtol)
+        stalled = ~ok & empty  # no decrease even along -g: flat at this precision
+        stop = small_f | small_g | stalled
+        converged[idx] = stop
+        active[idx] = ~stop
+    return u, iters, converged
+
+
+def _torch_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int, tol: float,
+                 gtol: float):
+    param = torch.nn.Parameter(u.clone())
+    opt = torch.optim.LBFGS([param], lr=1.0, max_iter=max_iter, max_eval=max_iter * 5 // 4,
+                            tolerance_grad=gtol, tolerance_change=tol, history_size=history,
+                            line_search_fn="strong_wolfe")
+
+    def closure():
+        opt.zero_grad()
+        obj.calls += 1
+        obj.problem_evals += param.shape[0]
+        with torch.enable_grad():
+            loss = obj.value(param).sum()
+            loss.backward()
+        return loss
+
+    opt.step(closure)
+    state = opt.state[param]
+    n_iter = int(state.get("n_iter", 0))
+    b = u.shape[0]
+    iters = torch.full((b,), n_iter, dtype=torch.long, device=u.device)
+    conv = torch.full((b,), n_iter < max_iter and int(state.get("func_evals", 0)) <
+                      max_iter * 5 // 4, dtype=torch.bool, device=u.device)
+    return param.detach(), iters, conv
+
+
+def solve_lbfgs(problem: IKProblem, max_iter: int = 200, history: int | None = None,
+                tol: float | None = None, margin: float = 1.0, smooth: bool = False,
+                backend: str = "batched", gtol: float = 1e-9, penalty: float = 1.0,
+                max_ls: int = 25, step0: float = 0.1, stats: dict | None = None
+                ) -> SolverOutput:
+    """Solve ``B`` IK problems with L-BFGS under sigmoid-reparameterised ROM bounds.
+
+    Args:
+        problem: ``B`` problems of ``M`` frames, ``P`` params (:class:`IKProblem`).
+        max_iter: Iteration limit per problem (``torch``: for the whole batch).
+        history: L-BFGS memory ``m``; ``None`` (default): dense BFGS, a ``(B, n, n)``
+            inverse Hessian with ``n = M * P`` (cheap at IK sizes; measured far better than
+            ``m = 10`` on these kinked, badly conditioned losses).
+        tol: Stop when an iteration lowers the objective by at most ``tol * |f|``
+            (default ``1e-10`` in float64, ``1e-6`` in float32).
+        margin: Widen each finite ROM range by this fraction on both sides before the
+            sigmoid map (0: the plain sigmoid, whose gradient vanishes at the bounds; 1: the
+            true box is the middle third, where the map is nearly linear).
+        smooth: Minimise squared angles (smooth where residuals vanish) instead of angles;
+            the reported loss is still :func:`problem_loss` (angles).
+        backend: ``"batched"`` (per-problem L-BFGS, default) or ``"torch"``
+            (:class:`torch.optim.LBFGS` on the summed loss).
+        gtol: Stop when the largest gradient entry (in ``u``) is at most this.
+        penalty: Weight of the squared excess over the true box (radians squared).
+        max_ls: Line-search trials per iteration.
+        step0: Largest change of ``u`` on a first (steepest-descent) step.
+        stats: Optional dict, filled with ``evaluations`` (batched objective+gradient calls)
+            and ``problem_evaluations`` (summed sub-batch sizes).
+    Returns:
+        :class:`SolverOutput`: params ``(B, M, P)`` in the ROM box, loss ``(B,)``
+        (:func:`problem_loss` at params), iterations ``(B,)``, converged ``(B,)``.
+    """
+    if backend not in ("batched", "torch"):
+        raise ValueError(f"backend must be 'batched' or 'torch', got {backend!r}")
+    if max_iter < 1 or (history is not None and history < 1) or max_ls < 1:
+        raise ValueError("max_iter, history and max_ls must be >= 1, got "
+                         f"{max_iter}, {history}, {max_ls}")
+    if not problem.init.is_floating_point() or problem.init.dim() != 3:
+        raise ValueError(f"problem.init: expected a float (B, M, P) tensor, got "
+                         f"{tuple(problem.init.shape)} {problem.init.dtype}")
+    if tol is None:
+        tol = 1e-10 if problem.init.dtype == torch.float64 else 1e-6
+    obj = _Objective(problem, margin, smooth, penalty)
+    init = problem.skeleton.clamp_params(torch.nan_to_num(problem.init.detach()))
+    u0 = obj.to_u(init)
+    with torch.no_grad():
+        if backend == "batched":
+            u, iters, conv = _batched_lbfgs(obj, u0.clone(), max_iter, history, tol, gtol,
+                                            max_ls, step0)
+        else:
+            u, iters, conv = _torch_lbfgs(obj, u0, max_iter, history or u0.shape[1], tol, gtol)
+        params = obj.to_params(u)
+        loss = problem_loss(problem, params)
+        start = problem_loss(problem, init)
+        # never return worse than the start, nor a non-finite point
+        worse = ~(loss <= start)
+        params = torch.where(worse[:, None, None], init, params)
+        loss = torch.where(worse, start, loss)
+        conv = conv & torch.isfinite(loss)
+    if stats is not None:
+        stats["evaluations"] = obj.calls
+        stats["problem_evaluations"] = obj.problem_evals
+    return SolverOutput(params=params, loss=loss, iterations=iters, converged=conv)

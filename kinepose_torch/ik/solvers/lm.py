@@ -1,0 +1,363 @@
+"""Batched, bound-projected Gauss-Newton / Levenberg-Marquardt IK (the fast solver).
+
+Least-squares counterpart of the paper's objective (Eq. 6-10). Per frame and loss vector
+``v`` (local group, Eq. 6, and global group, Eq. 7, each normalised by its own weight sum):
+
+    r_v = sqrt(w_v / (M_f * sum_group w)) * (u_v - t_v),   u_v = d_v / |d_v|
+
+with ``d_v`` the chain vector, ``t_v`` the unit target; ``|u - t|^2 = 2 - 2 cos(angle)`` is
+the chordal counterpart of the angle, ``M_f`` the number of frames of the problem (the mean
+over frames of Eq. 10). Temporal residuals (Eq. 8, forward differences so that the normal
+equations are block-tridiagonal), on the per-joint angles of
+:meth:`~kinepose_torch.core.skeleton.Skeleton.params_to_angles`:
+
+    r_m = sqrt(lambda / M') * (angles[m+1] - angles[m]),   m = 0 .. M-2
+
+plus ``sqrt(lambda / M') * (angles[0] - angles(previous))`` where a previous frame is given
+(patch stitching); ``M'`` is the number of differences. The cost is the sum of squares.
+
+Each iteration: analytic geometric Jacobian from one FK pass (no autograd), normal equations
+``J^T J`` (``(N, P, P)`` per frame, block-tridiagonal over frames when temporal), damped by
+``mu * (diag(J^T J) + floor)``, solved in one batch (:mod:`.blocktri`), projected onto the ROM
+box with an active set, and accepted or rejected per problem. The root is updated on the
+manifold (``G_root <- exp([delta]_x) G_root``, delta in the global frame) and written back as a
+rotation vector of norm <= pi.
+
+The FK / Jacobian pieces (:class:`LMLayout`, :func:`lm_state`) live in :mod:`.lm_jacobian`
+and are re-exported here.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from ...core.rotations import rotmat_to_rotvec, rotvec_to_rotmat
+from ..problem import IKProblem, SolverOutput, problem_loss
+from .blocktri import blocktri_solve, lapack_threads
+from .lm_jacobian import LMLayout, lm_state
+
+__all__ = ["solve_lm", "lm_normal_equations", "LMLayout", "LMSetup", "lm_state"]
+
+_DEFAULTS = dict(atol=None, diag_floor=1e-6, max_damping=1e10, min_accept=0.0, num_threads=None,
+                 compact=True, robust=3, robust_eps=1e-3, huber=3.0, robust_iter=8)
+
+
+def _temporal(lay: LMLayout, st: dict, b: int, m: int, c2: torch.Tensor, c2p: torch.Tensor,
+              prev: torch.Tensor | None, tw: torch.Tensor | None = None,
+              twp: torch.Tensor | None = None):
+    """Temporal cost ``(B,)``, gradient ``(B, M, P)``, diagonal ``(B, M, P, P)`` and upper
+    ``(B, M-1, P, P)`` contributions of the forward-difference residuals.
+
+    ``tw (B, M-1, 3J)`` / ``twp (B, 3J)``: optional per-angle weights of the differences
+    (robust reweighting), multiplying ``c2`` / ``c2p``.
+    """
+    a = st["angles"].reshape(b, m, -1)
+    jr = st["jr"].reshape(b, m, 3, 3)
+    n_a = a.shape[-1]
+    e = a[:, 1:] - a[:, :-1]
+    c2w = c2[:, None, None].expand(b, m - 1, n_a) if tw is None else c2[:, None, None] * tw
+    cost = (c2w * e * e).sum((-1, -2))
+    z = a.new_zeros(b, 1, n_a)
+    cnt = a.new_zeros(b, m, n_a)
+    cnt[:, 1:] += c2w
+    cnt[:, :-1] += c2w
+    if prev is not None:
+        e0 = (a[:, 0] - prev)[:, None]
+        c2pw = (c2p[:, None] * (1.0 if twp is None else twp)).expand(b, n_a)
+        cost = cost + (c2pw * e0[:, 0] * e0[:, 0]).sum(-1)
+        cnt[:, 0] += c2pw
+        before = torch.cat([c2pw[:, None] * e0, c2w * e], 1)
+    else:
+        before = torch.cat([z, c2w * e], 1)
+    ga = before - torch.cat([c2w * e, z], 1)
+    g = ga @ lay.angle_select
+    g[..., :3] += (jr.mT @ ga[..., :3, None])[..., 0]
+    diag = torch.diag_embed(cnt @ lay.angle_select)
+    diag[..., :3, :3] += (jr.mT * cnt[..., None, :3]) @ jr
+    upper = -torch.diag_embed(c2w @ lay.angle_select)
+    upper[..., :3, :3] -= (jr[:, :-1].mT * c2w[..., None, :3]) @ jr[:, 1:]
+    return cost, g, diag, upper
+
+
+def _temporal_weights(setup: LMSetup, x: torch.Tensor, huber: float):
+    """Huber weights ``(B, M-1, 3J)`` (and ``(B, 3J)`` for the stitch) of the temporal
+    differences: 1 for per-joint changes up to ``huber`` times the problem's median change,
+    ``threshold / |change|`` above (jumps, e.g. a knee straightening, cost linearly)."""
+    sk = setup.problem.skeleton
+    b, m = setup.nb, setup.mp
+    a = sk.params_to_angles(x).reshape(b, m, -1, 3)
+    nrm = (a[:, 1:] - a[:, :-1]).norm(dim=-1)  # (B, M-1, J)
+    moving = torch.where(nrm > 1e-9, nrm, torch.nan).reshape(b, -1)
+    med = torch.nan_to_num(moving.nanmedian(dim=-1).values, nan=1.0)  # 1 if nothing moves
+    thr = (huber * med).clamp_min(1e-6)[:, None, None]
+    tw = (thr / nrm.clamp_min(1e-12)).clamp(max=1.0).repeat_interleave(3, -1)
+    twp = None
+    if setup.prev is not None:
+        n0 = (a[:, 0] - setup.prev.reshape(b, -1, 3)).norm(dim=-1)
+        twp = (thr[:, 0] / n0.clamp_min(1e-12)).clamp(max=1.0).repeat_interleave(3, -1)
+    return tw, twp
+
+
+def _retract(lay: LMLayout, st: dict, step: torch.Tensor, lower, upper) -> torch.Tensor:
+    """Apply a step ``(N, P)``: manifold update of the root, projected update of the rest."""
+    x = st["x"]
+    delta = rotvec_to_rotmat(step[:, :3])
+    if not lay.root_identity:
+        delta = lay.root_rest.mT @ delta @ lay.root_rest
+    root = rotmat_to_rotvec(delta @ st["root"])
+    rest = torch.maximum(torch.minimum(x[:, 3:] + step[:, 3:], upper[3:]), lower[3:])
+    return torch.cat([root, rest], -1)
+
+
+class LMSetup:
+    """Per-problem constants of an LM run: targets, weights, temporal weights (see
+    :func:`solve_lm`). ``nb`` independent problems of ``mp`` frames each (``mp = 1`` when
+    the frames are independent).
+
+    Args:
+        problem: The problem.
+        lay: Its :class:`LMLayout` (built if omitted).
+    """
+
+    def __init__(self, problem: IKProblem, lay: LMLayout | None = None):
+        x0 = problem.init
+        if x0.dim() != 3 or x0.shape[-1] != problem.skeleton.num_params:
+            raise ValueError(f"problem.init: expected (B, M, {problem.skeleton.num_params}), "
+                             f"got {tuple(x0.shape)}")
+        b, m, p_n = x0.shape
+        self.problem, self.lay = problem, lay or LMLayout(problem)
+        lam = problem.temporal_weight.to(x0).reshape(-1).expand(b)
+        has_prev = problem.previous is not None and (
+            problem.previous_mask is None or bool(problem.previous_mask.any()))
+        self.temporal = temporal = bool((lam > 0).any()) and (m > 1 or has_prev)
+        self.lower, self.upper = problem.lower, problem.upper
+        self.nb, self.mp = (b, m) if temporal else (b * m, 1)
+        tl = torch.cat([problem.target_local, problem.target_global], 2).to(x0)
+        w = torch.nan_to_num(torch.cat([problem.weight_local, problem.weight_global], 2).to(x0),
+                             nan=0.0).clamp_min(0)
+        loc = self.lay.is_local
+        sums = torch.stack([(w * loc).sum(-1), (w * ~loc).sum(-1)], -1)
+        sums = sums.index_select(-1, (~loc).long())
+        sw = torch.where(sums > 0, w / (self.mp * sums).clamp_min(torch.finfo(x0.dtype).tiny),
+                         0).sqrt()
+        self.tl = torch.nan_to_num(tl, nan=0.0).reshape(b * m, -1, 3)
+        self.sw = sw.reshape(b * m, -1)
+        self.prev = self.c2 = self.c2p = self.tw = self.twp = None
+        if temporal:
+            pmask = torch.zeros(b, dtype=torch.bool, device=x0.device)
+            if has_prev:
+                pmask = (torch.ones_like(pmask) if problem.previous_mask is None
+                         else problem.previous_mask.to(x0.device).bool())
+                sk = problem.skeleton
+                self.prev = sk.params_to_angles(problem.previous.to(x0)).reshape(b, -1)
+            self.c2 = lam / ((m - 1) + pmask.to(x0)).clamp_min(1)
+            self.c2p = self.c2 * pmask
+        self.n_res = 3 * self.tl.shape[1] * self.mp  # frame residuals per problem
+
+    def subset(self, keep: torch.Tensor) -> LMSetup:
+        """The same setup restricted to problems ``keep`` (long indices)."""
+        new = object.__new__(LMSetup)
+        new.__dict__.update(self.__dict__)
+        f = (keep[:, None] * self.mp + torch.arange(self.mp, device=keep.device)).reshape(-1)
+        new.tl, new.sw, new.nb = self.tl.index_select(0, f), self.sw.index_select(0, f), len(keep)
+        for k in ("prev", "c2", "c2p", "tw", "twp"):
+            if getattr(self, k) is not None:
+                setattr(new, k, getattr(self, k).index_select(0, keep))
+        return new
+
+    def evaluate(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Cost ``total (nb,)`` and normal equations ``G (nb, mp, P)``, ``D (nb, mp, P, P)``,
+        ``U (nb, mp-1, P, P)`` at ``x (nb * mp, P)`` (plus the :func:`lm_state` entries)."""
+        st = lm_state(self.problem, self.lay, x, self.tl, self.sw, self.temporal)
+        nb, mp, p_n = self.nb, self.mp, x.shape[-1]
+        st["total"] = st["cost"].reshape(nb, mp).sum(-1)
+        st["G"] = st["g"].reshape(nb, mp, p_n)
+        st["D"] = st["h"].reshape(nb, mp, p_n, p_n)
+        if self.temporal:
+            ct, gt, dt, ut = _temporal(self.lay, st, nb, mp, self.c2, self.c2p, self.prev,
+                                       self.tw, self.twp)
+            st["total"], st["G"], st["D"] = st["total"] + ct, st["G"] + gt, st["D"] + dt
+            st["U"] = ut
+        else:
+            st["U"] = x.new_zeros(nb, 0, p_n, p_n)
+        return st
+
+
+def solve_lm(problem: IKProblem, max_iter: int = 20, tol: float = 1e-6,
+             damping: float = 1e-3, **kw) -> SolverOutput:
+    """Batched projected Levenberg-Marquardt on the least-squares counterpart of the paper's loss.
+
+    See the module docstring for the residuals. Problems with ``temporal_weight == 0`` and no
+    previous frame are split into independent frames (each its own damping and stopping
+    test); otherwise each problem's ``M`` frames are solved jointly with block cyclic
+    reduction. Converged problems stop changing while the others continue (and are dropped
+    from the batch once they are at most half of it, so stragglers iterate cheaply).
+
+    Args:
+        problem: ``B`` problems of ``M`` frames (:class:`~kinepose_torch.ik.problem.IKProblem`).
+        max_iter: Maximum number of LM iterations (each: one FK + Jacobian + one solve).
+        tol: Relative stopping test: a problem has converged when the reduction of the cost
+            predicted by the Gauss-Newton model for the next step is ``<= tol * cost + atol``.
+        damping: Initial Marquardt damping ``mu`` (per problem; adapted by Nielsen's rule:
+            divided by up to 3 after a good step, doubled-and-more after each rejection).
+        **kw: ``atol`` (absolute floor of that test; default ``3 * R * eps**2`` with ``R`` the
+            number of frame residuals per problem and ``eps`` the dtype's machine epsilon),
+            ``diag_floor`` (default ``1e-6``: the damping matrix is ``diag(J^T J) +
+            diag_floor * mean(diag(J^T J))``, keeping directions without any effect solvable),
+            ``max_damping`` (default ``1e10``: a problem whose damping exceeds it stops, not
+            converged), ``min_accept`` (default ``0``: a step is accepted when the actual
+            cost reduction is positive and exceeds ``min_accept`` times the predicted one),
+            ``num_threads`` (default ``None``: keep the caller's torch intra-op threads; an
+            int sets them while solving and restores them afterwards. The small batched
+            LAPACK calls always run single-threaded, see :mod:`.blocktri`. On a 2-core CPU
+            2 threads were ~1.4x faster than 1 when the machine was otherwise idle, but
+            up to 20x slower when it was oversubscribed: see experiments/bench_lm.py),
+            ``compact`` (default ``True``: drop finished problems from the working batch),
+            ``robust`` (default ``3``: number of iteratively-reweighted rounds after the
+            least-squares solve; each reweights every loss vector by ``1 / max(chord,
+            robust_eps)`` so that the data term tends to the paper's sum of angles (L1):
+            exact where the data are consistent, robust to outlier keypoints),
+            ``robust_eps`` (default ``1e-3``), ``huber`` (default ``3``: in the robust rounds
+            the temporal differences get Huber weights, quadratic up to ``huber`` times the
+            problem's median per-joint change and linear above, so that a limb
+            straightening in one frame is not smoothed away; ``0`` keeps them quadratic),
+            ``robust_iter`` (default ``8``: iteration cap of each robust round, which starts
+            from the previous answer; ``None`` uses ``max_iter``. On the real 900-frame clip
+            8 instead of 20 halved the time for a 5 % higher synthetic MPJAS).
+    Returns:
+        :class:`~kinepose_torch.ik.problem.SolverOutput`: ``params (B, M, P)`` inside the ROM box
+        (root rotation vectors of norm <= pi), ``loss`` = :func:`problem_loss` (the paper's
+        objective), ``iterations (B,)`` and ``converged (B,)`` (for split problems: the most
+        iterations of any frame, and whether all frames converged).
+    Raises:
+        ValueError: unknown option or invalid value.
+    """
+    bad = sorted(set(kw) - set(_DEFAULTS))
+    if bad:
+        raise ValueError(f"solve_lm: unknown option(s) {bad}; known: {sorted(_DEFAULTS)}")
+    opt = {**_DEFAULTS, **kw}
+    if int(max_iter) != max_iter or max_iter < 0:
+        raise ValueError(f"max_iter: expected an int >= 0, got {max_iter!r}")
+    if not tol >= 0 or not damping > 0:
+        raise ValueError(f"tol must be >= 0 and damping > 0, got tol={tol!r}, damping={damping!r}")
+    threads = opt["num_threads"] if opt["num_threads"] is not None else torch.get_num_threads()
+    with lapack_threads(threads), torch.no_grad():
+        setup = LMSetup(problem)
+        x, iters, converged = _iterate(setup, int(max_iter), float(tol), float(damping), opt)
+        base = setup.sw
+        # IRLS rounds: chord^2 / chord -> the paper's L1 angles
+        for _ in range(int(opt["robust"]) if max_iter > 0 else 0):
+            st = lm_state(problem, setup.lay, x, setup.tl, base, False)
+            chord = torch.where(base > 0, st["r"].norm(dim=-1) / base.clamp_min(1e-30), 0.0)
+            setup.sw = base * chord.clamp_min(float(opt["robust_eps"])).rsqrt()
+            if setup.temporal and opt["huber"]:
+                setup.tw, setup.twp = _temporal_weights(setup, x, float(opt["huber"]))
+            cap = min(int(opt["robust_iter"] or max_iter), int(max_iter))
+            x, more, converged = _iterate(setup, cap, float(tol), float(damping), opt, x0=x)
+            iters = iters + more
+    b, m, p_n = problem.init.shape
+    params = x.reshape(b, m, p_n)
+    if not setup.temporal:
+        iters = iters.reshape(b, m).amax(-1)
+        converged = converged.reshape(b, m).all(-1)
+    return SolverOutput(params=params, loss=problem_loss(problem, params), iterations=iters,
+                        converged=converged)
+
+
+def _iterate(setup: LMSetup, max_iter: int, tol: float, damping: float, opt: dict,
+             x0: torch.Tensor | None = None):
+    """The LM loop from ``x0`` (default the problem's init); returns ``x (nb * mp, P)``,
+    iterations and converged flags ``(nb,)``."""
+    x0 = setup.problem.init if x0 is None else x0.reshape(setup.problem.init.shape)
+    nb, mp, p_n = setup.nb, setup.mp, x0.shape[-1]
+    dev, dt = x0.device, x0.dtype
+    eps, tiny = torch.finfo(dt).eps, torch.finfo(dt).tiny
+    atol = opt["atol"] if opt["atol"] is not None else 3 * setup.n_res * eps * eps
+    lower, upper = setup.lower, setup.upper
+    x_out = clamp_box(x0.reshape(-1, p_n), lower, upper).reshape(nb, mp, p_n)
+    iters = torch.zeros(nb, dtype=torch.long, device=dev)
+    converged = torch.zeros(nb, dtype=torch.bool, device=dev)
+    ids = torch.arange(nb, device=dev)  # working problems -> original index
+    st = setup.evaluate(x_out.reshape(-1, p_n))
+    mu = torch.full((nb,), damping, dtype=dt, device=dev)
+    nu = torch.full_like(mu, 2.0)
+    active = torch.ones(nb, dtype=torch.bool, device=dev)
+    conv = torch.zeros_like(active)
+    it = torch.zeros_like(iters)
+    keys = ("x", "root", "total", "G", "D", "U")
+
+    def flush(sel: torch.Tensor) -> None:  # write working problems `sel` to the outputs
+        x_out[ids[sel]] = st["x"].reshape(-1, mp, p_n)[sel]
+        iters[ids[sel]] = it[sel]
+        converged[ids[sel]] = conv[sel]
+
+    for _ in range(max_iter):
+        xb, g, dmat = st["x"].reshape(-1, mp, p_n), st["G"], st["D"]
+        fr = (~(((xb <= lower) & (g > 0)) | ((xb >= upper) & (g < 0)))).to(dt)  # active set
+        dg = dmat.diagonal(dim1=-2, dim2=-1)
+        scale = dg + opt["diag_floor"] * dg.mean((-1, -2), keepdim=True).clamp_min(eps)
+        if bool(fr.all()):  # no variable on a bound: skip the masking
+            a_mat, u_mat, rhs = dmat.clone(), st["U"], g
+        else:
+            a_mat = dmat * (fr[..., :, None] * fr[..., None, :])
+            u_mat = st["U"] * (fr[:, :-1, :, None] * fr[:, 1:, None, :])
+            rhs = g * fr
+        a_mat.diagonal(dim1=-2, dim2=-1).add_(mu[:, None, None] * scale * fr + (1 - fr))
+        step = -blocktri_solve(a_mat, u_mat, rhs)
+        pred = (-(g * step) + mu[:, None, None] * scale * step * step).sum((-1, -2))
+        done = active & (pred <= tol * st["total"] + atol)
+        conv |= done
+        active &= ~done
+        n_act = int(active.sum())
+        if n_act == 0:
+            break
+        if opt["compact"] and n_act <= active.shape[0] // 2:
+            flush(~active)
+            keep = active.nonzero()[:, 0]
+            f = (keep[:, None] * mp + torch.arange(mp, device=dev)).reshape(-1)
+            for k in keys:
+                st[k] = st[k].index_select(0, f if k in ("x", "root") else keep)
+            step = step.index_select(0, keep)
+            pred, mu, nu, it, conv, ids = (t.index_select(0, keep) for t in
+                                           (pred, mu, nu, it, conv, ids))
+            setup = setup.subset(keep)
+            active = torch.ones(n_act, dtype=torch.bool, device=dev)
+        step = torch.where(active[:, None, None], step, torch.zeros_like(step))
+        new = setup.evaluate(_retract(setup.lay, st, step.reshape(-1, p_n), lower, upper))
+        gain = st["total"] - new["total"]
+        accept = active & (gain > opt["min_accept"] * pred) & (gain > 0)
+        rho = gain / pred.clamp_min(tiny)
+        mu = torch.where(accept, mu * torch.clamp(1 - (2 * rho - 1) ** 3, min=1 / 3),
+                         torch.where(active, mu * nu, mu)).clamp_min(1e-15)
+        nu = torch.where(accept, torch.full_like(nu, 2.0), torch.where(active, nu * 2, nu))
+        it += active.long()
+        if bool(accept.all()):
+            st = {k: new[k] for k in keys}
+        else:
+            acc_f = accept.repeat_interleave(mp)
+            for key in keys:
+                val, sel = new[key], acc_f if key in ("x", "root") else accept
+                st[key] = torch.where(sel.reshape((-1,) + (1,) * (val.dim() - 1)), val, st[key])
+        active &= mu <= opt["max_damping"]
+    flush(torch.ones_like(active))
+    return x_out.reshape(-1, p_n), iters, converged
+
+
+def lm_normal_equations(problem: IKProblem, params: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Cost and Gauss-Newton normal equations of :func:`solve_lm`'s residuals (for tests).
+
+    Args:
+        problem: The problem.
+        params: ``(B, M, P)``.
+    Returns:
+        dict with ``total`` (cost per independent problem), ``G`` (``J^T r``), ``D`` and ``U``
+        (block-tridiagonal ``J^T J``) in increment coordinates (global-frame root rotation,
+        then the Euler parameters), and the :func:`lm_state` entries.
+    """
+    with torch.no_grad():
+        return LMSetup(problem).evaluate(params.reshape(-1, params.shape[-1]))
+
+
+def clamp_box(x: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> torch.Tensor:
+    """Project ``x (..., P)`` onto the box ``[lower, upper]``."""
+    return torch.maximum(torch.minimum(x, upper), lower)

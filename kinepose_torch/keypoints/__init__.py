@@ -1,0 +1,1 @@
+"""Keypoint formats (layouts of lifters' outputs), frames of reference and subject scaling."""

@@ -1,0 +1,77 @@
+"""Analytic swing/twist initialisation."""
+
+from __future__ import annotations
+
+import torch
+
+from kinepose_torch.core.rotations import geodesic_angle
+from kinepose_torch.ik.initialization import analytic_init
+from kinepose_torch.ik.problem import build_problem
+from tests.conftest import random_params
+
+
+def _bent(skeleton, shape, gen):
+    p = random_params(skeleton, shape, gen, margin=0.05)
+    names = skeleton.param_names
+    for n in ("KneeR.y", "KneeL.y", "ElbowR.z"):
+        p[..., names.index(n)] = p[..., names.index(n)].clamp(min=0.5)
+    p[..., names.index("ElbowL.z")] = p[..., names.index("ElbowL.z")].clamp(max=-0.5)
+    return p
+
+
+def _problem(skeleton, params, make_keypoints, scale=1.0):
+    kp = make_keypoints(skeleton, params, scale)
+    t = skeleton.target_indices(list(__import__("kinepose_torch").load_keypoint_format(
+        "h36m17").keypoints))
+    return build_problem(skeleton, kp.reshape((-1, 1) + kp.shape[-2:]), t)
+
+
+def test_legs_recovered_on_bent_poses(skeleton, make_keypoints, gen):
+    gt = _bent(skeleton, (64,), gen)
+    prob = _problem(skeleton, gt, make_keypoints, scale=731.0)  # scale-free
+    init = analytic_init(skeleton, prob.target_local, prob.weight_local, prob.target_global,
+                         prob.weight_global)[:, 0]
+    err = geodesic_angle(skeleton(init).global_rotations, skeleton(gt).global_rotations)
+    legs = [skeleton.index(n) for n in ("HipR", "KneeR", "HipL", "KneeL")]
+    # the root is fitted from hips + spine + shoulders: its error comes from the small spine
+    # and clavicle DOFs that the init leaves at rest; bent legs are then nearly exact
+    assert err[:, 0].mean() < 0.05
+    assert err[:, legs].mean() < 0.02
+    arms = [skeleton.index(n) for n in ("ShoulderL", "ElbowL", "ShoulderR", "ElbowR")]
+    assert err[:, arms].mean() < 0.15
+
+
+def test_inside_rom_and_batch_shapes(skeleton, make_keypoints, gen):
+    gt = _bent(skeleton, (2, 3), gen)
+    prob = _problem(skeleton, gt, make_keypoints)
+    tl = prob.target_local.reshape(2, 3, -1, 3)
+    tg = prob.target_global.reshape(2, 3, -1, 3)
+    init = analytic_init(skeleton, tl, prob.weight_local.reshape(2, 3, -1), tg,
+                         prob.weight_global.reshape(2, 3, -1))
+    assert init.shape == (2, 3, skeleton.num_params)
+    assert torch.all(init >= skeleton.lower - 1e-12) and torch.all(init <= skeleton.upper + 1e-12)
+    flat = analytic_init(skeleton, prob.target_local[:, 0], prob.weight_local[:, 0],
+                         prob.target_global[:, 0], prob.weight_global[:, 0])
+    torch.testing.assert_close(flat.reshape(2, 3, -1), init)
+
+
+def test_missing_keypoints_give_finite_init(skeleton, make_keypoints, gen):
+    gt = _bent(skeleton, (8,), gen)
+    kp = make_keypoints(skeleton, gt)
+    kp[:4, 13] = float("nan")  # left wrist missing
+    kp[4:, 2] = float("nan")  # right knee missing
+    t = skeleton.target_indices(list(__import__("kinepose_torch").load_keypoint_format(
+        "h36m17").keypoints))
+    prob = build_problem(skeleton, kp[:, None], t)
+    init = analytic_init(skeleton, prob.target_local, prob.weight_local, prob.target_global,
+                         prob.weight_global)
+    assert torch.isfinite(init).all()
+
+
+def test_float32(skeleton, make_keypoints, gen):
+    sk32 = __import__("kinepose_torch").load_skeleton(dtype=torch.float32)
+    gt = _bent(skeleton, (16,), gen)
+    prob = _problem(sk32, gt.float(), make_keypoints)
+    init = analytic_init(sk32, prob.target_local, prob.weight_local, prob.target_global,
+                         prob.weight_global)
+    assert init.dtype == torch.float32 and torch.isfinite(init).all()
