@@ -1,4 +1,4 @@
-"""``kinepose fit``, ``kinepose formats`` and ``kinepose plot`` (see :mod:`kinepose_torch.cli.main`)."""
+"""``kinepose fit``, ``formats`` and ``plot`` (see :mod:`kinepose_torch.cli.main`)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,8 @@
 """Keypoint readers: ``read_keypoints(path) -> (points (T, K, 3), meta)``, by file suffix.
 
 Supported (points are returned in the file's own frame and units; ``meta["units"]`` says
-the units when the file does, for :func:`kinepose_torch.keypoints.reference_frames.to_skeleton_frame`):
+the units when the file does, for
+:func:`kinepose_torch.keypoints.reference_frames.to_skeleton_frame`):
 
 - ``.npy``: ``(T, K, 3)``, ``(K, 3)`` (one frame) or ``(T, K, 4)`` (4th = confidence).
 - ``.npz``: the array under ``key``; else the only ``(T, K, 3)`` array, else the first of
