@@ -250,3 +250,20 @@ def test_robust_rounds_recover_gt_and_respect_caps(sk64):
     zero = solve_lm(problem, max_iter=0)  # no rounds either
     torch.testing.assert_close(zero.params, problem.init)
     assert (zero.iterations == 0).all()
+
+
+
+@pytest.mark.parametrize(("frames", "patch"), [(6, 5), (11, 5), (4, 1), (1, 5)])
+def test_one_frame_patches_have_huber_weights(sk64, frames, patch):
+    """Regression: a last patch of one frame (T mod M == 1, M == 1) crashed the robust
+    rounds with ``IndexError: median()`` on the empty in-patch differences."""
+    from kinepose_torch import KinePose
+    from kinepose_torch.eval.synthetic import paper_sequences
+
+    ds = paper_sequences(sk64, seed=1, frames=11)
+    i = ds.indices(kind="bent")[0]
+    res = KinePose(sk64).fit(ds.keypoints[i, :frames], mode="patch", patch_size=patch)
+    assert res.params.shape == (frames, sk64.num_params) and torch.isfinite(res.params).all()
+    gt = ds.gt_global_rotations[i, :frames][..., sk64.reoriented_joints, :, :]
+    err = geodesic_angle(res.global_rotations[..., sk64.reoriented_joints, :, :], gt)
+    assert err.mean() < 0.02

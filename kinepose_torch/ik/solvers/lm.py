@@ -87,13 +87,15 @@ def _temporal_weights(setup: LMSetup, x: torch.Tensor, huber: float):
     b, m = setup.nb, setup.mp
     a = sk.params_to_angles(x).reshape(b, m, -1, 3)
     nrm = (a[:, 1:] - a[:, :-1]).norm(dim=-1)  # (B, M-1, J)
-    moving = torch.where(nrm > 1e-9, nrm, torch.nan).reshape(b, -1)
-    med = torch.nan_to_num(moving.nanmedian(dim=-1).values, nan=1.0)  # 1 if nothing moves
+    n0 = None if setup.prev is None else (a[:, 0] - setup.prev.reshape(b, -1, 3)).norm(dim=-1)
+    pool = n0 if m == 1 and n0 is not None else nrm.reshape(b, -1)  # one-frame patch: stitch
+    moving = torch.where(pool > 1e-9, pool, torch.nan)
+    med = (torch.nan_to_num(moving.nanmedian(dim=-1).values, nan=1.0) if moving.shape[-1]
+           else moving.new_ones(b))  # 1 if nothing moves
     thr = (huber * med).clamp_min(1e-6)[:, None, None]
     tw = (thr / nrm.clamp_min(1e-12)).clamp(max=1.0).repeat_interleave(3, -1)
     twp = None
-    if setup.prev is not None:
-        n0 = (a[:, 0] - setup.prev.reshape(b, -1, 3)).norm(dim=-1)
+    if n0 is not None:
         twp = (thr[:, 0] / n0.clamp_min(1e-12)).clamp(max=1.0).repeat_interleave(3, -1)
     return tw, twp
 
