@@ -114,7 +114,13 @@ def _vec3(value: Any, what: str) -> tuple[float, float, float]:
         raise ValueError(f"{what} must be 3 numbers, got {value!r}") from e
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{what} must be 3 finite numbers, got {value!r}")
-    return tuple(float(v) for v in arr)  # type: ignore[return-value]
+    return _triple(arr)
+
+
+def _triple(row: Any) -> tuple[float, float, float]:
+    """Three numbers as a tuple of floats."""
+    x, y, z = (float(v) for v in row)
+    return x, y, z
 
 
 def _parse_joint(raw: Any, index: int, default_euler: str) -> JointConfig:
@@ -179,7 +185,7 @@ def _parse_joint(raw: Any, index: int, default_euler: str) -> JointConfig:
     if group is not None and (not isinstance(group, str) or jtype != "euler"):
         raise ValueError(f"{where}: key 'dof_group' must be a string on an euler joint")
     return JointConfig(name=name, parent=parent, position=position,
-                       axes=tuple(tuple(float(v) for v in row) for row in axes),
+                       axes=(_triple(axes[0]), _triple(axes[1]), _triple(axes[2])),
                        type=jtype, euler=euler, rom=tuple(rom), dof_group=group)
 
 

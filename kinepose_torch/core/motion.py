@@ -12,7 +12,7 @@ import math
 
 import torch
 
-from .rotations import rotmat_to_euler, rotmat_to_rotvec
+from .rotations import euler_twin, rotmat_to_euler, rotmat_to_rotvec
 
 __all__ = [
     "angular_velocity",
@@ -127,12 +127,8 @@ def local_rotations_to_angles(skeleton, local_rotations: torch.Tensor) -> torch.
                            device=local_rotations.device)
         e = rotmat_to_euler(local_rotations.index_select(-3, idx), order)
         cols = torch.tensor([order.lower().index(c) for c in "xyz"], device=e.device)
-        a = e.index_select(-1, cols)
-        # the twin solution (a + pi, pi - b, c + pi) in x, y, z storage, wrapped to (-pi, pi]
-        mid = cols.new_tensor(["xyz".index(order.lower()[1])])
-        twin = a + math.pi
-        twin[..., mid] = math.pi - a[..., mid]
-        twin = torch.remainder(twin + math.pi, 2 * math.pi) - math.pi
+        a = e.index_select(-1, cols)  # x, y, z storage
+        twin = euler_twin(e).index_select(-1, cols)
         lj, hj = lo.index_select(0, idx), hi.index_select(0, idx)
 
         def cost(x, lj=lj, hj=hj):
@@ -177,8 +173,10 @@ def complete_motion(skeleton, *, params: torch.Tensor | None = None,
         angles = skeleton.params_to_angles(params)
     if angles is not None:
         local_rotations = skeleton.angles_to_local_rotations(angles)
-    if local_rotations is None:
+    if local_rotations is None and global_rotations is not None:
         local_rotations = global_to_local_rotations(skeleton, global_rotations)
+    if local_rotations is None:  # unreachable: one of the four is given (checked above)
+        raise ValueError("give one of params, angles, local_rotations, global_rotations")
     if angles is None:
         angles = local_rotations_to_angles(skeleton, local_rotations)
     if params is None:
@@ -212,9 +210,7 @@ def unwrap_euler(angles: torch.Tensor, order: str) -> torch.Tensor:
     if angles.shape[-1] != 3:
         raise ValueError(f"angles: expected (T, ..., 3), got {tuple(angles.shape)}")
     two_pi = 2.0 * math.pi
-    shift = angles.new_tensor([math.pi, math.pi, math.pi])
-    sign = angles.new_tensor([1.0, -1.0, 1.0])
-    alt = angles * sign + shift
+    alt = euler_twin(angles)
     out = angles.clone()
     for t in range(1, angles.shape[0]):
         prev = out[t - 1]

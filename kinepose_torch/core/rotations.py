@@ -8,12 +8,15 @@ Euler orders follow :class:`scipy.spatial.transform.Rotation`: lower case ``"xyz
 
 from __future__ import annotations
 
+import math
+
 import roma
 import torch
 
 __all__ = [
     "euler_to_rotmat",
     "rotmat_to_euler",
+    "euler_twin",
     "rotvec_to_rotmat",
     "rotmat_to_rotvec",
     "safe_norm",
@@ -89,6 +92,22 @@ def euler_to_rotmat(angles: torch.Tensor, order: str = "xyz") -> torch.Tensor:
 def rotmat_to_euler(rotmat: torch.Tensor, order: str = "xyz") -> torch.Tensor:
     """Rotation matrices to Cardan angles ``(..., 3)`` (scipy convention; radians)."""
     return roma.rotmat_to_euler(order, rotmat)
+
+
+def euler_twin(angles: torch.Tensor) -> torch.Tensor:
+    """The other Tait-Bryan solution of the same rotation: ``(a + pi, pi - b, c + pi)``.
+
+    Every rotation has two Cardan angle triples in a Tait-Bryan order (three distinct axes,
+    intrinsic or extrinsic); this maps one to the other.
+
+    Args:
+        angles: ``(..., 3)`` radians, one per letter of the order.
+    Returns:
+        ``(..., 3)`` radians, wrapped to ``[-pi, pi)``.
+    """
+    twin = torch.stack([angles[..., 0] + math.pi, math.pi - angles[..., 1],
+                        angles[..., 2] + math.pi], dim=-1)
+    return torch.remainder(twin + math.pi, 2 * math.pi) - math.pi
 
 
 def rotvec_to_rotmat(rotvec: torch.Tensor) -> torch.Tensor:

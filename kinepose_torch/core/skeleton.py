@@ -51,6 +51,24 @@ class Skeleton(nn.Module):
         dtype: Floating dtype of the buffers (default ``torch.get_default_dtype()``).
     """
 
+    # buffers (registered in ``__init__``; declared here for type checkers)
+    rest_positions: torch.Tensor
+    rest_rotations: torch.Tensor
+    rest_local_rotations: torch.Tensor
+    rest_offsets: torch.Tensor
+    lower: torch.Tensor
+    upper: torch.Tensor
+    fixed_values: torch.Tensor
+    param_index: torch.Tensor
+    dof_mask: torch.Tensor
+    bfs_order: torch.Tensor
+    bfs_inverse: torch.Tensor
+    bfs_parent: torch.Tensor
+    local_pairs: torch.Tensor
+    global_pairs: torch.Tensor
+    _euler_inverse: torch.Tensor
+    _euler_perm: torch.Tensor
+
     def __init__(self, config: SkeletonConfig, dtype: torch.dtype | None = None):
         super().__init__()
         dtype = dtype or torch.get_default_dtype()
@@ -79,7 +97,9 @@ class Skeleton(nn.Module):
         # parameter layout
         param_index = np.full((len(joints), 3), -1, dtype=np.int64)
         fixed_values = np.zeros((len(joints), 3))
-        lower, upper, names = [], [], []
+        lower: list[float] = []
+        upper: list[float] = []
+        names: list[str] = []
         owners: list[list[tuple[int, int]]] = []
         group_first: dict[str, int] = {}
         for j, jc in enumerate(joints):
@@ -120,14 +140,13 @@ class Skeleton(nn.Module):
 
         order, slices, parent_pos = tree_levels(self.parents)
         self._slices = slices
-        f = dict(dtype=dtype)
-        self.register_buffer("rest_positions", torch.tensor(pos, **f))
-        self.register_buffer("rest_rotations", torch.tensor(rest_rot, **f))
-        self.register_buffer("rest_local_rotations", torch.tensor(local_rot, **f))
-        self.register_buffer("rest_offsets", torch.tensor(offsets, **f))
-        self.register_buffer("lower", torch.tensor(lower, **f))
-        self.register_buffer("upper", torch.tensor(upper, **f))
-        self.register_buffer("fixed_values", torch.tensor(fixed_values, **f))
+        self.register_buffer("rest_positions", torch.tensor(pos, dtype=dtype))
+        self.register_buffer("rest_rotations", torch.tensor(rest_rot, dtype=dtype))
+        self.register_buffer("rest_local_rotations", torch.tensor(local_rot, dtype=dtype))
+        self.register_buffer("rest_offsets", torch.tensor(offsets, dtype=dtype))
+        self.register_buffer("lower", torch.tensor(lower, dtype=dtype))
+        self.register_buffer("upper", torch.tensor(upper, dtype=dtype))
+        self.register_buffer("fixed_values", torch.tensor(fixed_values, dtype=dtype))
         pi = np.where(param_index < 0, len(names), param_index)
         self.register_buffer("param_index", torch.tensor(pi, dtype=torch.long))
         self.register_buffer("dof_mask", torch.tensor(param_index >= 0))
@@ -226,8 +245,8 @@ class Skeleton(nn.Module):
         """Project parameters ``(..., P)`` onto the ROM box."""
         return torch.maximum(torch.minimum(params, self.upper.to(params)), self.lower.to(params))
 
-    def rest_params(self, batch_shape: tuple[int, ...] = (), dtype=None, device=None
-                    ) -> torch.Tensor:
+    def rest_params(self, batch_shape: tuple[int, ...] = (), dtype: torch.dtype | None = None,
+                    device: torch.device | str | None = None) -> torch.Tensor:
         """Parameters of the rest pose (0 clamped into the ROMs), shape ``batch_shape + (P,)``."""
         z = torch.zeros(batch_shape + (self.num_params,), dtype=dtype or self.lower.dtype,
                         device=device or self.lower.device)

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import torch
 
@@ -175,7 +176,7 @@ def hinge_params(skeleton: Skeleton) -> list[int]:
 
 def _smooth_signals(shape: tuple[int, ...], frames: int, g: torch.Generator) -> torch.Tensor:
     """``shape + (frames,)`` sums of 3 random sinusoids, 0.2-1.2 cycles per 30 frames."""
-    kw = dict(generator=g, dtype=torch.float64, device=g.device)
+    kw: dict[str, Any] = dict(generator=g, dtype=torch.float64, device=g.device)
     amp = 0.5 + 0.5 * torch.rand(shape + (3, 1), **kw)
     freq = 0.2 + torch.rand(shape + (3, 1), **kw)
     phase = 2 * math.pi * torch.rand(shape + (3, 1), **kw)
@@ -326,7 +327,7 @@ def generate_sequences(skeleton: Skeleton, speeds: list[str] | tuple[str, ...] =
     names = load_keypoint_format(keypoint_format).keypoints
     kp = _realistic_keypoints(sk, fk.global_rotations, fk.positions, names, g, noise_std,
                               limb_jitter, scale)
-    f = dict(device=device, dtype=dtype)
+    f: dict[str, Any] = dict(device=device, dtype=dtype)
     return SyntheticSet(keypoints=kp.to(**f), gt_params=params.to(**f),
                         gt_local_rotations=fk.local_rotations.to(**f),
                         gt_global_rotations=fk.global_rotations.to(**f),

@@ -11,6 +11,8 @@ skeleton's frame and units.
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 
 from ..core.skeleton import Skeleton
@@ -61,7 +63,7 @@ def _realistic_keypoints(sk: Skeleton, g_rot: torch.Tensor, pos: torch.Tensor,
                          ) -> torch.Tensor:
     """FK keypoints with optional limb-length jitter, global scale and noise."""
     kp = keypoints_from_fk(sk, g_rot, pos, names)
-    kw = dict(generator=g, dtype=torch.float64, device=g.device)
+    kw: dict[str, Any] = dict(generator=g, dtype=torch.float64, device=g.device)
     if limb_jitter > 0:
         eps = 1.0 + limb_jitter * torch.randn(pos.shape[:-1], **kw)  # (S, T, J)
         new = [pos[..., 0, :]]

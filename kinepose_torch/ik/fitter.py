@@ -277,7 +277,7 @@ class KinePose(nn.Module):
     # ------------------------------------------------------------------ algorithms
     def _warm_frames(self, full: IKProblem, start, run, B: int, T: int) -> torch.Tensor:
         """Paper 1b: frames in order, each from its predecessor's solution (batched over B)."""
-        sols = []
+        sols: list[torch.Tensor] = []
         for t in range(T):
             prob = _slice(full, t, t + 1)
             prob.init = start(prob) if t == 0 else sols[-1].unsqueeze(1)
@@ -287,7 +287,7 @@ class KinePose(nn.Module):
     def _patches(self, full: IKProblem, pre: torch.Tensor, lam: torch.Tensor, m: int, run,
                  B: int, T: int) -> torch.Tensor:
         """Paper 2: patches of ``m`` frames, each stitched to the previous patch's last frame."""
-        sols = []
+        sols: list[torch.Tensor] = []
         for s in range(0, T, m):
             prob = _slice(full, s, min(s + m, T))
             prob.init = pre[:, s:s + m]

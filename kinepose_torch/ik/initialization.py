@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import torch
 
-from ..core.rotations import euler_to_rotmat, rotmat_to_euler, rotmat_to_rotvec
+from ..core.rotations import euler_to_rotmat, euler_twin, rotmat_to_euler, rotmat_to_rotvec
 from ..core.skeleton import Skeleton
 
 __all__ = ["analytic_init"]
@@ -35,7 +35,7 @@ def _plan(sk: Skeleton) -> list[dict]:
     rest_rot = sk.rest_rotations.double()
     local = [tuple(map(int, p)) for p in sk.local_pairs.tolist()]
     glob = [tuple(map(int, p)) for p in sk.global_pairs.tolist()]
-    plans = []
+    plans: list[dict] = []
     for j in range(sk.num_joints):
         if not bool(sk.dof_mask[j].any()):
             plans.append({})
@@ -109,15 +109,15 @@ def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: 
     Returns:
         ``(..., P)`` parameters inside the ROM box.
     """
-    plans = getattr(skeleton, "_init_plan", None)
+    plans: list[dict] | None = getattr(skeleton, "_init_plan", None)
     if plans is None:
         plans = _plan(skeleton)
-        skeleton._init_plan = plans  # cached: pure function of the skeleton's data
+        skeleton._init_plan = plans  # type: ignore[assignment]  # cached: pure function of the skeleton's data
     dt, dev = target_local.dtype, target_local.device
     batch = target_local.shape[:-2]
     J = skeleton.num_joints
     eye = torch.eye(3, dtype=dt, device=dev)
-    g = [None] * J  # global frames after rotation
+    g: list[torch.Tensor] = []  # global frames after rotation, per joint
     angles = torch.zeros(batch + (J, 3), dtype=dt, device=dev)
     rest_local = skeleton.rest_local_rotations.to(dt)
     lower = skeleton.lower.to(dt)
@@ -161,7 +161,7 @@ def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: 
                 rot = _local_rotation(skeleton, j, angles[..., j, :])
             if group is not None:
                 done_groups[group] = angles[..., j, :].clone()
-        g[j] = frame @ rot
+        g.append(frame @ rot)
     params = skeleton.angles_to_params(angles)
     return torch.maximum(torch.minimum(params, upper), lower)
 
@@ -197,23 +197,16 @@ def _project(sk: Skeleton, j: int, rot: torch.Tensor, v: torch.Tensor, t: torch.
         return _clamp_axes(ang, lo, hi, dofs, fixed)
     order = sk.euler_orders[j]
     eul = rotmat_to_euler(rot, order)  # in order's letters
-    # the other Tait-Bryan solution: (a + pi, pi - b, c + pi), wrapped
-    alt = torch.stack([eul[..., 0] + torch.pi, torch.pi - eul[..., 1], eul[..., 2] + torch.pi], -1)
-    alt = torch.remainder(alt + torch.pi, 2 * torch.pi) - torch.pi
-    best, best_err = None, None
-    for cand in (eul, alt):
+    cands = []
+    for cand in (eul, euler_twin(eul)):
         xyz = torch.zeros_like(cand)
         for i, c in enumerate(order.lower()):
             xyz[..., "xyz".index(c)] = cand[..., i]
         xyz = _clamp_axes(xyz, lo, hi, dofs, fixed)
         r = _local_rotation(sk, j, xyz)
-        err = ((r - rot) ** 2).sum((-1, -2))
-        if best is None:
-            best, best_err = xyz, err
-        else:
-            better = (err < best_err)[..., None]
-            best = torch.where(better, xyz, best)
-    return best
+        cands.append((xyz, ((r - rot) ** 2).sum((-1, -2))))
+    (first, first_err), (twin, twin_err) = cands
+    return torch.where((twin_err < first_err)[..., None], twin, first)
 
 
 def _clamp_axes(ang: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor, dofs: list[int],

@@ -145,6 +145,11 @@ class KinePoseLoss(nn.Module):
         squared: use squared angles.
     """
 
+    local_pairs: torch.Tensor
+    global_pairs: torch.Tensor
+    local_kp: torch.Tensor
+    global_kp: torch.Tensor
+
     def __init__(self, local_pairs: torch.Tensor, global_pairs: torch.Tensor,
                  targets: torch.Tensor, squared: bool = False):
         super().__init__()

@@ -66,10 +66,8 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", overwrite: bool = Fal
     os.umask(umask)
     os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
     try:
-        if mode == "w":
-            fh = os.fdopen(fd, "w", encoding="utf-8", newline=newline)
-        else:
-            fh = os.fdopen(fd, "wb")
+        fh: IO = (os.fdopen(fd, "w", encoding="utf-8", newline=newline) if mode == "w"
+                  else os.fdopen(fd, "wb"))
         with fh:
             yield fh
             fh.flush()

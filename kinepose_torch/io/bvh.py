@@ -203,7 +203,11 @@ class _Tokens:
 
 
 def _parse_hierarchy(tk: _Tokens):
-    names, parents, offsets, channels, ends = [], [], [], [], []
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[tuple[str, ...]] = []
+    ends: list[bool] = []
 
     def block(name: str, parent: int, is_end: bool) -> None:
         idx = len(names)

@@ -15,7 +15,7 @@ import os
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -62,8 +62,9 @@ def skeleton_from_bvh(source: str | os.PathLike | BvhMotion, rom=None, units: st
         raise ValueError(f"rom: unknown joint(s) {sorted(unknown)}")
     joints = []
     for j, jn in enumerate(mot.joint_names):
-        d = {"name": jn, "parent": None if j == 0 else mot.joint_names[mot.parents[j]],
-             "position": [float(v) for v in pos[j]]}
+        d: dict[str, Any] = {
+            "name": jn, "parent": None if j == 0 else mot.joint_names[mot.parents[j]],
+            "position": [float(v) for v in pos[j]]}
         if j > 0 and any(c.endswith("position") for c in mot.channels[j]):
             warnings.warn(f"{mot.source}: position channels of joint {jn!r} are ignored",
                           stacklevel=2)
@@ -78,7 +79,8 @@ def skeleton_from_bvh(source: str | os.PathLike | BvhMotion, rom=None, units: st
             given = rom.get(jn, {})
             d["rom"] = {a.lower(): list(given.get(a.lower(), (-math.pi, math.pi))) for a in o}
         joints.append(d)
-    data = {"name": name or Path(mot.source).stem, "units": units or "unknown", "joints": joints}
+    data: dict[str, Any] = {"name": name or Path(mot.source).stem, "units": units or "unknown",
+                            "joints": joints}
     if loss_vectors:
         tol = 1e-9 * max(1.0, float(np.abs(mot.offsets).max()))
         data["targets"] = {n: n for n in mot.joint_names}

@@ -109,7 +109,7 @@ def write_npz(path: str | os.PathLike, skeleton, *, fps: float, params=None, ang
     check_writable(path, overwrite)
     m = _motion(skeleton, params, angles, local_rotations, global_rotations, root_positions)
     t = m["positions"].shape[0]
-    out: dict[str, np.ndarray] = {k: v.numpy() for k, v in m.items()}
+    out: dict[str, Any] = {k: v.numpy() for k, v in m.items()}
     out["angular_velocity"] = angular_velocity(m["global_rotations"], fps).numpy()
     out["time"] = np.arange(t, dtype=np.float64) / fps
     out["joint_names"] = np.array(skeleton.joint_names, dtype=str)

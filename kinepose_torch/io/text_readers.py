@@ -104,7 +104,7 @@ def _read_csv(path: Path, fmt: KeypointFormat | None, num_keypoints: int | None 
     for c, h in enumerate(header):
         h = h.strip()
         for sep in ("_", ".", ":"):
-            base, _, q = h.rpartition(sep)
+            base, q = h.rpartition(sep)[::2]
             ql = q.lower()
             if base and ql in ("x", "y", "z", "confidence", "visibility", "score", "c"):
                 cols.setdefault(base, {})[ql if ql in "xyz" else "c"] = c
@@ -126,7 +126,8 @@ def _read_csv(path: Path, fmt: KeypointFormat | None, num_keypoints: int | None 
 
 def _wide(path: Path, body: list, spec: list, time_col: int | None) -> tuple[Any, ...]:
     pts = np.full((len(body), len(spec), 3), np.nan)
-    conf = np.full((len(body), len(spec)), np.nan) if any(s[4] is not None for s in spec) else None
+    has_conf = any(s[4] is not None for s in spec)
+    conf = np.full((len(body), len(spec)), np.nan) if has_conf else None
     times = []
     for t, (lineno, row) in enumerate(body):
         where = f"{path}:{lineno}"
@@ -135,7 +136,7 @@ def _wide(path: Path, body: list, spec: list, time_col: int | None) -> tuple[Any
             raise ValueError(f"{where}: {len(row)} columns, expected at least {need + 1}")
         for k, (_, cx, cy, cz, cc) in enumerate(spec):
             pts[t, k] = [_float(row[c], where) for c in (cx, cy, cz)]
-            if cc is not None:
+            if cc is not None and conf is not None:
                 conf[t, k] = _float(row[cc], where)
         if time_col is not None:
             times.append(_float(row[time_col], where))
@@ -150,7 +151,9 @@ def _tidy(path: Path, header: list[str], body: list, ixyz: tuple, fmt: KeypointF
     if fi is None or ki is None:
         raise ValueError(f"{path}: tidy CSV needs columns 'frame' and 'keypoint' (or 'joint'); "
                          f"header: {header}")
-    records, frames, names = [], {}, {}
+    records: list[tuple[int, str, list[float], float | None]] = []
+    frames: dict[int, int] = {}
+    names: dict[str, int] = {}
     for lineno, row in body:
         where = f"{path}:{lineno}"
         if len(row) < len(header):

@@ -243,7 +243,8 @@ def skeleton_from_urdf(urdf: str | os.PathLike, name: str | None = None, units: 
                         break
                     cards = [_cardinal(np.asarray(g.axis or (1, 0, 0), float))
                              for g in group + nxt]
-                    if None in cards or len({c[0] for c in cards}) != len(cards):
+                    seen = {c[0] for c in cards if c is not None}
+                    if len(seen) != len(cards):  # an axis not cardinal, or one repeated
                         break
                     group.append(nxt[0])
             last = group[-1].child

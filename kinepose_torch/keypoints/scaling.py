@@ -228,8 +228,8 @@ def scale_skeleton(skeleton_or_config: Any, points: Any, fmt: str | KeypointForm
         joint_factor[j] = (np.mean(f) if f else
                            (joint_factor[parents[j]] if parents[j] > 0 else overall / norm))
         new[j] = new[parents[j]] + joint_factor[j] * (rest[j] - rest[parents[j]])
-    joints = tuple(dataclasses.replace(jc, position=tuple(float(v) for v in new[i]))
-                   for i, jc in enumerate(cfg.joints))
+    joints = tuple(dataclasses.replace(jc, position=(float(x), float(y), float(z)))
+                   for (x, y, z), jc in zip(new, cfg.joints, strict=True))
     out = dataclasses.replace(cfg, name=name or f"{cfg.name}_scaled", joints=joints)
     links = []
     for a, j, _ in segments:

@@ -80,7 +80,10 @@ def from_result(result: Any, index: int | tuple[int, ...] | None = None) -> Plot
         v = getattr(result, name, None)
         return None if v is None else _np(v)[idx]
 
-    return PlotInputs(result.skeleton, pick("params"), pick("angles"), pick("positions"),
+    def need(name: str) -> np.ndarray:  # checked above: present
+        return _np(getattr(result, name))[idx]
+
+    return PlotInputs(result.skeleton, need("params"), pick("angles"), need("positions"),
                       pick("frame_loss"))
 
 
@@ -122,7 +125,8 @@ def plot_joint_angles(path: str | os.PathLike, skeleton: Skeleton, params, fps: 
     gt = None if gt_params is None else np.degrees(_check(gt_params, "gt_params", (T, P)))
     keep = list(range(P))
     if joints is not None:
-        js = {int(j) if isinstance(j, numbers.Integral) else skeleton.index(j) for j in joints}
+        js = {int(j) if isinstance(j, numbers.Integral) else skeleton.index(str(j))
+              for j in joints}
         if any(not 0 <= j < skeleton.num_joints for j in js):
             raise ValueError(f"joints: index out of range 0..{skeleton.num_joints - 1}")
         keep = [i for i, own in enumerate(skeleton.param_owners) if any(o[0] in js for o in own)]
@@ -169,7 +173,8 @@ def plot_joint_angles(path: str | os.PathLike, skeleton: Skeleton, params, fps: 
         if k >= len(keep) - ncols:
             ax.set_xlabel(xlabel, fontsize=8)
             ax.xaxis.set_tick_params(labelbottom=True)
-    handles, labels = {}, []
+    handles: dict[str, Any] = {}
+    labels: list[str] = []
     for ax in axes.flat:
         for art, lab in zip(*ax.get_legend_handles_labels(), strict=True):
             handles.setdefault(lab, art)

@@ -17,6 +17,7 @@ import os
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -248,13 +249,16 @@ def animate(path: str | os.PathLike, skeleton: Skeleton, positions, keypoints=No
     import mpl_toolkits.mplot3d  # noqa: F401
     from matplotlib import animation
 
+    # matplotlib's stubs say int, but both writers take a float frame rate
+    rate: Any = fps / step
+    writer: animation.AbstractMovieWriter
     if out.suffix.lower() == ".mp4":
         if not animation.writers.is_available("ffmpeg"):
             raise RuntimeError(f"cannot write {str(out)!r}: ffmpeg is not installed; "
                                "install ffmpeg or write a .gif")
-        writer = animation.FFMpegWriter(fps=fps / step)
+        writer = animation.FFMpegWriter(fps=rate)
     else:
-        writer = animation.PillowWriter(fps=fps / step)
+        writer = animation.PillowWriter(fps=rate)
     fig = _figure((size, size))
     ax = fig.add_subplot(projection="3d")
     scene = _Scene(ax, skeleton, links, tg, kp is not None)

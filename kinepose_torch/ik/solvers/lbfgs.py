@@ -162,14 +162,14 @@ def _batched_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int
     b, n = u.shape
     dev = u.device
     dense = history is None
-    m = 1 if dense else history
+    m = 1 if history is None else history
     f, g = obj(u)
     active = torch.isfinite(f)
     s_hist = u.new_zeros(b, m, n)
     y_hist = u.new_zeros(b, m, n)
     rho = u.new_zeros(b, m)
     eye = torch.eye(n, dtype=u.dtype, device=dev)
-    hess = eye.expand(b, n, n).clone() if dense else None
+    hess = eye.expand(b if dense else 0, n, n).clone()  # dense BFGS only (else empty)
     fresh = torch.ones(b, dtype=torch.bool, device=dev)  # dense: H is an unscaled identity
     iters = torch.zeros(b, dtype=torch.long, device=dev)
     converged = torch.zeros(b, dtype=torch.bool, device=dev)

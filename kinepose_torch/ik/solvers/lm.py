@@ -144,10 +144,11 @@ class LMSetup:
                          0).sqrt()
         self.tl = torch.nan_to_num(tl, nan=0.0).reshape(b * m, -1, 3)
         self.sw = sw.reshape(b * m, -1)
-        self.prev = self.c2 = self.c2p = self.tw = self.twp = None
+        self.prev: torch.Tensor | None = None
+        self.c2 = self.c2p = self.tw = self.twp = None
         if temporal:
             pmask = torch.zeros(b, dtype=torch.bool, device=x0.device)
-            if has_prev:
+            if problem.previous is not None and has_prev:
                 pmask = (torch.ones_like(pmask) if problem.previous_mask is None
                          else problem.previous_mask.to(x0.device).bool())
                 sk = problem.skeleton
@@ -175,7 +176,7 @@ class LMSetup:
         st["total"] = st["cost"].reshape(nb, mp).sum(-1)
         st["G"] = st["g"].reshape(nb, mp, p_n)
         st["D"] = st["h"].reshape(nb, mp, p_n, p_n)
-        if self.temporal:
+        if self.temporal and self.c2 is not None and self.c2p is not None:
             ct, gt, dt, ut = _temporal(self.lay, st, nb, mp, self.c2, self.c2p, self.prev,
                                        self.tw, self.twp)
             st["total"], st["G"], st["D"] = st["total"] + ct, st["G"] + gt, st["D"] + dt

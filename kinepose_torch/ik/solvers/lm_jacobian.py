@@ -40,7 +40,7 @@ class LMLayout:
         self.n_local = int(problem.local_pairs.shape[0])
         self.n_vec = v_n = int(pairs.shape[0])
         j_n, p_n = sk.num_joints, sk.num_params
-        anc = [set() for _ in range(j_n)]  # strict ancestors
+        anc: list[set[int]] = [set() for _ in range(j_n)]  # strict ancestors
         for j in range(j_n):
             k = sk.parents[j]
             while k >= 0:
@@ -48,7 +48,11 @@ class LMLayout:
                 k = sk.parents[k]
         cols = [(0, a, a) for a in range(3)] + [
             (j, a, p) for p, own in enumerate(sk.param_owners) if p >= 3 for j, a in own]
-        kv, kcol, ia, ib, slot_of = [], [], [], [], {}
+        kv: list[int] = []
+        kcol: list[int] = []
+        ia: list[int] = []
+        ib: list[int] = []
+        slot_of: dict[int, list[int]] = {}
         for v in range(v_n):
             a, b = int(pairs[v, 0]), int(pairs[v, 1])
             for j, ax, p in cols:
@@ -71,16 +75,15 @@ class LMLayout:
                 g2[slot] = ks[1]
             if len(ks) > 2:
                 raise ValueError("dof groups of more than two joints are not supported by solve_lm")
-        f = dict(device=dev)
         self.pairs = pairs.to(dev)
-        self.kv = torch.tensor(kv, dtype=torch.long, **f)
-        self.kcol = torch.tensor(kcol, dtype=torch.long, **f)
-        self.ia = torch.tensor(ia, dtype=torch.long, **f)
-        self.ib = torch.tensor(ib, dtype=torch.long, **f)
-        self.gather1 = torch.tensor(g1, dtype=torch.long, **f)
-        self.gather2 = torch.tensor(g2, dtype=torch.long, **f) if any(
+        self.kv = torch.tensor(kv, dtype=torch.long, device=dev)
+        self.kcol = torch.tensor(kcol, dtype=torch.long, device=dev)
+        self.ia = torch.tensor(ia, dtype=torch.long, device=dev)
+        self.ib = torch.tensor(ib, dtype=torch.long, device=dev)
+        self.gather1 = torch.tensor(g1, dtype=torch.long, device=dev)
+        self.gather2 = torch.tensor(g2, dtype=torch.long, device=dev) if any(
             i < k_n for i in g2) else None
-        self.is_local = (torch.arange(v_n, **f) < self.n_local)
+        self.is_local = (torch.arange(v_n, device=dev) < self.n_local)
         # angle rows -> params (temporal residuals); root rows handled by the root Jacobian
         pidx = sk.param_index.reshape(-1).clone().cpu()
         pidx[:3] = p_n

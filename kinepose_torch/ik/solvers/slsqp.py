@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+from typing import Any
 
 import torch
 
@@ -24,7 +25,7 @@ def _as_float64(problem: IKProblem) -> IKProblem:
     """A float64 copy of the problem (the skeleton is copied, never converted in place)."""
     if problem.init.dtype == torch.float64 and problem.skeleton.lower.dtype == torch.float64:
         return problem
-    fields = {}
+    fields: dict[str, Any] = {}
     for f in dataclasses.fields(problem):
         v = getattr(problem, f.name)
         if torch.is_tensor(v) and v.is_floating_point():
