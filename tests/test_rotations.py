@@ -12,6 +12,7 @@ from kinepose_torch.core.rotations import (
     angle_between,
     euler_axis_frames,
     euler_to_rotmat,
+    euler_twin,
     geodesic_angle,
     rotmat_to_euler,
     rotmat_to_rotvec,
@@ -52,6 +53,18 @@ def test_rotmat_to_euler_vs_scipy(order, dtype):
     tol = 1e-9 if dtype == torch.float64 else 1e-4
     np.testing.assert_allclose(got.numpy(), want, atol=tol)
     np.testing.assert_allclose(got.double().numpy(), a, atol=tol)  # and back to the source
+
+
+@pytest.mark.parametrize("order", ORDERS)
+def test_euler_twin_same_rotation_other_angles(order):
+    a = _angles(64, seed=3)
+    twin = euler_twin(torch.tensor(a, dtype=torch.float64)).numpy()
+    np.testing.assert_allclose(Rotation.from_euler(order, twin).as_matrix(),
+                               Rotation.from_euler(order, a).as_matrix(), atol=1e-12)
+    assert np.all((twin >= -np.pi) & (twin < np.pi))
+    # the middle angle leaves (-pi/2, pi/2): a genuinely different triple
+    assert np.all(np.abs(twin[:, 1]) > np.pi / 2)
+    np.testing.assert_allclose(euler_twin(torch.tensor(twin)).numpy(), a, atol=1e-12)
 
 
 def test_euler_round_trip_batch_shapes():
