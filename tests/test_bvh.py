@@ -14,6 +14,8 @@ from kinepose_torch import Skeleton
 from kinepose_torch.io.bvh import read_bvh, skeleton_from_bvh, write_bvh
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+# our frame (Z up, X forward, Y left) -> the file's: "y" = Y up, Z forward, X left
+_C = {"z": np.eye(3), "y": np.array([[0.0, 1, 0], [0, 0, 1], [1, 0, 0]])}
 
 
 @pytest.fixture()
@@ -35,18 +37,20 @@ def _data(name: str) -> Path:
     return f
 
 
+@pytest.mark.parametrize("up", ["y", "z"])
 @pytest.mark.parametrize("rest_frames", ["baked", "world"])
 @pytest.mark.parametrize("order", ["ZYX", "ZXY", "XYZ"])
 def test_written_bvh_reads_back_through_independent_parser(tmp_path, skeleton64, motion, order,
-                                                           rest_frames):
+                                                           rest_frames, up):
     pybvh = pytest.importorskip("bvh")
     p, root, out = motion
     f = tmp_path / "m.bvh"
     write_bvh(f, skeleton64, fps=30, params=p, root_positions=root, units="cm",
-              channel_order=order, rest_frames=rest_frames)
+              channel_order=order, rest_frames=rest_frames, up=up)
     doc = pybvh.Bvh(f.read_text())
     assert doc.nframes == 12 and abs(doc.frame_time - 1 / 30) < 1e-7
     rest = skeleton64.rest_rotations.numpy()
+    c = _C[up]
     glob = {}
     for name in doc.get_joints_names():  # BVH FK from the other parser's channel values
         chans = [c for c in doc.joint_channels(name) if c.endswith("rotation")]
@@ -56,26 +60,28 @@ def test_written_bvh_reads_back_through_independent_parser(tmp_path, skeleton64,
         parent = doc.joint_parent(name)
         glob[name] = local if parent is None else glob[parent.name] @ local
         j = skeleton64.joint_names.index(name)
-        want = out.global_rotations[:, j].numpy()
+        want = c @ out.global_rotations[:, j].numpy()
         if rest_frames == "world":
-            want = want @ rest[j].T
+            want = want @ rest[j].T @ c.T
         np.testing.assert_allclose(glob[name], want, atol=1e-6)
         if rest_frames == "world" and parent is not None:  # zero channels = our rest pose
             off = np.array(doc.joint_offset(name)) / 100
             pj = skeleton64.parents[j]
-            np.testing.assert_allclose(off, (skeleton64.rest_positions[j]
-                                             - skeleton64.rest_positions[pj]).numpy(), atol=1e-6)
+            np.testing.assert_allclose(off, c @ (skeleton64.rest_positions[j]
+                                                 - skeleton64.rest_positions[pj]).numpy(),
+                                       atol=1e-6)
     assert set(glob) == set(skeleton64.joint_names)
     pos = np.array(doc.frames_joint_channels(skeleton64.joint_names[0],
                                              ["Xposition", "Yposition", "Zposition"]))
-    np.testing.assert_allclose(pos / 100, root.numpy(), atol=1e-6)
+    np.testing.assert_allclose(pos / 100, root.numpy() @ c.T, atol=1e-6)
 
 
 @pytest.mark.parametrize("units,scale", [("m", 1.0), ("cm", 100.0), ("mm", 1000.0)])
 def test_written_bvh_reproduces_fk_positions(tmp_path, skeleton64, motion, units, scale):
     p, root, out = motion
     f = tmp_path / "m.bvh"
-    write_bvh(f, skeleton64, fps=30, params=p, root_positions=root, units=units)
+    write_bvh(f, skeleton64, fps=30, params=p, root_positions=root, units=units,
+              rest_frames="baked", up="z")
     m = read_bvh(f)
     idx = [m.joint_names.index(n) for n in skeleton64.joint_names]
     np.testing.assert_allclose(m.joint_positions()[:, idx] / scale, out.positions.numpy(),
@@ -210,10 +216,188 @@ def test_cmu_round_trip_through_our_writer(tmp_path):
     n = 60
     f = tmp_path / "cmu.bvh"
     write_bvh(f, sk, fps=m.fps, angles=torch.tensor(m.joint_angles()[:n]),
-              root_positions=torch.tensor(m.translations()[:n, 0]), rest_frames="world")
+              root_positions=torch.tensor(m.translations()[:n, 0]), up="z")
     back = read_bvh(f)
     idx = [back.joint_names.index(nm) for nm in m.joint_names]
     np.testing.assert_allclose(back.joint_positions()[:, idx], m.joint_positions()[:n],
                                atol=1e-4)
     np.testing.assert_allclose(back.global_rotations()[:, idx], m.global_rotations()[:n],
                                atol=1e-6)
+
+
+# --- position channels are the joint's translation (replacing its OFFSET) -----------------
+
+def _fixture_bvh(path: Path, rng: np.random.Generator, frames: int = 5) -> None:
+    """A small BVH: non-zero root OFFSET, position channels on every joint (as Bandai-Namco
+    files), a joint with only some position channels, varying channel orders."""
+    joints = [("root", None, [10.0, 90.0, -5.0], "Xposition Yposition Zposition "
+               "Zrotation Xrotation Yrotation"),
+              ("spine", "root", [0.0, 10.0, 0.0], "Xposition Yposition Zposition "
+               "Zrotation Yrotation Xrotation"),
+              ("arm", "spine", [15.0, 5.0, 0.0], "Yposition Xrotation Yrotation Zrotation"),
+              ("hand", "arm", [20.0, 0.0, 0.0], "Xposition Yposition Zposition "
+               "Yrotation Xrotation Zrotation"),
+              ("leg", "root", [-8.0, -5.0, 1.0], "Xposition Yposition Zposition "
+               "Xrotation Zrotation Yrotation")]
+    kids = {n: [k for k, p, _, _ in joints if p == n] for n, _, _, _ in joints}
+    spec = {n: (off, ch) for n, _, off, ch in joints}
+    lines = ["HIERARCHY"]
+
+    def emit(n: str, depth: int) -> None:
+        ind = "  " * depth
+        off, ch = spec[n]
+        lines.append(f"{ind}{'ROOT' if depth == 0 else 'JOINT'} {n}")
+        lines.append(f"{ind}{{")
+        lines.append(f"{ind}  OFFSET {off[0]} {off[1]} {off[2]}")
+        lines.append(f"{ind}  CHANNELS {len(ch.split())} {ch}")
+        for k in kids[n]:
+            emit(k, depth + 1)
+        if not kids[n]:
+            lines.extend([f"{ind}  End Site", f"{ind}  {{", f"{ind}    OFFSET 0 4 0",
+                          f"{ind}  }}"])
+        lines.append(f"{ind}}}")
+
+    emit("root", 0)
+    rows = []
+    for _ in range(frames):
+        row = []
+        for n in ["root", "spine", "arm", "hand", "leg"]:  # file (depth-first) order
+            off, ch = spec[n]
+            for c in ch.split():
+                if c.endswith("position"):  # the joint's translation: near its OFFSET
+                    row.append(off["XYZ".index(c[0])] + (rng.normal(0, 2) if n == "root"
+                                                         else 0.0))
+                else:
+                    row.append(rng.uniform(-120, 120))
+        rows.append(" ".join(f"{v:.6f}" for v in row))
+    lines += ["MOTION", f"Frames: {frames}", "Frame Time: 0.04"] + rows
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _independent_fk(text: str) -> dict[str, np.ndarray]:
+    """World joint positions (T, 3) per joint from the PyPI ``bvh`` parser and scipy, with
+    position channels replacing the OFFSET (Blender's reading)."""
+    pybvh = pytest.importorskip("bvh")
+    doc = pybvh.Bvh(text)
+    rot, pos = {}, {}
+    for name in doc.get_joints_names():
+        chans = doc.joint_channels(name)
+        vals = np.array(doc.frames_joint_channels(name, chans), dtype=float)
+        t = np.tile(np.array(doc.joint_offset(name), dtype=float), (doc.nframes, 1))
+        for k, c in enumerate(chans):
+            if c.endswith("position"):
+                t[:, "XYZ".index(c[0])] = vals[:, k]
+        rc = [k for k, c in enumerate(chans) if c.endswith("rotation")]
+        local = Rotation.from_euler("".join(chans[k][0] for k in rc), vals[:, rc],
+                                    degrees=True).as_matrix()
+        parent = doc.joint_parent(name)
+        if parent is None:
+            rot[name], pos[name] = local, t
+        else:
+            rot[name] = rot[parent.name] @ local
+            pos[name] = pos[parent.name] + np.einsum("tij,tj->ti", rot[parent.name], t)
+    return pos
+
+
+def test_position_channels_replace_the_offset(tmp_path):
+    f = tmp_path / "pos.bvh"
+    _fixture_bvh(f, np.random.default_rng(3))
+    want = _independent_fk(f.read_text())
+    m = read_bvh(f)
+    got = m.joint_positions()
+    for name, p in want.items():
+        np.testing.assert_allclose(got[:, m.joint_names.index(name)], p, atol=1e-9)
+    # Bandai-style channels equal to the OFFSET: bones keep their OFFSET length (not 2x)
+    i, j = m.joint_names.index("hand"), m.joint_names.index("arm")
+    np.testing.assert_allclose(np.linalg.norm(got[:, i] - got[:, j], axis=-1), 20.0, atol=1e-9)
+    # the root's translation is its channels (its OFFSET 10 90 -5 is replaced, not added)
+    np.testing.assert_allclose(got[:, 0], m.motion[:, :3], atol=1e-12)
+
+
+def test_skeleton_from_bvh_and_writer_agree_with_position_channels(tmp_path):
+    f = tmp_path / "pos.bvh"
+    _fixture_bvh(f, np.random.default_rng(4))
+    m = read_bvh(f)
+    want = m.joint_positions()
+    sk = Skeleton(skeleton_from_bvh(m), dtype=torch.float64)
+    angles = torch.tensor(m.joint_angles())
+    root = torch.tensor(m.translations()[:, 0])
+    out = sk(sk.angles_to_params(angles), root_position=root)
+    np.testing.assert_allclose(out.positions.numpy(), want, atol=1e-9)
+    for up in ("y", "z"):
+        g = tmp_path / f"back_{up}.bvh"
+        write_bvh(g, sk, fps=m.fps, angles=angles, root_positions=root, up=up)
+        back = read_bvh(g)
+        idx = [back.joint_names.index(n) for n in m.joint_names]
+        np.testing.assert_allclose(back.joint_positions()[:, idx], want @ _C[up].T, atol=1e-5)
+        ind = _independent_fk(g.read_text())
+        for name in m.joint_names:
+            if name in ind:
+                np.testing.assert_allclose(ind[name], want[:, m.joint_names.index(name)]
+                                           @ _C[up].T, atol=1e-5)
+
+
+def test_varying_position_channels_warn(tmp_path):
+    f = tmp_path / "pos.bvh"
+    _fixture_bvh(f, np.random.default_rng(5))
+    text = f.read_text().splitlines()
+    vals = text[-1].split()
+    vals[6] = str(float(vals[6]) + 3.0)  # the spine's Xposition moves in the last frame
+    text[-1] = " ".join(vals)
+    f.write_text("\n".join(text) + "\n")
+    with pytest.warns(UserWarning, match="spine"):
+        cfg = skeleton_from_bvh(f)
+    assert cfg.joints[1].position[0] == pytest.approx(10.0)  # the median
+
+
+# --- written for animators: Y up, bind pose, on the floor ------------------------------------
+
+def test_default_bvh_is_y_up_bind_pose_on_the_floor(tmp_path, skeleton64, motion):
+    p = motion[0]
+    f = tmp_path / "m.bvh"
+    write_bvh(f, skeleton64, fps=30, params=p)  # no root_positions: root-relative input
+    text = f.read_text()
+    m = read_bvh(f)
+    ours = skeleton64(p).positions.numpy()
+    pos = m.joint_positions()
+    idx = [m.joint_names.index(n) for n in skeleton64.joint_names]
+    # Y up: the file's y is our z; the lowest joint of the clip on the floor, root over 0
+    assert pos[:, idx, 1].min() == pytest.approx(0.0, abs=1e-6)
+    np.testing.assert_allclose(pos[:, 0, [0, 2]], 0.0, atol=1e-9)
+    rel = (ours - ours[:, :1]) @ _C["y"].T
+    np.testing.assert_allclose(pos[:, idx] - pos[:, :1], rel, atol=1e-5)
+    # bind pose: all-zero channels (root kept at its place) = our rest pose, standing
+    zero = text.split("MOTION")[0] + "MOTION\nFrames: 1\nFrame Time: 0.04\n" + " ".join(
+        ["0"] * m.motion.shape[1]) + "\n"
+    rest = _independent_fk(zero)
+    r0 = skeleton64.rest_positions.numpy()
+    for j, name in enumerate(skeleton64.joint_names):
+        np.testing.assert_allclose(rest[name][0], _C["y"] @ (r0[j] - r0[0]), atol=1e-6)
+    # End Sites: feet point forward (+Z in the file), hands continue the forearm (down)
+    z = tmp_path / "zero.bvh"
+    z.write_text(zero)
+    zm = read_bvh(z)
+    zp = zm.joint_positions()[0]
+    foot = zp[zm.joint_names.index("AnkleR_End")] - zp[zm.joint_names.index("AnkleR")]
+    hand = zp[zm.joint_names.index("WristL_End")] - zp[zm.joint_names.index("WristL")]
+    assert foot[2] > 0.1 and abs(foot[1]) < 1e-9 and hand[1] < -0.05
+    assert sum(zm.end_site) == sum(1 for c in skeleton64.joint_children if not c)
+
+
+def test_root_trajectory_world_and_root_relative():
+    from kinepose_torch.io.placement import root_trajectory
+
+    pos = torch.zeros(4, 3, 3, dtype=torch.float64)
+    pos[:, 1, 2] = -0.9  # a foot 0.9 m under the root
+    pos[2, 2, 2] = -1.0  # a lower one in one frame
+    root, world = root_trajectory(pos, torch.zeros(4, 3, dtype=torch.float64))
+    assert not world and torch.allclose(root, torch.tensor([[0, 0, 1.0]] * 4, dtype=root.dtype))
+    still = torch.tensor([[0.0, 0.0, 0.92]] * 4, dtype=torch.float64)  # a lifter's fixed pelvis
+    assert torch.allclose(root_trajectory(pos, still)[0], root)
+    pel = torch.tensor([[1.0, 0, 1], [float("nan")] * 3, [2, 0, 1], [3, 0, 1]],
+                       dtype=torch.float64)
+    root, world = root_trajectory(pos, pel)
+    assert world and torch.equal(root[[0, 2, 3]], pel[[0, 2, 3]])
+    assert torch.isfinite(root).all()
+    with pytest.raises(ValueError, match="pelvis"):
+        root_trajectory(pos, torch.zeros(3, 3))

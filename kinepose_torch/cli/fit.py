@@ -50,6 +50,9 @@ def add_fit_parsers(sub) -> None:
                    help="input units (default: the file's or the format's)")
     f.add_argument("--out-units", choices=["m", "cm", "mm"], default="m",
                    help="units of BVH offsets / translations (default m)")
+    f.add_argument("--bvh-up", choices=["y", "z"], default="y",
+                   help="BVH output: up axis of the file (default y, as Blender and "
+                        "MotionBuilder expect; z keeps ours)")
     f.add_argument("--no-scale", action="store_true",
                    help="keep the skeleton's link lengths (default: scale them to the subject)")
     f.add_argument("--save-skeleton", default=None,
@@ -118,6 +121,7 @@ def fit_file(path: Path, out: Path, args: argparse.Namespace, quiet: bool = Fals
 
     from .. import KinePose, load_skeleton
     from ..eval.metrics import link_direction_error
+    from ..io.placement import root_trajectory
     from ..io.readers import read_keypoints
     from ..keypoints.formats import CANONICAL_NAMES, as_format, joint_points, to_canonical
     from ..keypoints.reference_frames import to_skeleton_frame
@@ -153,8 +157,8 @@ def fit_file(path: Path, out: Path, args: argparse.Namespace, quiet: bool = Fals
     res = KinePose(sk).fit(kpt, keypoint_format=fmt, mode=mode, warm_start=args.warm_start,
                            patch_size=patch, temporal_weight=args.lam, method=args.method,
                            confidence=None if conf is None else torch.as_tensor(conf))
-    root = joint_points(sk, kpt, fmt)[:, 0]  # keypoints' pelvis, metres
-    root = torch.nan_to_num(root - root.nanmean(0) + sk.rest_positions[0], nan=0.0)
+    # world-space input keeps its pelvis; root-relative input stands on the floor
+    root, _ = root_trajectory(res.positions.detach(), joint_points(sk, kpt, fmt)[:, 0])
     canon = to_canonical(kpt, fmt)
     _export(out, sk, res, root, canon, fps, args)
     err = link_direction_error(res.positions, canon, sk, sk.target_indices(list(CANONICAL_NAMES)))
@@ -188,7 +192,8 @@ def _export(out: Path, sk, res, root, canon, fps: float, args: argparse.Namespac
     if suffix == ".bvh":
         from ..io.bvh import write_bvh
 
-        write_bvh(out, sk, root_positions=root, units=args.out_units, **kw)
+        write_bvh(out, sk, root_positions=root, units=args.out_units,
+                  up=getattr(args, "bvh_up", "y"), **kw)
     elif suffix == ".mot":
         from ..io.opensim import write_mot
 

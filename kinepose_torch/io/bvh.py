@@ -1,13 +1,17 @@
 """BVH (Biovision hierarchy): reader, writer, and a skeleton from a BVH hierarchy.
 
-:func:`skeleton_from_bvh` lives in :mod:`.bvh_skeleton` and is re-exported here.
+:func:`skeleton_from_bvh` lives in :mod:`.bvh_skeleton`, :func:`write_bvh` in
+:mod:`.bvh_write`; both are re-exported here.
 
 BVH conventions used throughout: every joint's rest frame is the file's world frame; a joint's
 ``OFFSET`` is its position relative to its parent in the parent's frame; rotation channels
 are *intrinsic* in file order (``Zrotation Xrotation Yrotation`` = ``Rz @ Rx @ Ry``, scipy
-``"ZXY"``), in degrees; position channels translate the joint before it rotates (added to
-the offset, in the parent's frame). FK: ``G_j = G_parent @ R_j``,
-``p_j = p_parent + G_parent @ (offset_j + translation_j)``.
+``"ZXY"``), in degrees; position channels *are* the joint's translation in the parent's
+frame, replacing its ``OFFSET`` component by component (as Blender's importer and
+MotionBuilder read them; an axis without a position channel keeps its ``OFFSET`` value). FK:
+``G_j = G_parent @ R_j``, ``p_j = p_parent + G_parent @ t_j`` with ``t_j`` the joint's
+translation (``OFFSET`` overridden by its position channels), the root's
+``p_root = t_root``.
 """
 
 from __future__ import annotations
@@ -20,29 +24,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..core.motion import unwrap_euler
-from ..core.rotations import rotmat_to_euler, rotmat_to_rotvec
-from .atomic import atomic_write, check_writable
+from ..core.rotations import rotmat_to_rotvec
 from .bvh_skeleton import skeleton_from_bvh
-from .tables import _check_fps, _motion
+from .bvh_write import write_bvh
+from .units import unit_scale
 
 __all__ = ["BvhMotion", "read_bvh", "write_bvh", "skeleton_from_bvh", "unit_scale"]
 
 _CHANNELS = {c.lower(): c for c in ("Xposition", "Yposition", "Zposition",
                                     "Xrotation", "Yrotation", "Zrotation")}
-_UNIT_M = {"m": 1.0, "cm": 0.01, "mm": 0.001}
-
-
-def unit_scale(from_units: str, to_units: str | None) -> float:
-    """Factor turning lengths in ``from_units`` into ``to_units`` (m, cm, mm; None = same)."""
-    if to_units is None or to_units == from_units:
-        return 1.0
-    if from_units not in _UNIT_M or to_units not in _UNIT_M:
-        raise ValueError(f"units: cannot convert {from_units!r} to {to_units!r}; known "
-                         f"{sorted(_UNIT_M)}")
-    return _UNIT_M[from_units] / _UNIT_M[to_units]
-
-
 def _axis_rot(angle: np.ndarray, axis: str) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     o, z = np.ones_like(c), np.zeros_like(c)
@@ -115,11 +105,12 @@ class BvhMotion:
                 if c.endswith(kind)]
 
     def translations(self) -> np.ndarray:
-        """``(T, J, 3)`` offsets plus position channels, file units."""
+        """``(T, J, 3)`` joint translations in the parent's frame, file units: the OFFSETs with
+        each position channel's value in place of its axis' OFFSET component."""
         out = np.broadcast_to(self.offsets, (self.num_frames,) + self.offsets.shape).copy()
         for j in range(self.num_joints):
             for axis, col in self._columns(j, "position"):
-                out[:, j, "XYZ".index(axis)] += self.motion[:, col]
+                out[:, j, "XYZ".index(axis)] = self.motion[:, col]
         return out
 
     def local_rotations(self) -> np.ndarray:
@@ -328,105 +319,3 @@ def read_bvh(path: str | os.PathLike) -> BvhMotion:
         bad = int(np.nonzero(~np.isfinite(motion).all(1))[0][0])
         raise ValueError(f"{src}, line {rows[bad][0]}: non-finite channel value")
     return BvhMotion(names, parents, offsets, list(channels), dt, motion, ends, src)
-
-
-def _dfs(children: list[list[int]]) -> list[int]:
-    order, stack = [], [0]
-    while stack:
-        j = stack.pop()
-        order.append(j)
-        stack.extend(reversed(children[j]))
-    return order
-
-
-def write_bvh(path: str | os.PathLike, skeleton, *, fps: float, local_rotations=None,
-              global_rotations=None, params=None, angles=None, root_positions=None,
-              units: str | None = None, channel_order: str = "ZYX", rest_frames: str = "baked",
-              decimals: int = 6, overwrite: bool = False) -> None:
-    """Write a motion of ``skeleton`` as BVH, atomically.
-
-    Give one of ``local_rotations`` / ``global_rotations`` ``(T, J, 3, 3)``, ``params (T, P)``
-    or ``angles (T, J, 3)``. BVH has no rest rotations, so each joint's rest frame is baked
-    into its channels:
-
-    * ``rest_frames="baked"`` (default): the BVH joint frames *are* our global joint frames
-      ``G_j``; OFFSETs are our ``rest_offsets`` (child in the parent's rest frame) and the
-      channels hold ``L_j @ R_j``. Zero channels then are not our rest pose.
-    * ``rest_frames="world"``: zero channels are our rest pose (OFFSETs = rest position
-      differences in the global frame), channels hold ``Rrest_j R_j Rrest_j^T`` and the BVH
-      frames are ``G_j @ Rrest_j^T``.
-
-    Joint positions match our FK either way. Every joint gets three rotation channels in
-    ``channel_order`` (intrinsic, stated in the file), Euler angles are unwrapped across
-    frames; the root also gets ``X/Y/Zposition`` from ``root_positions`` (or its rest
-    position) and an ``OFFSET`` of 0. Leaf joints end in a zero-length End Site.
-
-    Args:
-        path: Output ``.bvh``.
-        skeleton: The :class:`~kinepose_torch.core.skeleton.Skeleton`.
-        fps: Frames per second.
-        root_positions: optional ``(T, 3)`` root translation, skeleton units (e.g. the
-            keypoints' pelvis).
-        units: Output length units (``"m"``, ``"cm"``, ``"mm"``; None = skeleton units).
-        channel_order: Permutation of ``"XYZ"``.
-        rest_frames: ``"baked"`` or ``"world"`` (above).
-        decimals: Decimals written per value.
-        overwrite: Replace an existing file.
-    """
-    fps = _check_fps(fps)
-    if not (isinstance(channel_order, str) and len(channel_order) == 3
-            and sorted(channel_order) == ["X", "Y", "Z"]):
-        raise ValueError(f"channel_order must be a permutation of 'XYZ', got {channel_order!r}")
-    if rest_frames not in ("baked", "world"):
-        raise ValueError(f"rest_frames must be 'baked' or 'world', got {rest_frames!r}")
-    bad = [n for n in skeleton.joint_names if not n or any(c.isspace() for c in n)]
-    if bad:
-        raise ValueError(f"joint names with whitespace cannot be written to BVH: {bad}")
-    scale = unit_scale(skeleton.config.units, units)
-    check_writable(path, overwrite)
-    m = _motion(skeleton, params, angles, local_rotations, global_rotations, root_positions)
-    loc = m["local_rotations"]
-    t_len = loc.shape[0]
-    rest = torch.as_tensor(skeleton.rest_rotations, dtype=torch.float64).cpu()
-    pos0 = torch.as_tensor(skeleton.rest_positions, dtype=torch.float64).cpu()
-    if rest_frames == "baked":
-        chan_rot = torch.as_tensor(skeleton.rest_local_rotations, dtype=torch.float64).cpu() @ loc
-        offsets = torch.as_tensor(skeleton.rest_offsets, dtype=torch.float64).cpu().clone()
-    else:
-        chan_rot = rest @ loc @ rest.transpose(-1, -2)
-        par = torch.tensor([max(p, 0) for p in skeleton.parents])
-        offsets = pos0 - pos0[par]
-    offsets[0] = 0.0
-    eul = unwrap_euler(rotmat_to_euler(chan_rot, channel_order), channel_order)
-    deg = torch.rad2deg(eul)
-    root = m["positions"][:, 0] if root_positions is not None else pos0[0].expand(t_len, 3)
-    order = _dfs(skeleton.joint_children)
-    data = torch.cat([root * scale, deg[:, order].reshape(t_len, -1)], dim=1).numpy()
-    rot_names = " ".join(f"{c}rotation" for c in channel_order)
-    out = ["HIERARCHY"]
-
-    def emit(j: int, depth: int) -> None:
-        ind = "\t" * depth
-        head = "ROOT" if j == 0 else "JOINT"
-        o = offsets[j].numpy() * scale
-        out.append(f"{ind}{head} {skeleton.joint_names[j]}")
-        out.append(f"{ind}{{")
-        out.append(f"{ind}\tOFFSET {o[0]:.{decimals}f} {o[1]:.{decimals}f} {o[2]:.{decimals}f}")
-        if j == 0:
-            out.append(f"{ind}\tCHANNELS 6 Xposition Yposition Zposition {rot_names}")
-        else:
-            out.append(f"{ind}\tCHANNELS 3 {rot_names}")
-        for c in skeleton.joint_children[j]:
-            emit(c, depth + 1)
-        if not skeleton.joint_children[j]:
-            z = f"{0.0:.{decimals}f}"
-            out.extend([f"{ind}\tEnd Site", f"{ind}\t{{", f"{ind}\t\tOFFSET {z} {z} {z}",
-                        f"{ind}\t}}"])
-        out.append(f"{ind}}}")
-
-    emit(0, 0)
-    out += ["MOTION", f"Frames: {t_len}", f"Frame Time: {1.0 / fps:.8f}"]
-    with atomic_write(path, "w", overwrite=overwrite) as fh:
-        fh.write("\n".join(out) + "\n")
-        np.savetxt(fh, data, fmt=f"%.{decimals}f", delimiter=" ")
-

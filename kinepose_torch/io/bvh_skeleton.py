@@ -35,8 +35,11 @@ def skeleton_from_bvh(source: str | os.PathLike | BvhMotion, rom=None, units: st
     rotation channels becomes an ``euler`` joint with the channels' intrinsic order (missing
     axes appended as non-DOFs), the root a free ``root`` joint, joints without rotation
     channels and End Sites ``fixed`` joints. With this skeleton, ``BvhMotion.joint_angles()``
-    are its ``angles`` and ``BvhMotion.local_rotations()`` its local rotations. Position
-    channels of non-root joints are ignored (with a warning).
+    are its ``angles`` and ``BvhMotion.local_rotations()`` its local rotations. A non-root joint
+    with position channels (its translation, replacing its ``OFFSET``, see :mod:`.bvh`) takes
+    their median over the clip as its rest translation, so that this skeleton's FK reproduces
+    :meth:`BvhMotion.joint_positions` wherever those channels are constant (a warning says
+    when they vary: bone lengths are not fitted).
 
     Args:
         source: A ``.bvh`` path or a :class:`BvhMotion`.
@@ -50,9 +53,20 @@ def skeleton_from_bvh(source: str | os.PathLike | BvhMotion, rom=None, units: st
     from .bvh import BvhMotion, read_bvh  # at call time: bvh.py imports this module
 
     mot = source if isinstance(source, BvhMotion) else read_bvh(source)
-    pos = np.zeros_like(mot.offsets)
+    trans = mot.translations()
+    offsets = mot.offsets.copy()
+    if mot.num_frames:
+        offsets[1:] = np.median(trans[:, 1:], axis=0)
+    spread = np.abs(trans[:, 1:] - offsets[1:]).max(axis=(0, 2)) if mot.num_frames else []
+    tol = 1e-6 * max(1.0, float(np.abs(offsets).max()))
+    varying = [mot.joint_names[j + 1] for j, s in enumerate(spread) if s > tol]
+    if varying:
+        warnings.warn(f"{mot.source}: position channels of joint(s) {varying} vary over the "
+                      "clip; the skeleton takes their median as the rest translation",
+                      stacklevel=2)
+    pos = np.zeros_like(offsets)
     for j, p in enumerate(mot.parents):
-        pos[j] = mot.offsets[j] + (pos[p] if p >= 0 else 0.0)
+        pos[j] = offsets[j] + (pos[p] if p >= 0 else 0.0)
     orders = mot.rotation_orders
     if rom is not None and not isinstance(rom, Mapping):
         rom = {n: {a: tuple(rom) for a in "xyz"} for n in mot.joint_names}
@@ -65,9 +79,6 @@ def skeleton_from_bvh(source: str | os.PathLike | BvhMotion, rom=None, units: st
         d: dict[str, Any] = {
             "name": jn, "parent": None if j == 0 else mot.joint_names[mot.parents[j]],
             "position": [float(v) for v in pos[j]]}
-        if j > 0 and any(c.endswith("position") for c in mot.channels[j]):
-            warnings.warn(f"{mot.source}: position channels of joint {jn!r} are ignored",
-                          stacklevel=2)
         o = orders[j]
         if j == 0:
             d["type"] = "root"
@@ -82,9 +93,9 @@ def skeleton_from_bvh(source: str | os.PathLike | BvhMotion, rom=None, units: st
     data: dict[str, Any] = {"name": name or Path(mot.source).stem, "units": units or "unknown",
                             "joints": joints}
     if loss_vectors:
-        tol = 1e-9 * max(1.0, float(np.abs(mot.offsets).max()))
+        tol = 1e-9 * max(1.0, float(np.abs(offsets).max()))
         data["targets"] = {n: n for n in mot.joint_names}
         data["loss_vectors"] = {"local": [[mot.joint_names[p], mot.joint_names[j]]
                                           for j, p in enumerate(mot.parents)
-                                          if p >= 0 and np.linalg.norm(mot.offsets[j]) > tol]}
+                                          if p >= 0 and np.linalg.norm(offsets[j]) > tol]}
     return parse_skeleton_config(data, source=mot.source)
