@@ -9,12 +9,14 @@ function. Radians and seconds.
 from __future__ import annotations
 
 import math
+import numbers
 
 import torch
 
 from .rotations import euler_twin, rotmat_to_euler, rotmat_to_rotvec
 
 __all__ = [
+    "check_fps",
     "angular_velocity",
     "linear_velocity",
     "global_to_local_rotations",
@@ -24,10 +26,15 @@ __all__ = [
 ]
 
 
-def _dt(fps: float) -> float:
-    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+def check_fps(fps: float) -> float:
+    """``fps`` (frames per second) as a float; ``ValueError`` unless finite and positive."""
+    if not (isinstance(fps, numbers.Real) and math.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be a positive number, got {fps!r}")
-    return 1.0 / float(fps)
+    return float(fps)
+
+
+def _dt(fps: float) -> float:
+    return 1.0 / check_fps(fps)
 
 
 def angular_velocity(rotations: torch.Tensor, fps: float, frame: str = "world",
@@ -97,7 +104,7 @@ def global_to_local_rotations(skeleton, global_rotations: torch.Tensor) -> torch
     Returns:
         ``(..., J, 3, 3)`` reorientations in each joint's rest frame.
     """
-    skeleton._check_joint_tensor(global_rotations, "global_rotations", (3, 3))
+    skeleton.check_joint_tensor(global_rotations, "global_rotations", (3, 3))
     g = global_rotations
     eye = torch.eye(3, dtype=g.dtype, device=g.device).expand(g.shape[:-3] + (1, 3, 3))
     par = torch.tensor([max(p, 0) for p in skeleton.parents], device=g.device)
@@ -115,7 +122,7 @@ def local_rotations_to_angles(skeleton, local_rotations: torch.Tensor) -> torch.
     rotation, the one that best fits the joint's ROM (and keeps non-DOF axes at their fixed
     value) is returned, so a knee bent past 90 degrees stays a pure flexion.
     """
-    skeleton._check_joint_tensor(local_rotations, "local_rotations", (3, 3))
+    skeleton.check_joint_tensor(local_rotations, "local_rotations", (3, 3))
     out = local_rotations.new_zeros(local_rotations.shape[:-2] + (3,))
     first = 1 if skeleton.joint_types[0] == "root" else 0  # else the root is Cardan too
     if first:

@@ -215,7 +215,7 @@ class Skeleton(nn.Module):
 
     def angles_to_params(self, angles: torch.Tensor) -> torch.Tensor:
         """Per-joint angles ``(..., J, 3)`` to flat parameters ``(..., P)`` (first owner wins)."""
-        self._check_joint_tensor(angles, "angles", (3,))
+        self.check_joint_tensor(angles, "angles", (3,))
         first = [own[0] for own in self.param_owners]
         j = torch.tensor([o[0] for o in first], dtype=torch.long, device=angles.device)
         a = torch.tensor([o[1] for o in first], dtype=torch.long, device=angles.device)
@@ -228,7 +228,7 @@ class Skeleton(nn.Module):
         joint's entry holds its Cardan angles about local x, y, z, composed in that joint's
         Euler order.
         """
-        self._check_joint_tensor(angles, "angles", (3,))
+        self.check_joint_tensor(angles, "angles", (3,))
         parts = [rotvec_to_rotmat(angles[..., 0:1, :])] if self._rotvec_root else []
         for order, idx in self._euler_groups:
             sel = angles.index_select(-2, idx.to(angles.device))
@@ -262,7 +262,7 @@ class Skeleton(nn.Module):
             local_rotations: ``(..., J, 3, 3)`` reorientations, each in its joint's rest frame.
             root_position: optional ``(..., 3)`` root translation (default: rest position).
         """
-        self._check_joint_tensor(local_rotations, "local_rotations", (3, 3))
+        self.check_joint_tensor(local_rotations, "local_rotations", (3, 3))
         if root_position is not None:
             batch = tuple(local_rotations.shape[:-3])
             ok = torch.is_tensor(root_position) and root_position.shape[-1:] == (3,)
@@ -286,7 +286,18 @@ class Skeleton(nn.Module):
         g, p = self.forward_kinematics(local, root_position)
         return FKOutput(local_rotations=local, global_rotations=g, positions=p)
 
-    def _check_joint_tensor(self, x: torch.Tensor, name: str, tail: tuple[int, ...]) -> None:
+    def check_joint_tensor(self, x: torch.Tensor, name: str, tail: tuple[int, ...]) -> None:
+        """Validate a per-joint tensor: ``x`` must be a tensor of shape ``(..., J) + tail``.
+
+        Args:
+            x: The tensor to check.
+            name: The argument's name, used in the error message.
+            tail: The per-joint trailing shape, e.g. ``(3,)`` for angles, ``(3, 3)`` for
+                rotations.
+        Raises:
+            ValueError: ``x`` is not a tensor or has another shape (the message names
+                ``name``, the expected and the actual shape).
+        """
         if not torch.is_tensor(x):
             raise ValueError(f"{name}: expected a torch.Tensor, got {type(x).__name__}")
         want = (self.num_joints,) + tail

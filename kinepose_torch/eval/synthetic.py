@@ -46,7 +46,7 @@ import torch
 from ..core.rotations import euler_to_rotmat
 from ..core.skeleton import Skeleton
 from ..keypoints.formats import load_keypoint_format
-from .synthetic_keypoints import _realistic_keypoints, keypoints_from_fk
+from .synthetic_keypoints import keypoints_from_fk, realistic_keypoints
 
 __all__ = [
     "SPEEDS",
@@ -325,7 +325,7 @@ def generate_sequences(skeleton: Skeleton, speeds: list[str] | tuple[str, ...] =
 
     fk = sk(params)
     names = load_keypoint_format(keypoint_format).keypoints
-    kp = _realistic_keypoints(sk, fk.global_rotations, fk.positions, names, g, noise_std,
+    kp = realistic_keypoints(sk, fk.global_rotations, fk.positions, names, g, noise_std,
                               limb_jitter, scale)
     f: dict[str, Any] = dict(device=device, dtype=dtype)
     return SyntheticSet(keypoints=kp.to(**f), gt_params=params.to(**f),

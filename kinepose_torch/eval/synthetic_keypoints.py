@@ -3,7 +3,7 @@
 :func:`keypoints_from_fk` places each keypoint at the FK position of the joint that targets
 it; ``"Nose"``, which has no chain joint, is a point rigidly carried by the head segment (the
 Neck joint's frame), at rest halfway from Neck to Head and 0.9 head-segment lengths forward.
-:func:`_realistic_keypoints` adds the optional realism of :func:`.synthetic.generate_sequences`:
+:func:`realistic_keypoints` adds the optional realism of :func:`.synthetic.generate_sequences`:
 per-frame limb-length jitter (directions kept), a global scale and Gaussian noise, all drawn
 from the caller's ``torch.Generator``. Shapes ``(..., J, 3)`` in, ``(..., K, 3)`` out, in the
 skeleton's frame and units.
@@ -17,7 +17,7 @@ import torch
 
 from ..core.skeleton import Skeleton
 
-__all__ = ["keypoints_from_fk"]
+__all__ = ["keypoints_from_fk", "realistic_keypoints"]
 
 
 def keypoints_from_fk(skeleton: Skeleton, global_rotations: torch.Tensor,
@@ -57,11 +57,24 @@ def _nose(skeleton: Skeleton, g: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
     return p[..., n, :] + (carry @ offset_rest[:, None])[..., 0]
 
 
-def _realistic_keypoints(sk: Skeleton, g_rot: torch.Tensor, pos: torch.Tensor,
-                         names: tuple[str, ...], g: torch.Generator, noise_std: float,
-                         limb_jitter: float, scale: float | tuple[float, float]
-                         ) -> torch.Tensor:
-    """FK keypoints with optional limb-length jitter, global scale and noise."""
+def realistic_keypoints(sk: Skeleton, g_rot: torch.Tensor, pos: torch.Tensor,
+                        names: tuple[str, ...], g: torch.Generator, noise_std: float,
+                        limb_jitter: float, scale: float | tuple[float, float]
+                        ) -> torch.Tensor:
+    """FK keypoints with optional limb-length jitter, global scale and noise.
+
+    Args:
+        sk: The chain.
+        g_rot: ``(S, T, J, 3, 3)`` global joint rotations.
+        pos: ``(S, T, J, 3)`` joint positions (skeleton units).
+        names: Keypoint names of the output format.
+        g: Generator of every random draw (its device is the output's).
+        noise_std: Gaussian noise, in skeleton units before scaling (0: none).
+        limb_jitter: Relative per-frame limb-length jitter (0: none).
+        scale: A global factor, or ``(lo, hi)`` for one uniform factor per sequence.
+    Returns:
+        ``(S, T, K, 3)`` float64 keypoints.
+    """
     kp = keypoints_from_fk(sk, g_rot, pos, names)
     kw: dict[str, Any] = dict(generator=g, dtype=torch.float64, device=g.device)
     if limb_jitter > 0:

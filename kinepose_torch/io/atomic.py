@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-__all__ = ["atomic_write", "check_writable"]
+__all__ = ["atomic_path", "atomic_write", "check_writable"]
 
 
 def check_writable(path: str | os.PathLike, overwrite: bool = False) -> Path:
@@ -40,13 +40,57 @@ def check_writable(path: str | os.PathLike, overwrite: bool = False) -> Path:
 
 
 @contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, overwrite: bool = False) -> Iterator[Path]:
+    """Context manager yielding a temporary path whose file appears at ``path`` on success.
+
+    For writers that want a file name rather than a file object (matplotlib, ffmpeg). The
+    temporary file is hidden, in the same folder (same file system, so the final rename is
+    atomic) and keeps ``path``'s suffix (writers pick the format from it). On a clean exit it
+    is renamed onto ``path``; if the block raises, it is removed and ``path`` is untouched.
+
+    Args:
+        path: Final output file.
+        overwrite: Replace an existing ``path``. Without it the rename refuses to clobber a file
+            even one created by someone else while we were writing.
+    Raises:
+        FileExistsError: ``path`` exists and ``overwrite`` is False.
+        ValueError: see :func:`check_writable`.
+    """
+    p = check_writable(path, overwrite)
+    fd, name = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".tmp{p.suffix}", dir=p.parent)
+    os.close(fd)
+    tmp = Path(name)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
+    try:
+        yield tmp
+        if overwrite:
+            os.replace(tmp, p)
+        else:
+            try:
+                os.link(tmp, p)  # fails if p appeared meanwhile: never clobber
+            except FileExistsError:
+                raise FileExistsError(f"{p} exists; pass overwrite=True (CLI: --force) to "
+                                      "replace it") from None
+            except OSError:  # file systems without hard links
+                if p.exists():
+                    raise FileExistsError(f"{p} exists; pass overwrite=True (CLI: --force) to "
+                                          "replace it") from None
+                os.replace(tmp, p)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+
+
+@contextlib.contextmanager
 def atomic_write(path: str | os.PathLike, mode: str = "w", overwrite: bool = False,
                  newline: str | None = None) -> Iterator[IO]:
     """Context manager yielding a file object whose content appears at ``path`` on success.
 
-    The data go to a hidden temporary file in the same folder (same file system, so the final
-    rename is atomic). On a clean exit the file is flushed, synced and renamed onto ``path``;
-    if the block raises, the temporary file is removed and ``path`` is untouched.
+    Built on :func:`atomic_path`: the data go to a hidden temporary file in the same folder; on
+    a clean exit the file is flushed, synced and renamed onto ``path``; if the block raises,
+    the temporary file is removed and ``path`` is untouched.
 
     Args:
         path: Final output file.
@@ -60,31 +104,10 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", overwrite: bool = Fal
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
-    p = check_writable(path, overwrite)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
-    try:
-        fh: IO = (os.fdopen(fd, "w", encoding="utf-8", newline=newline) if mode == "w"
-                  else os.fdopen(fd, "wb"))
+    with atomic_path(path, overwrite) as tmp:
+        fh: IO = (open(tmp, "w", encoding="utf-8", newline=newline) if mode == "w"
+                  else open(tmp, "wb"))
         with fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
-        if overwrite:
-            os.replace(tmp, p)
-        else:
-            try:
-                os.link(tmp, p)  # fails if p appeared meanwhile: no silent clobbering
-            except FileExistsError:
-                raise FileExistsError(f"{p} exists; pass overwrite=True (CLI: --force) to "
-                                      "replace it") from None
-            except OSError:  # file systems without hard links
-                if p.exists():
-                    raise FileExistsError(f"{p} exists; pass overwrite=True (CLI: --force) to "
-                                          "replace it") from None
-                os.replace(tmp, p)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)

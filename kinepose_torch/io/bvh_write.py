@@ -16,11 +16,11 @@ import os
 import numpy as np
 import torch
 
-from ..core.motion import unwrap_euler
+from ..core.motion import check_fps, unwrap_euler
 from ..core.rotations import rotmat_to_euler
 from .atomic import atomic_write, check_writable
 from .placement import UP_CHOICES, root_trajectory, world_rotation
-from .tables import _check_fps, _motion
+from .tables import motion_arrays
 from .units import unit_scale
 
 __all__ = ["write_bvh", "end_site_offsets"]
@@ -102,7 +102,7 @@ def write_bvh(path: str | os.PathLike, skeleton, *, fps: float, local_rotations=
         ValueError: a bad option, a joint name with whitespace, motion arrays of the wrong
             shape; FileExistsError: ``path`` exists and ``overwrite`` is False.
     """
-    fps = _check_fps(fps)
+    fps = check_fps(fps)
     if not (isinstance(channel_order, str) and len(channel_order) == 3
             and sorted(channel_order) == ["X", "Y", "Z"]):
         raise ValueError(f"channel_order must be a permutation of 'XYZ', got {channel_order!r}")
@@ -115,7 +115,7 @@ def write_bvh(path: str | os.PathLike, skeleton, *, fps: float, local_rotations=
         raise ValueError(f"joint names with whitespace cannot be written to BVH: {bad}")
     scale = unit_scale(skeleton.config.units, units)
     check_writable(path, overwrite)
-    m = _motion(skeleton, params, angles, local_rotations, global_rotations, root_positions)
+    m = motion_arrays(skeleton, params, angles, local_rotations, global_rotations, root_positions)
     loc = m["local_rotations"]
     t_len = loc.shape[0]
     c = world_rotation(up)

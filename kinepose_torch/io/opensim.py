@@ -29,11 +29,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..core.motion import unwrap_euler
+from ..core.motion import check_fps, unwrap_euler
 from ..core.rotations import rotmat_to_euler
 from .atomic import atomic_write, check_writable
 from .bvh import unit_scale
-from .tables import _check_fps, _motion
+from .tables import motion_arrays
 
 __all__ = ["write_mot", "read_mot", "mot_column_names"]
 
@@ -95,7 +95,7 @@ def write_mot(path: str | os.PathLike, skeleton, *, fps: float, params=None, ang
         name: First header line (default: the file stem).
         overwrite: Replace an existing file.
     """
-    fps = _check_fps(fps)
+    fps = check_fps(fps)
     check_writable(path, overwrite)
     cols = mot_column_names(skeleton, root_positions is not None)
     if column_names is not None:
@@ -106,7 +106,7 @@ def write_mot(path: str | os.PathLike, skeleton, *, fps: float, params=None, ang
     bad = [c for c in cols if not c or any(ch.isspace() for ch in c)]
     if bad:
         raise ValueError(f"column names must be non-empty without whitespace: {bad}")
-    m = _motion(skeleton, params, angles, local_rotations, global_rotations, root_positions)
+    m = motion_arrays(skeleton, params, angles, local_rotations, global_rotations, root_positions)
     t_len = m["params"].shape[0]
     parts = []
     if _rotvec_root(skeleton):

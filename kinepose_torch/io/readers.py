@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from ..keypoints.formats import KeypointFormat, as_format
-from .text_readers import _CONF_KEYS, _read_csv, _read_text, _read_trc
+from .text_readers import CONF_KEYS, read_csv_keypoints, read_text_keypoints, read_trc_keypoints
 
 __all__ = ["read_keypoints", "READERS"]
 
@@ -85,7 +85,7 @@ def _read_npz(path: Path, fmt: KeypointFormat | None, key: str | None = None,
                 raise ValueError(f"{path}: cannot tell which array holds the keypoints; "
                                  f"pass key=... (keys: {keys})")
         pts, conf = _split_array(z[key], f"{path}: key {key!r}")
-        for ck in _CONF_KEYS:
+        for ck in CONF_KEYS:
             if conf is None and ck in keys and z[ck].shape == pts.shape[:2]:
                 conf = z[ck].astype(float)
         names = [str(n) for n in z["keypoint_names"]] if "keypoint_names" in keys else None
@@ -186,8 +186,9 @@ def _read_c3d(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ..
     return pts, None, names, {"fps": rate, "units": units, "residual": residual}
 
 
-READERS = {".npy": _read_npy, ".npz": _read_npz, ".txt": _read_text, ".csv": _read_csv,
-           ".json": _read_json, ".trc": _read_trc, ".c3d": _read_c3d}
+READERS = {".npy": _read_npy, ".npz": _read_npz, ".txt": read_text_keypoints,
+           ".csv": read_csv_keypoints, ".json": _read_json, ".trc": read_trc_keypoints,
+           ".c3d": _read_c3d}
 """Suffix -> reader; each returns (points, confidence | None, names | None, meta)."""
 
 

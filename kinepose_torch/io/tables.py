@@ -33,7 +33,6 @@ from __future__ import annotations
 import copy
 import csv
 import json
-import math
 import os
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -41,11 +40,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..core.motion import angular_velocity, complete_motion
+from ..core.motion import angular_velocity, check_fps, complete_motion
 from ..core.rotations import rotmat_to_rotvec
+from ..core.skeleton import Skeleton
 from .atomic import atomic_write, check_writable
 
-__all__ = ["write_npz", "read_npz", "write_csv", "read_csv", "write_motion_csv"]
+__all__ = ["write_npz", "read_npz", "write_csv", "read_csv", "write_motion_csv", "motion_arrays",
+           "float64_skeleton"]
 
 _CSV_HEADER = ["frame", "time", "joint", "quantity", "x", "y", "z", "value"]
 
@@ -60,14 +61,7 @@ def _tensor(x: Any, name: str) -> torch.Tensor | None:
         raise ValueError(f"{name}: not a numeric array ({e})") from e
 
 
-def _check_fps(fps: float) -> float:
-    if not (isinstance(fps, (int, float, np.floating, np.integer)) and math.isfinite(fps)
-            and fps > 0):
-        raise ValueError(f"fps must be a positive number, got {fps!r}")
-    return float(fps)
-
-
-def float64_skeleton(skeleton):
+def float64_skeleton(skeleton: Skeleton) -> Skeleton:
     """A float64 CPU copy of ``skeleton`` (``nn.Module.to`` would change the caller's)."""
     ref = skeleton.rest_positions
     if ref.dtype == torch.float64 and ref.device.type == "cpu":
@@ -75,7 +69,17 @@ def float64_skeleton(skeleton):
     return copy.deepcopy(skeleton).to(device="cpu", dtype=torch.float64)
 
 
-def _motion(skeleton, params, angles, local_rotations, global_rotations, root_positions):
+def motion_arrays(skeleton: Skeleton, params: Any, angles: Any, local_rotations: Any,
+                  global_rotations: Any, root_positions: Any) -> dict[str, torch.Tensor]:
+    """The writers' common input step: float64 CPU motion arrays from whichever is given.
+
+    :func:`~kinepose_torch.core.motion.complete_motion` on a float64 CPU copy of ``skeleton``,
+    for one sequence (``(T, J, 3, 3)`` rotations; any array-like or tensor in).
+
+    Raises:
+        ValueError: an input is not numeric, none is given, or there is not exactly one time
+            axis.
+    """
     sk = float64_skeleton(skeleton)
     arrays = complete_motion(sk, params=_tensor(params, "params"), angles=_tensor(angles, "angles"),
                              local_rotations=_tensor(local_rotations, "local_rotations"),
@@ -105,9 +109,9 @@ def write_npz(path: str | os.PathLike, skeleton, *, fps: float, params=None, ang
         metadata: JSON-serialisable mapping stored under ``metadata``.
         overwrite: Replace an existing file.
     """
-    fps = _check_fps(fps)
+    fps = check_fps(fps)
     check_writable(path, overwrite)
-    m = _motion(skeleton, params, angles, local_rotations, global_rotations, root_positions)
+    m = motion_arrays(skeleton, params, angles, local_rotations, global_rotations, root_positions)
     t = m["positions"].shape[0]
     out: dict[str, Any] = {k: v.numpy() for k, v in m.items()}
     out["angular_velocity"] = angular_velocity(m["global_rotations"], fps).numpy()
@@ -170,7 +174,7 @@ def write_csv(path: str | os.PathLike, joint_names: Sequence[str], fps: float,
             ``(T,)`` (per-frame scalar); all with the same ``T``.
         overwrite: Replace an existing file.
     """
-    fps = _check_fps(fps)
+    fps = check_fps(fps)
     check_writable(path, overwrite)
     names = list(joint_names)
     arrays, t_len = {}, None
@@ -258,10 +262,10 @@ def write_motion_csv(path: str | os.PathLike, skeleton, *, fps: float, params=No
 
     Inputs as in :func:`write_npz`; ``frame_loss`` ``(T,)`` is added as a per-frame scalar.
     """
-    fps = _check_fps(fps)
+    fps = check_fps(fps)
     check_writable(path, overwrite)
-    m = _motion(skeleton, params, angles, local_rotations, global_rotations, root_positions)
-    q = {"position": m["positions"], "angle": m["angles"],
+    m = motion_arrays(skeleton, params, angles, local_rotations, global_rotations, root_positions)
+    q: dict[str, torch.Tensor | None] = {"position": m["positions"], "angle": m["angles"],
          "global_rotvec": rotmat_to_rotvec(m["global_rotations"]),
          "angular_velocity": angular_velocity(m["global_rotations"], fps)}
     if frame_loss is not None:

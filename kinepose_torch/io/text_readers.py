@@ -19,7 +19,10 @@ import numpy as np
 
 from ..keypoints.formats import KeypointFormat
 
-_CONF_KEYS = ("confidence", "scores", "score", "visibility", "conf")
+__all__ = ["CONF_KEYS", "read_text_keypoints", "read_csv_keypoints", "read_trc_keypoints"]
+
+CONF_KEYS = ("confidence", "scores", "score", "visibility", "conf")
+"""Column / key names read as per-keypoint confidence."""
 
 
 def _float(text: str, where: str) -> float:
@@ -31,8 +34,9 @@ def _float(text: str, where: str) -> float:
         raise ValueError(f"{where}: not a number: {text!r}") from None
 
 
-def _read_text(path: Path, fmt: KeypointFormat | None, num_keypoints: int | None = None,
-               **_: Any) -> tuple[Any, ...]:
+def read_text_keypoints(path: Path, fmt: KeypointFormat | None,
+                        num_keypoints: int | None = None, **_: Any) -> tuple[Any, ...]:
+    """KinePose ``.txt``: ``x y z`` lines, frames separated by blank lines (or ``K`` lines)."""
     k = fmt.num_keypoints if fmt is not None else (num_keypoints or 17)
     blocks: list[tuple[int, list[list[float]]]] = []  # (first line, rows)
     current: list[list[float]] = []
@@ -74,8 +78,9 @@ def _find(header: list[str], names: tuple[str, ...]) -> int | None:
     return None
 
 
-def _read_csv(path: Path, fmt: KeypointFormat | None, num_keypoints: int | None = None,
-              **_: Any) -> tuple[Any, ...]:
+def read_csv_keypoints(path: Path, fmt: KeypointFormat | None,
+                       num_keypoints: int | None = None, **_: Any) -> tuple[Any, ...]:
+    """CSV keypoints, tidy or wide layout, with or without a header (see :mod:`.readers`)."""
     with open(path, newline="") as fh:
         rows = [r for r in csv.reader(fh)]
     numbered = [(i, r) for i, r in enumerate(rows, 1) if any(c.strip() for c in r)]
@@ -147,7 +152,7 @@ def _tidy(path: Path, header: list[str], body: list, ixyz: tuple, fmt: KeypointF
           ) -> tuple[Any, ...]:
     fi = _find(header, ("frame", "frame_index", "frame_id", "frame#"))
     ki = _find(header, ("keypoint", "joint", "name", "landmark", "marker"))
-    ci = _find(header, _CONF_KEYS)
+    ci = _find(header, CONF_KEYS)
     if fi is None or ki is None:
         raise ValueError(f"{path}: tidy CSV needs columns 'frame' and 'keypoint' (or 'joint'); "
                          f"header: {header}")
@@ -177,7 +182,8 @@ def _tidy(path: Path, header: list[str], body: list, ixyz: tuple, fmt: KeypointF
     return pts, conf, list(names)
 
 
-def _read_trc(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ...]:
+def read_trc_keypoints(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ...]:
+    """OpenSim ``.trc`` marker file (header rows, then ``Frame# Time x y z ...`` rows)."""
     lines = path.read_text().splitlines()
     if len(lines) < 5 or not lines[0].startswith("PathFileType"):
         raise ValueError(f"{path}:1: not a TRC file (expected 'PathFileType' on line 1)")

@@ -34,7 +34,7 @@ from ..core.config import SkeletonConfig, config_dir, resolve_config
 
 __all__ = ["CANONICAL_FORMAT", "CANONICAL_NAMES", "KeypointFormat", "load_keypoint_format",
            "list_formats", "as_format", "named_points", "to_canonical", "canonical_confidence",
-           "missing_for", "joint_points"]
+           "missing_for", "joint_points", "as_skeleton_config"]
 
 CANONICAL_FORMAT = "h36m17"
 CANONICAL_NAMES: tuple[str, ...] = (
@@ -267,7 +267,12 @@ def canonical_confidence(confidence: Any, fmt: str | KeypointFormat) -> Any:
     return _stack(cols, -1, confidence)
 
 
-def _skeleton_config(skeleton: Any) -> SkeletonConfig:
+def as_skeleton_config(skeleton: Any) -> SkeletonConfig:
+    """The :class:`SkeletonConfig` of a ``Skeleton``, a config, a built-in name or a YAML path.
+
+    Raises:
+        ValueError: ``skeleton`` is none of these.
+    """
     if isinstance(skeleton, SkeletonConfig):
         return skeleton
     if isinstance(skeleton, (str, Path)):
@@ -316,7 +321,7 @@ def missing_for(skeleton: Any, fmt: str | KeypointFormat, *, raise_error: bool =
     Raises:
         ValueError: listing the missing keypoints (when ``raise_error``).
     """
-    cfg = _skeleton_config(skeleton)
+    cfg = as_skeleton_config(skeleton)
     fmt = as_format(fmt)
     missing = []
     for j in _needed_joints(cfg):
@@ -338,7 +343,7 @@ def joint_points(skeleton: Any, points: Any, fmt: str | KeypointFormat) -> Any:
         points: ``(..., K, 3)`` numpy array or tensor in ``fmt`` order.
         fmt: The data's format.
     """
-    cfg = _skeleton_config(skeleton)
+    cfg = as_skeleton_config(skeleton)
     fmt = as_format(fmt)
     if not (_is_torch(points) or isinstance(points, np.ndarray)):
         points = np.asarray(points, dtype=float)

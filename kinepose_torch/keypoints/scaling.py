@@ -20,8 +20,6 @@ kinepose19 ROMs), and the foreshortening trim keeps the straighter frames.
 from __future__ import annotations
 
 import dataclasses
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,8 +28,10 @@ import numpy as np
 import yaml
 
 from ..core.config import SkeletonConfig
-from .formats import KeypointFormat, _skeleton_config, as_format, joint_points
+from ..io.atomic import atomic_write
+from .formats import KeypointFormat, as_format, as_skeleton_config, joint_points
 from .reference_frames import UNIT_SCALE
+from .sides import mirror_name
 
 __all__ = ["LinkLength", "ScalingReport", "robust_length", "scale_skeleton",
            "write_skeleton_yaml"]
@@ -118,20 +118,6 @@ def robust_length(lengths: np.ndarray, outlier_mads: float = 3.0, foreshorten: f
     return float(q50), float(q75 - q25), float(np.median(np.abs(x - q50))), int(len(x))
 
 
-def _mirror(name: str) -> str:
-    """``RHip <-> LHip``, ``left_hip <-> right_hip``, ``KneeR <-> KneeL``."""
-    for a, b in (("left", "right"), ("Left", "Right"), ("LEFT", "RIGHT")):
-        if a in name:
-            return name.replace(a, b)
-        if b in name:
-            return name.replace(b, a)
-    if len(name) > 1 and name[0] in "LR" and name[1].isupper():
-        return {"L": "R", "R": "L"}[name[0]] + name[1:]
-    if len(name) > 1 and name[-1] in "LR" and name[-2].islower():
-        return name[:-1] + {"L": "R", "R": "L"}[name[-1]]
-    return name
-
-
 def scale_skeleton(skeleton_or_config: Any, points: Any, fmt: str | KeypointFormat = "h36m17",
                    *, units: str | None = None, keep_size: bool | None = None,
                    symmetric: bool = False, outlier_mads: float = 3.0,
@@ -160,7 +146,7 @@ def scale_skeleton(skeleton_or_config: Any, points: Any, fmt: str | KeypointForm
         ValueError: bad shapes, unknown units, a skeleton in units other than m/cm/mm, no
             measurable segment.
     """
-    cfg = _skeleton_config(skeleton_or_config)
+    cfg = as_skeleton_config(skeleton_or_config)
     fmt = as_format(fmt)
     units = fmt.default_units if units is None else units
     if units not in UNIT_SCALE:
@@ -204,7 +190,7 @@ def scale_skeleton(skeleton_or_config: Any, points: Any, fmt: str | KeypointForm
     if symmetric:
         by_kp = {(kp_name[a], kp_name[j]): (a, j) for a, j in measured}
         for (ka, kj), s in by_kp.items():
-            m = by_kp.get((_mirror(ka), _mirror(kj)))
+            m = by_kp.get((mirror_name(ka), mirror_name(kj)))
             if m is not None and m != s and np.isfinite(measured[m]) and np.isfinite(measured[s]):
                 used[s] = 0.5 * (measured[s] + measured[m])
     template = {(a, j): float(np.linalg.norm(rest[j] - rest[a])) for a, j, _ in segments}
@@ -247,7 +233,8 @@ def write_skeleton_yaml(config: SkeletonConfig, path: str | Path, overwrite: boo
                         comment: str | None = None) -> Path:
     """Write a chain as a skeleton YAML that ``load_skeleton(path)`` reads back.
 
-    Written to a temporary file beside ``path`` and renamed into place.
+    Written atomically (:func:`~kinepose_torch.io.atomic.atomic_write`); a missing folder is
+    created.
 
     Args:
         config: The chain.
@@ -262,19 +249,10 @@ def write_skeleton_yaml(config: SkeletonConfig, path: str | Path, overwrite: boo
     path = Path(path)
     if path.suffix not in (".yaml", ".yml"):
         raise ValueError(f"path: a skeleton YAML must end in .yaml or .yml, got {path}")
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
     text = yaml.safe_dump(config.to_dict(), sort_keys=False, default_flow_style=None, width=100)
     if comment:
         text = "".join(f"# {line}\n" for line in comment.splitlines()) + text
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_write(path, "w", overwrite=overwrite) as fh:
+        fh.write(text)
     return path

@@ -30,7 +30,15 @@ import numpy as np
 
 from ..core.skeleton import Skeleton
 from .plot3d import align_keypoints, animate, plot_pose_3d
-from .plot_common import _IMAGES, _check, _figure, _mpl, _np, _save, _target
+from .plot_common import (
+    IMAGE_SUFFIXES,
+    check_array,
+    check_target,
+    import_matplotlib,
+    new_figure,
+    save_figure,
+    to_numpy,
+)
 
 __all__ = ["PlotInputs", "from_result", "align_keypoints", "plot_joint_angles",
            "plot_frame_loss", "plot_pose_3d", "animate", "plot_all"]
@@ -71,17 +79,17 @@ def from_result(result: Any, index: int | tuple[int, ...] | None = None) -> Plot
     for name in ("params", "positions", "skeleton"):
         if getattr(result, name, None) is None:
             raise ValueError(f"result: has no attribute {name!r} (expected a FitResult)")
-    lead = tuple(np.shape(_np(result.params))[:-2])
+    lead = tuple(np.shape(to_numpy(result.params))[:-2])
     if lead and index is None:
         raise ValueError(f"result: batched (leading dims {lead}); pass index= to pick a sequence")
     idx = () if index is None else (index if isinstance(index, tuple) else (index,))
 
     def pick(name: str) -> np.ndarray | None:
         v = getattr(result, name, None)
-        return None if v is None else _np(v)[idx]
+        return None if v is None else to_numpy(v)[idx]
 
     def need(name: str) -> np.ndarray:  # checked above: present
-        return _np(getattr(result, name))[idx]
+        return to_numpy(getattr(result, name))[idx]
 
     return PlotInputs(result.skeleton, need("params"), pick("angles"), need("positions"),
                       pick("frame_loss"))
@@ -120,9 +128,9 @@ def plot_joint_angles(path: str | os.PathLike, skeleton: Skeleton, params, fps: 
         ValueError: bad shapes, unknown joint, bad path; ``FileExistsError``: ``path`` exists.
     """
     P = skeleton.num_params
-    q = np.degrees(_check(params, "params", (None, P)))
+    q = np.degrees(check_array(params, "params", (None, P)))
     T = q.shape[0]
-    gt = None if gt_params is None else np.degrees(_check(gt_params, "gt_params", (T, P)))
+    gt = None if gt_params is None else np.degrees(check_array(gt_params, "gt_params", (T, P)))
     keep = list(range(P))
     if joints is not None:
         js = {int(j) if isinstance(j, numbers.Integral) else skeleton.index(str(j))
@@ -132,13 +140,13 @@ def plot_joint_angles(path: str | os.PathLike, skeleton: Skeleton, params, fps: 
         keep = [i for i, own in enumerate(skeleton.param_owners) if any(o[0] in js for o in own)]
         if not keep:
             raise ValueError(f"joints: {list(joints)} have no DOF parameters")
-    out = _target(path, overwrite, _IMAGES)
+    out = check_target(path, overwrite, IMAGE_SUFFIXES)
     t, xlabel = _time_axis(T, fps)
-    lo, hi = np.degrees(_np(skeleton.lower)), np.degrees(_np(skeleton.upper))
+    lo, hi = np.degrees(to_numpy(skeleton.lower)), np.degrees(to_numpy(skeleton.upper))
     ncols = max(1, min(int(ncols), len(keep)))
     nrows = math.ceil(len(keep) / ncols)
     w, h = 3.2 * ncols, 2.1 * nrows + 0.8
-    fig = _figure((w, h), layout=None)  # fixed margins: constrained layout is slow at 28 panels
+    fig = new_figure((w, h), layout=None)  # fixed margins: constrained layout is slow at 28 panels
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True, gridspec_kw=dict(
         left=0.75 / w, right=1 - 0.15 / w, bottom=0.5 / h, top=1 - 0.85 / h, wspace=0.25,
         hspace=0.45))
@@ -183,7 +191,7 @@ def plot_joint_angles(path: str | os.PathLike, skeleton: Skeleton, params, fps: 
                fontsize=8, frameon=False, bbox_to_anchor=(0.5, 1 - 0.32 / h))
     fig.suptitle(title or f"Joint angles ({skeleton.config.name}), ROM shaded", fontsize=11,
                  y=1 - 0.08 / h, va="top")
-    return _save(fig, out, dpi)
+    return save_figure(fig, out, dpi, overwrite)
 
 
 # ---------------------------------------------------------------------------- loss
@@ -201,10 +209,10 @@ def plot_frame_loss(path: str | os.PathLike, frame_loss, fps: float | None = Non
     Returns:
         The written path.
     """
-    loss = np.degrees(_check(frame_loss, "frame_loss", (None,)))
-    out = _target(path, overwrite, _IMAGES)
+    loss = np.degrees(check_array(frame_loss, "frame_loss", (None,)))
+    out = check_target(path, overwrite, IMAGE_SUFFIXES)
     t, xlabel = _time_axis(loss.shape[0], fps)
-    fig = _figure((7.0, 3.0))
+    fig = new_figure((7.0, 3.0))
     ax = fig.add_subplot()
     ax.plot(t, loss, color="tab:blue", lw=1.3, marker="." if loss.size < 60 else None,
             label=label)
@@ -218,7 +226,7 @@ def plot_frame_loss(path: str | os.PathLike, frame_loss, fps: float | None = Non
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, frameon=False)
     ax.set_title(title or "Link-direction loss per frame", fontsize=11)
-    return _save(fig, out, dpi)
+    return save_figure(fig, out, dpi, overwrite)
 
 
 # ---------------------------------------------------------------------------- all at once
@@ -250,14 +258,14 @@ def plot_all(folder: str | os.PathLike, result: Any, keypoints=None, targets=Non
     if not (isinstance(max_frames, int) and max_frames >= 1):
         raise ValueError(f"max_frames: must be a positive int, got {max_frames!r}")
     if keypoints is not None and index is not None and np.ndim(keypoints) > 3:
-        keypoints = _np(keypoints)[index]  # batched keypoints: the same sequence
+        keypoints = to_numpy(keypoints)[index]  # batched keypoints: the same sequence
     names = ["angles.png", "pose3d.png"] + (["loss.png"] if d.frame_loss is not None else [])
     names += [f"animation.{animation}"] if animation else []
     paths = {n: folder / (prefix + n) for n in names}
     for p in paths.values():
-        _target(p, overwrite, _IMAGES + (".gif", ".mp4"))
+        check_target(p, overwrite, IMAGE_SUFFIXES + (".gif", ".mp4"))
     if animation == "mp4":
-        _mpl()
+        import_matplotlib()
         from matplotlib import animation as mpl_animation
 
         if not mpl_animation.writers.is_available("ffmpeg"):

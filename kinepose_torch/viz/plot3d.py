@@ -22,17 +22,18 @@ from typing import Any
 import numpy as np
 
 from ..core.skeleton import Skeleton
+from ..io.atomic import atomic_path
+from ..keypoints.sides import body_side
 from .plot_common import (
-    _COLORS,
-    _IMAGES,
-    _atomic,
-    _check,
-    _figure,
-    _mpl,
-    _np,
-    _save,
-    _side,
-    _target,
+    IMAGE_SUFFIXES,
+    SIDE_COLORS,
+    check_array,
+    check_nonempty,
+    check_target,
+    import_matplotlib,
+    new_figure,
+    save_figure,
+    to_numpy,
 )
 
 __all__ = ["align_keypoints", "plot_pose_3d", "animate"]
@@ -79,8 +80,8 @@ def align_keypoints(skeleton: Skeleton, positions, keypoints, targets=None) -> n
         scaled by RMS spread and centred on the skeleton's centroid.
     """
     J = skeleton.num_joints
-    pos = _check(positions, "positions", (None, J, 3))
-    kp = _check(keypoints, "keypoints", (pos.shape[0], None, 3))
+    pos = check_array(positions, "positions", (None, J, 3))
+    kp = check_array(keypoints, "keypoints", (pos.shape[0], None, 3))
     tg = _targets(skeleton, targets, kp.shape[1])
     if tg is None:
         c_kp, c_sk = np.nanmean(kp, axis=1, keepdims=True), pos.mean(axis=1, keepdims=True)
@@ -109,7 +110,7 @@ def align_keypoints(skeleton: Skeleton, positions, keypoints, targets=None) -> n
 def _targets(skeleton: Skeleton, targets, K: int) -> np.ndarray | None:
     if targets is None:
         return _default_targets(skeleton, K)
-    tg = np.asarray(_np(targets)).astype(np.int64)
+    tg = np.asarray(to_numpy(targets)).astype(np.int64)
     if tg.shape != (skeleton.num_joints,) or tg.max() >= K or tg.min() < -1:
         raise ValueError(f"targets: expected ({skeleton.num_joints},) indices in -1..{K - 1}, "
                          f"got shape {tg.shape}")
@@ -121,7 +122,7 @@ class _Scene:
 
     def __init__(self, ax, skeleton: Skeleton, links: list[tuple[int, int]], tg, with_kp: bool):
         self.links, self.tg = links, tg
-        self.bones = [(p, j, ax.plot([], [], [], lw=2.6, color=_COLORS[_side(
+        self.bones = [(p, j, ax.plot([], [], [], lw=2.6, color=SIDE_COLORS[body_side(
             skeleton.joint_names[j])])[0]) for j, p in enumerate(skeleton.parents) if p >= 0]
         self.joints = ax.plot([], [], [], "o", ms=3, color="0.1", label="fitted skeleton")[0]
         self.kp_lines = [ax.plot([], [], [], lw=1, color="tab:green", alpha=0.8)[0]
@@ -161,10 +162,10 @@ def _limits(ax, pts: np.ndarray, elev: float, azim: float) -> None:
 
 def _pose_inputs(skeleton, positions, keypoints, targets):
     J = skeleton.num_joints
-    pos = _check(positions, "positions", (None, J, 3))
+    pos = check_array(positions, "positions", (None, J, 3))
     if keypoints is None:
         return pos, None, None, []
-    kp_raw = _check(keypoints, "keypoints", (pos.shape[0], None, 3))
+    kp_raw = check_array(keypoints, "keypoints", (pos.shape[0], None, 3))
     tg = _targets(skeleton, targets, kp_raw.shape[1])
     kp = align_keypoints(skeleton, pos, kp_raw, tg)
     return pos, kp, tg, _links(skeleton, tg)
@@ -196,13 +197,13 @@ def plot_pose_3d(path: str | os.PathLike, skeleton: Skeleton, positions, keypoin
     frames = sorted({0, T // 2, T - 1}) if frames is None else [int(f) for f in frames]
     if not frames or any(not -T <= f < T for f in frames):
         raise ValueError(f"frames: indices must lie in 0..{T - 1}, got {frames}")
-    out = _target(path, overwrite, _IMAGES)
-    _mpl()
+    out = check_target(path, overwrite, IMAGE_SUFFIXES)
+    import_matplotlib()
     import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3d projection)
 
     ncols = max(1, min(int(ncols), len(frames)))
     nrows = math.ceil(len(frames) / ncols)
-    fig = _figure((3.4 * ncols, 3.6 * nrows + 0.3))
+    fig = new_figure((3.4 * ncols, 3.6 * nrows + 0.3))
     for k, f in enumerate(frames):
         ax = fig.add_subplot(nrows, ncols, k + 1, projection="3d")
         scene = _Scene(ax, skeleton, links, tg, kp is not None)
@@ -214,7 +215,7 @@ def plot_pose_3d(path: str | os.PathLike, skeleton: Skeleton, positions, keypoin
         if k == 0:
             ax.legend(fontsize=7, loc="upper left", frameon=False)
     fig.suptitle(title or "Fitted skeleton over keypoints (skeleton units)", fontsize=11)
-    return _save(fig, out, dpi)
+    return save_figure(fig, out, dpi, overwrite)
 
 
 # ---------------------------------------------------------------------------- animation
@@ -244,8 +245,8 @@ def animate(path: str | os.PathLike, skeleton: Skeleton, positions, keypoints=No
         raise ValueError(f"fps: must be a positive number, got {fps!r}")
     if not (isinstance(step, int) and step >= 1):
         raise ValueError(f"step: must be a positive int, got {step!r}")
-    out = _target(path, overwrite, (".gif", ".mp4"))
-    matplotlib, _, _ = _mpl()
+    out = check_target(path, overwrite, (".gif", ".mp4"))
+    matplotlib, _, _ = import_matplotlib()
     import mpl_toolkits.mplot3d  # noqa: F401
     from matplotlib import animation
 
@@ -259,15 +260,17 @@ def animate(path: str | os.PathLike, skeleton: Skeleton, positions, keypoints=No
         writer = animation.FFMpegWriter(fps=rate)
     else:
         writer = animation.PillowWriter(fps=rate)
-    fig = _figure((size, size))
+    fig = new_figure((size, size))
     ax = fig.add_subplot(projection="3d")
     scene = _Scene(ax, skeleton, links, tg, kp is not None)
     _limits(ax, pos if kp is None else np.concatenate([pos, kp], axis=1), elev, azim)
     ax.legend(fontsize=7, loc="upper left", frameon=False)
     label = ax.set_title("", fontsize=9)
-    with _atomic(out) as tmp, writer.saving(fig, tmp, dpi):
-        for f in range(0, pos.shape[0], step):
-            scene.update(pos[f], None if kp is None else kp[f])
-            label.set_text(f"frame {f} ({f / fps:.2f} s)")
-            writer.grab_frame()
+    with atomic_path(out, overwrite) as tmp:
+        with writer.saving(fig, tmp, dpi):
+            for f in range(0, pos.shape[0], step):
+                scene.update(pos[f], None if kp is None else kp[f])
+                label.set_text(f"frame {f} ({f / fps:.2f} s)")
+                writer.grab_frame()
+        check_nonempty(tmp, out)
     return out
