@@ -35,6 +35,11 @@ class IKProblem:
         previous: optional ``(B, P)`` fixed parameters of the frame before the patch (patch
             stitching, paper Fig. 5).
         previous_mask: optional ``(B,)`` bool, which problems have a ``previous`` frame.
+        temporal_weights: optional ``(B, M-1, J)`` non-negative multipliers of the temporal
+            term per frame step and joint (:mod:`~kinepose_torch.ik.temporal_weights`);
+            None = 1 everywhere (the paper's uniform term).
+        robust_eps: optional ``(B, V)`` per-vector floor of the chord in the LM's robust
+            rounds (local then global vectors; e.g. the vector's noise), radians.
     """
 
     skeleton: Skeleton
@@ -48,6 +53,8 @@ class IKProblem:
     temporal_weight: torch.Tensor
     previous: torch.Tensor | None = None
     previous_mask: torch.Tensor | None = None
+    temporal_weights: torch.Tensor | None = None
+    robust_eps: torch.Tensor | None = None
 
     @property
     def batch(self) -> int:

@@ -100,6 +100,19 @@ def _temporal_weights(setup: LMSetup, x: torch.Tensor, huber: float):
     return tw, twp
 
 
+def _robust_floor(problem: IKProblem, eps: float, base: torch.Tensor) -> torch.Tensor:
+    """Chord floor of the robust rounds, ``(N, V)`` or a scalar tensor: ``eps``, raised per
+    vector to ``problem.robust_eps (B, V)`` where given."""
+    if problem.robust_eps is None:
+        return base.new_tensor(eps)
+    b, m = problem.init.shape[:2]
+    per = problem.robust_eps.to(base)
+    if tuple(per.shape) != (b, base.shape[-1]):
+        raise ValueError(f"problem.robust_eps: expected shape {(b, base.shape[-1])}, got "
+                         f"{tuple(per.shape)}")
+    return per.clamp_min(eps)[:, None].expand(b, m, -1).reshape(base.shape)
+
+
 def _retract(lay: LMLayout, st: dict, step: torch.Tensor, lower, upper) -> torch.Tensor:
     """Apply a step ``(N, P)``: manifold update of the root, projected update of the rest."""
     x = st["x"]
@@ -145,7 +158,14 @@ class LMSetup:
         self.tl = torch.nan_to_num(tl, nan=0.0).reshape(b * m, -1, 3)
         self.sw = sw.reshape(b * m, -1)
         self.prev: torch.Tensor | None = None
-        self.c2 = self.c2p = self.tw = self.twp = None
+        self.c2 = self.c2p = self.tw = self.twp = self.tw0 = None
+        if temporal and problem.temporal_weights is not None:
+            tw0 = problem.temporal_weights.to(x0)
+            if tuple(tw0.shape) != (b, m - 1, problem.skeleton.num_joints):
+                raise ValueError(f"problem.temporal_weights: expected shape "
+                                 f"{(b, m - 1, problem.skeleton.num_joints)}, got "
+                                 f"{tuple(tw0.shape)}")
+            self.tw = self.tw0 = tw0.repeat_interleave(3, -1)
         if temporal:
             pmask = torch.zeros(b, dtype=torch.bool, device=x0.device)
             if problem.previous is not None and has_prev:
@@ -163,7 +183,7 @@ class LMSetup:
         new.__dict__.update(self.__dict__)
         f = (keep[:, None] * self.mp + torch.arange(self.mp, device=keep.device)).reshape(-1)
         new.tl, new.sw, new.nb = self.tl.index_select(0, f), self.sw.index_select(0, f), len(keep)
-        for k in ("prev", "c2", "c2p", "tw", "twp"):
+        for k in ("prev", "c2", "c2p", "tw", "twp", "tw0"):
             if getattr(self, k) is not None:
                 setattr(new, k, getattr(self, k).index_select(0, keep))
         return new
@@ -248,13 +268,16 @@ def solve_lm(problem: IKProblem, max_iter: int = 20, tol: float = 1e-6,
         setup = LMSetup(problem)
         x, iters, converged = _iterate(setup, int(max_iter), float(tol), float(damping), opt)
         base = setup.sw
+        eps = _robust_floor(problem, float(opt["robust_eps"]), base)
         # IRLS rounds: chord^2 / chord -> the paper's L1 angles
         for _ in range(int(opt["robust"]) if max_iter > 0 else 0):
             st = lm_state(problem, setup.lay, x, setup.tl, base, False)
             chord = torch.where(base > 0, st["r"].norm(dim=-1) / base.clamp_min(1e-30), 0.0)
-            setup.sw = base * chord.clamp_min(float(opt["robust_eps"])).rsqrt()
+            setup.sw = base * torch.maximum(chord, eps).rsqrt()
             if setup.temporal and opt["huber"]:
                 setup.tw, setup.twp = _temporal_weights(setup, x, float(opt["huber"]))
+                if setup.tw0 is not None:
+                    setup.tw = setup.tw * setup.tw0
             cap = min(int(opt["robust_iter"] or max_iter), int(max_iter))
             x, more, converged = _iterate(setup, cap, float(tol), float(damping), opt, x0=x)
             iters = iters + more
