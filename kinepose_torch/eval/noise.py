@@ -87,14 +87,14 @@ def keypoint_noise(keypoints: torch.Tensor, std: float, kind: str = "iid",
                          f"{tuple(keypoints.shape)}")
     g = generator if generator is not None else torch.Generator().manual_seed(0)
     shape = tuple(keypoints.shape)
-    f = dict(dtype=torch.float64, device=g.device)
+    f64, dev = torch.float64, g.device
     if kind == "iid":
-        out = std * torch.randn(shape, generator=g, **f)
+        out = std * torch.randn(shape, generator=g, dtype=f64, device=dev)
     else:
         part = std / math.sqrt(3.0)
         bias_shape = shape[:-3] + (1,) + shape[-2:]
-        bias = torch.randn(bias_shape, generator=g, **f)
+        bias = torch.randn(bias_shape, generator=g, dtype=f64, device=dev)
         drift = smooth_noise(shape, -3, drift_frames, g)
-        jitter = torch.randn(shape, generator=g, **f)
+        jitter = torch.randn(shape, generator=g, dtype=f64, device=dev)
         out = part * (bias + drift + jitter)
     return out.to(dtype=keypoints.dtype, device=keypoints.device)
