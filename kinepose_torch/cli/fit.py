@@ -7,11 +7,17 @@ import sys
 import time
 from pathlib import Path
 
+from ..core.units import KEYPOINT_UNITS, UNIT_M
+from ..ik.fitter import MODES
+from ..ik.solvers import METHODS
+from ..io.placement import UP_CHOICES
+from ..io.readers import READERS
+from ..keypoints.formats import AXES
+
 __all__ = ["add_fit_parsers", "run_command", "fit_file"]
 
-AXES = ["x", "y", "z", "-x", "-y", "-z"]
-OUT_TYPES = (".bvh", ".mot", ".npz", ".csv")
-IN_TYPES = (".npy", ".npz", ".txt", ".csv", ".json", ".trc", ".c3d")
+OUT_TYPES = (".bvh", ".mot", ".npz", ".csv")  # what _export writes
+IN_TYPES = tuple(READERS)
 
 
 def add_fit_parsers(sub) -> None:
@@ -19,8 +25,8 @@ def add_fit_parsers(sub) -> None:
     f = sub.add_parser(
         "fit", help="fit a keypoint file (or every file in a folder) and export the motion",
         description="Fit the skeleton to 3D keypoints and write joint orientations. INPUT is a "
-                    "keypoint file (.npy .npz .txt .csv .json .trc .c3d) or a folder of them; "
-                    "OUT a file (.bvh .mot .npz .csv) or, for a folder, an output folder.")
+                    f"keypoint file ({' '.join(IN_TYPES)}) or a folder of them; "
+                    f"OUT a file ({' '.join(OUT_TYPES)}) or, for a folder, an output folder.")
     f.add_argument("input", help="keypoint file or folder")
     f.add_argument("--out", required=True, help="output file (.bvh/.mot/.npz/.csv) or folder")
     f.add_argument("--ext", default="bvh", choices=[e[1:] for e in OUT_TYPES],
@@ -29,7 +35,7 @@ def add_fit_parsers(sub) -> None:
                    help="keypoint format of the input (see `kinepose formats`; default h36m17)")
     f.add_argument("--skeleton", default="kinepose19",
                    help="built-in skeleton name or skeleton YAML path (default kinepose19)")
-    f.add_argument("--mode", choices=["frame", "patch", "sequence"], default=None,
+    f.add_argument("--mode", choices=MODES, default=None,
                    help="algorithm: frame (paper 1a/1b), patch (paper 2), sequence (default)")
     f.add_argument("--temporal", action="store_true",
                    help="temporal fit: patches with --patch M, else the whole sequence")
@@ -38,19 +44,19 @@ def add_fit_parsers(sub) -> None:
     f.add_argument("--patch", type=int, default=None, help="patch size M (implies --mode patch)")
     f.add_argument("--lambda", dest="lam", type=float, default=None,
                    help="temporal weight lambda, motion-scaled (default 0.5 sequence, 0.1 patch)")
-    f.add_argument("--method", default="lm", choices=["lm", "lbfgs", "slsqp"],
+    f.add_argument("--method", default="lm", choices=METHODS,
                    help="solver (default lm)")
     f.add_argument("--fps", type=float, default=None,
                    help="frame rate (default: from the file, else 50)")
-    f.add_argument("--up-axis", choices=AXES, default=None,
+    f.add_argument("--up-axis", choices=AXES[:6], default=None,
                    help="input up axis (default: the format's)")
-    f.add_argument("--forward-axis", choices=AXES, default=None,
+    f.add_argument("--forward-axis", choices=AXES[:6], default=None,
                    help="input forward axis (default: the format's)")
-    f.add_argument("--units", choices=["m", "cm", "mm", "normalized"], default=None,
+    f.add_argument("--units", choices=KEYPOINT_UNITS, default=None,
                    help="input units (default: the file's or the format's)")
-    f.add_argument("--out-units", choices=["m", "cm", "mm"], default="m",
+    f.add_argument("--out-units", choices=tuple(UNIT_M), default="m",
                    help="units of BVH offsets / translations (default m)")
-    f.add_argument("--bvh-up", choices=["y", "z"], default="y",
+    f.add_argument("--bvh-up", choices=UP_CHOICES, default="y",
                    help="BVH output: up axis of the file (default y, as Blender and "
                         "MotionBuilder expect; z keeps ours)")
     f.add_argument("--no-scale", action="store_true",

@@ -8,6 +8,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..ik.fitter import MODES
+from ..ik.solvers import METHODS
+
 __all__ = ["main", "build_parser"]
 
 _EPILOG = """examples:
@@ -31,9 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="generate the paper's 24 synthetic sequences, fit them, "
                        "print accuracy (MPJAS) and speed")
-    d.add_argument("--method", default="lm", choices=["lm", "lbfgs", "slsqp"],
+    d.add_argument("--method", default="lm", choices=METHODS,
                    help="solver (default: lm)")
-    d.add_argument("--mode", default="sequence", choices=["frame", "patch", "sequence"],
+    d.add_argument("--mode", default="sequence", choices=MODES,
                    help="algorithm (default: sequence)")
     d.add_argument("--patch", type=int, default=5, help="patch size M for --mode patch")
     d.add_argument("--lambda", dest="lam", type=float, default=None,

@@ -25,9 +25,9 @@ import numpy as np
 import torch
 
 from ..core.rotations import rotmat_to_rotvec
+from ..core.units import unit_scale
 from .bvh_skeleton import skeleton_from_bvh
 from .bvh_write import write_bvh
-from .units import unit_scale
 
 __all__ = ["BvhMotion", "read_bvh", "write_bvh", "skeleton_from_bvh", "unit_scale"]
 

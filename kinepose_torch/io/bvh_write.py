@@ -18,10 +18,10 @@ import torch
 
 from ..core.motion import check_fps, unwrap_euler
 from ..core.rotations import rotmat_to_euler
+from ..core.units import unit_scale
 from .atomic import atomic_write, check_writable
 from .placement import UP_CHOICES, root_trajectory, world_rotation
 from .tables import motion_arrays
-from .units import unit_scale
 
 __all__ = ["write_bvh", "end_site_offsets"]
 

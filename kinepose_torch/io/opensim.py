@@ -31,8 +31,8 @@ import torch
 
 from ..core.motion import check_fps, unwrap_euler
 from ..core.rotations import rotmat_to_euler
+from ..core.units import unit_scale
 from .atomic import atomic_write, check_writable
-from .bvh import unit_scale
 from .tables import motion_arrays
 
 __all__ = ["write_mot", "read_mot", "mot_column_names"]

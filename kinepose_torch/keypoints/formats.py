@@ -31,6 +31,7 @@ import numpy as np
 import yaml
 
 from ..core.config import SkeletonConfig, config_dir, resolve_config
+from ..core.units import KEYPOINT_UNITS
 
 __all__ = ["CANONICAL_FORMAT", "CANONICAL_NAMES", "KeypointFormat", "load_keypoint_format",
            "list_formats", "as_format", "named_points", "to_canonical", "canonical_confidence",
@@ -41,7 +42,6 @@ CANONICAL_NAMES: tuple[str, ...] = (
     "Hip", "RHip", "RKnee", "RAnkle", "LHip", "LKnee", "LAnkle", "Spine", "Thorax", "Nose",
     "Head", "LShoulder", "LElbow", "LWrist", "RShoulder", "RElbow", "RWrist")
 AXES = ("x", "y", "z", "-x", "-y", "-z", "+x", "+y", "+z")
-UNITS = ("m", "cm", "mm", "normalized")
 _KEYS = {"name", "description", "source", "keypoints", "derived", "targets", "anterior",
          "default_up_axis", "default_forward_axis", "default_units"}
 
@@ -121,8 +121,8 @@ def _validate(fmt: KeypointFormat, where: str) -> None:
                      ("default_forward_axis", fmt.default_forward_axis)):
         if val is not None and val not in AXES:
             raise ValueError(f"{where}: key '{key}' must be one of {AXES[:6]}, got {val!r}")
-    if fmt.default_units not in UNITS:
-        raise ValueError(f"{where}: key 'default_units' must be one of {UNITS}, "
+    if fmt.default_units not in KEYPOINT_UNITS:
+        raise ValueError(f"{where}: key 'default_units' must be one of {KEYPOINT_UNITS}, "
                          f"got {fmt.default_units!r}")
 
 

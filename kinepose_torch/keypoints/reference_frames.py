@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from ..core.units import KEYPOINT_UNITS, UNIT_SCALE
 from .formats import (
     AXES,
     CANONICAL_NAMES,
-    UNITS,
     KeypointFormat,
     as_format,
     named_points,
@@ -37,7 +37,6 @@ from .formats import (
 __all__ = ["UNIT_SCALE", "axis_vector", "default_forward", "frame_rotation", "frame_defaults",
            "to_skeleton_frame", "estimate_up_axis", "check_up_axis", "check_handedness"]
 
-UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001, "normalized": 1.0}
 """Metres per unit; ``"normalized"`` is kept as is (the fit is scale-free)."""
 
 _CANON = {n: k for k, n in enumerate(CANONICAL_NAMES)}
@@ -139,8 +138,8 @@ def to_skeleton_frame(points: Any, up_axis: str | None = None, forward_axis: str
             forward_axis = f.default_forward_axis
     if units is None:
         units = f.default_units if f is not None else "m"
-    if units not in UNITS:
-        raise ValueError(f"units: must be one of {UNITS}, got {units!r}")
+    if units not in UNIT_SCALE:
+        raise ValueError(f"units: must be one of {KEYPOINT_UNITS}, got {units!r}")
     m = frame_rotation(up_axis, forward_axis, handedness) * UNIT_SCALE[units]
     if f is not None and check:
         check_up_axis(points, up_axis, f)

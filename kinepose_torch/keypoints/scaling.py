@@ -28,9 +28,9 @@ import numpy as np
 import yaml
 
 from ..core.config import SkeletonConfig
+from ..core.units import KEYPOINT_UNITS, UNIT_M, UNIT_SCALE
 from ..io.atomic import atomic_write
 from .formats import KeypointFormat, as_format, as_skeleton_config, joint_points
-from .reference_frames import UNIT_SCALE
 from .sides import mirror_name
 
 __all__ = ["LinkLength", "ScalingReport", "robust_length", "scale_skeleton",
@@ -150,9 +150,9 @@ def scale_skeleton(skeleton_or_config: Any, points: Any, fmt: str | KeypointForm
     fmt = as_format(fmt)
     units = fmt.default_units if units is None else units
     if units not in UNIT_SCALE:
-        raise ValueError(f"units: must be one of {sorted(UNIT_SCALE)}, got {units!r}")
-    if cfg.units not in ("m", "cm", "mm"):
-        raise ValueError(f"skeleton {cfg.name!r}: units {cfg.units!r} not one of m, cm, mm")
+        raise ValueError(f"units: must be one of {KEYPOINT_UNITS}, got {units!r}")
+    if cfg.units not in UNIT_M:
+        raise ValueError(f"skeleton {cfg.name!r}: units {cfg.units!r} not one of {list(UNIT_M)}")
     if type(points).__module__.startswith("torch"):
         points = points.detach().cpu().double().numpy()
     pts = np.asarray(points, dtype=float)

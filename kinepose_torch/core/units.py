@@ -1,11 +1,17 @@
-"""Length units of the file formats: metres, centimetres, millimetres."""
+"""Length units: the one table of the units skeletons, keypoints and file formats use."""
 
 from __future__ import annotations
 
-__all__ = ["unit_scale", "UNIT_M"]
+__all__ = ["UNIT_M", "UNIT_SCALE", "KEYPOINT_UNITS", "unit_scale"]
 
 UNIT_M = {"m": 1.0, "cm": 0.01, "mm": 0.001}
-"""Metres per unit."""
+"""Metres per unit, for the physical length units."""
+
+UNIT_SCALE = {**UNIT_M, "normalized": 1.0}
+"""Metres per unit of keypoint data; ``"normalized"`` (scale-free data) is kept as is."""
+
+KEYPOINT_UNITS = tuple(UNIT_SCALE)
+"""Units keypoint data may be in: ``("m", "cm", "mm", "normalized")``."""
 
 
 def unit_scale(from_units: str, to_units: str | None) -> float:
