@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from kinepose_torch.core.config import load_skeleton_config
-from kinepose_torch.core.fk import tree_levels
+from kinepose_torch.core.fk import forward_kinematics, tree_levels
 from kinepose_torch.core.skeleton import Skeleton, load_skeleton
 
 BATCH_SHAPES = [(), (1,), (4,), (2, 3)]
@@ -203,6 +203,27 @@ def test_root_position_batches(shape, skeleton, make_params, gen):
     moved = skeleton(params, root_position=root).positions
     base = skeleton(params).positions
     torch.testing.assert_close(moved - root[..., None, :], base - base[..., :1, :])
+
+
+def test_per_frame_offsets_match_frame_by_frame(skeleton, make_params, gen):
+    """(T, J, 3) offsets (BVH position channels) equal T separate FKs with (J, 3) offsets."""
+    sk = skeleton
+    params = make_params(sk, (5,), gen)
+    local = sk.params_to_local_rotations(params)
+    offsets = sk.rest_offsets * (1 + 0.3 * torch.rand((5, sk.num_joints, 1), generator=gen,
+                                                      dtype=torch.float64))
+    order, slices, parent_pos = tree_levels(sk.parents)
+    layout = (torch.tensor(order), torch.argsort(torch.tensor(order)), slices,
+              torch.tensor(parent_pos))
+    g, p = forward_kinematics(local, sk.rest_local_rotations, offsets, *layout)
+    for t in range(5):
+        gt, pt = forward_kinematics(local[t], sk.rest_local_rotations, offsets[t], *layout)
+        torch.testing.assert_close(g[t], gt, rtol=0, atol=1e-14)
+        torch.testing.assert_close(p[t], pt, rtol=0, atol=1e-14)
+    # the rest offsets for every frame reproduce the skeleton's own FK
+    g0, p0 = forward_kinematics(local, sk.rest_local_rotations,
+                                sk.rest_offsets.expand(5, -1, -1), *layout)
+    torch.testing.assert_close(p0, sk(params).positions, rtol=0, atol=1e-14)
 
 
 def test_float32_matches_float64(make_params, gen):

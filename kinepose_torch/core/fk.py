@@ -59,7 +59,8 @@ def forward_kinematics(
         rest_local_rotations: ``(J, 3, 3)`` rest rotation of each joint relative to its parent
             (the root's is its global rest rotation).
         rest_offsets: ``(J, 3)`` rest offset of each joint in its parent's rest frame (the
-            root's is its rest position).
+            root's is its rest position), or ``(..., J, 3)`` offsets that change per batch
+            element (e.g. BVH position channels), broadcast against ``local_rotations``.
         order, inverse_order, slices, parent_pos: breadth-first layout from
             :func:`tree_levels` (``order``/``inverse_order``/``parent_pos`` as long tensors).
         root_position: optional ``(..., 3)`` root translation replacing the rest position.
@@ -69,18 +70,18 @@ def forward_kinematics(
     """
     rot = local_rotations.index_select(-3, order)
     a = rest_local_rotations.index_select(0, order).to(rot) @ rot  # L_j @ R_j
-    off = rest_offsets.index_select(0, order).to(rot)
-    batch = rot.shape[:-3]
-    g = a[..., 0:1, :, :]
+    off = rest_offsets.index_select(-2, order).to(rot)
+    batch = torch.broadcast_shapes(rot.shape[:-3], off.shape[:-2])
+    g = a[..., 0:1, :, :].expand(batch + (1, 3, 3))
     if root_position is None:
-        p = off[0:1].expand(batch + (1, 3))
+        p = off[..., 0:1, :].expand(batch + (1, 3))
     else:
         p = root_position.to(rot)[..., None, :].expand(batch + (1, 3))
     for start, end in slices[1:]:
         pp = parent_pos[start:end]
         g_par = g.index_select(-3, pp)
         g_new = g_par @ a[..., start:end, :, :]
-        p_new = p.index_select(-2, pp) + (g_par @ off[start:end, :, None])[..., 0]
+        p_new = p.index_select(-2, pp) + (g_par @ off[..., start:end, :, None])[..., 0]
         g = torch.cat([g, g_new], dim=-3)
         p = torch.cat([p, p_new], dim=-2)
     return g.index_select(-3, inverse_order), p.index_select(-2, inverse_order)

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..core.fk import forward_kinematics, tree_levels
 from ..core.rotations import rotmat_to_rotvec
 from ..core.units import unit_scale
 from .bvh_skeleton import skeleton_from_bvh
@@ -122,15 +123,15 @@ class BvhMotion:
         return out
 
     def _fk(self) -> tuple[np.ndarray, np.ndarray]:
-        loc, tr = self.local_rotations(), self.translations()
-        g, p = np.empty_like(loc), np.empty_like(tr)
-        for j, par in enumerate(self.parents):
-            if par < 0:
-                g[:, j], p[:, j] = loc[:, j], tr[:, j]
-            else:
-                g[:, j] = g[:, par] @ loc[:, j]
-                p[:, j] = p[:, par] + (g[:, par] @ tr[:, j, :, None])[..., 0]
-        return g, p
+        """The shared batched FK (:func:`~kinepose_torch.core.fk.forward_kinematics`), float64:
+        no rest rotations, per-frame translations."""
+        order, slices, parent_pos = tree_levels(self.parents)
+        idx = torch.tensor(order)
+        g, p = forward_kinematics(
+            torch.as_tensor(self.local_rotations()), torch.eye(3, dtype=torch.float64).expand(
+                self.num_joints, 3, 3), torch.as_tensor(self.translations()), idx,
+            torch.argsort(idx), slices, torch.tensor(parent_pos))
+        return g.numpy(), p.numpy()
 
     def global_rotations(self) -> np.ndarray:
         """``(T, J, 3, 3)`` joint frames in the file's world frame."""
