@@ -17,6 +17,7 @@ Python loop over joints, batched over frames):
 
 from __future__ import annotations
 
+import roma
 import torch
 
 from ..core.rotations import euler_to_rotmat, euler_twin, rotmat_to_euler, rotmat_to_rotvec
@@ -82,13 +83,8 @@ def _kabsch(v: torch.Tensor, t: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
     Args:
         v: ``(C, 3)`` rest vectors; t: ``(..., C, 3)`` targets (same frame); w: ``(..., C)``.
     """
-    h = torch.einsum("...c,ci,...cj->...ij", w, v, t)
-    h = h + _REG * torch.eye(3, dtype=h.dtype, device=h.device)
-    u, _, vh = torch.linalg.svd(h)
-    d = torch.det(vh.transpose(-1, -2) @ u.transpose(-1, -2))
-    diag = torch.ones(h.shape[:-1], dtype=h.dtype, device=h.device)
-    diag = torch.cat([diag[..., :2], d[..., None]], dim=-1)
-    return vh.transpose(-1, -2) @ torch.diag_embed(diag) @ u.transpose(-1, -2)
+    m = torch.einsum("...c,cj,...ci->...ij", w, v, t)  # sum_c w_c t_c v_c^T
+    return roma.special_procrustes(m + _REG * torch.eye(3, dtype=m.dtype, device=m.device))
 
 
 def _unit(x: torch.Tensor) -> torch.Tensor:
