@@ -56,7 +56,7 @@ def retarget(motion, frames: int, out: Path, method: str) -> dict:
         res[mode] = {"fit_s": fit.time_s, "fps": fit.fps,
                      "link_error_deg_mean": float(err.mean()),
                      "link_error_deg_median": float(err.median()),
-                     "frame_loss_deg_mean": float(fit.frame_loss.mean()) * 180 / math.pi}
+                     "frame_loss_deg_mean": math.degrees(float(fit.frame_loss.mean()))}
     root = joint_points(sk, kpt, fmt)[:, 0]
     path = out / "cmu_01_01_kinepose19.bvh"
     write_bvh(path, sk, fps=motion.fps, params=fit.params, root_positions=root, overwrite=True)
@@ -82,11 +82,11 @@ def self_fit(motion, frames: int, method: str) -> dict:
     swing, twist = swing_twist_error(pred_local, gt_local, axes)
     moving = [j for j in sk.reoriented_joints if sk.joint_children[j]
               and torch.linalg.norm(sk.rest_offsets[sk.joint_children[j][0]]) > 0]
-    per_joint = {sk.joint_names[j]: {"swing_deg": float(swing[:, j].mean()) * 180 / math.pi,
-                                     "twist_deg": float(twist[:, j].mean()) * 180 / math.pi}
+    per_joint = {sk.joint_names[j]: {"swing_deg": math.degrees(float(swing[:, j].mean())),
+                                     "twist_deg": math.degrees(float(twist[:, j].mean()))}
                  for j in moving}
     return {"joints": len(moving), "fit_s": wall, "fps": frames / wall,
-            "frame_loss_deg_mean": float(fit.frame_loss.mean()) * 180 / math.pi,
+            "frame_loss_deg_mean": math.degrees(float(fit.frame_loss.mean())),
             "swing_deg_mean": float(np.mean([v["swing_deg"] for v in per_joint.values()])),
             "twist_deg_mean": float(np.mean([v["twist_deg"] for v in per_joint.values()])),
             "per_joint": per_joint}

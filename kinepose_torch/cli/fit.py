@@ -18,6 +18,8 @@ __all__ = ["add_fit_parsers", "run_command", "fit_file"]
 
 OUT_TYPES = (".bvh", ".mot", ".npz", ".csv")  # what _export writes
 IN_TYPES = tuple(READERS)
+DEFAULT_FPS = 50.0  # when neither --fps nor the file gives a frame rate
+ON_BOUND_TOL = 1e-4  # rad: a parameter this close to a ROM bound counts as on it
 
 
 def add_fit_parsers(sub) -> None:
@@ -142,7 +144,7 @@ def fit_file(path: Path, out: Path, args: argparse.Namespace, quiet: bool = Fals
     units = args.units or meta.get("units")
     pts = to_skeleton_frame(points, up_axis=args.up_axis, forward_axis=args.forward_axis,
                             units=units, fmt=fmt)
-    fps = float(args.fps or meta.get("fps") or 50.0)
+    fps = float(args.fps or meta.get("fps") or DEFAULT_FPS)
     dtype = torch.float64 if args.float64 else torch.float32
     sk = load_skeleton(args.skeleton, dtype=dtype)
     scale_report = None
@@ -169,7 +171,7 @@ def fit_file(path: Path, out: Path, args: argparse.Namespace, quiet: bool = Fals
     _export(out, sk, res, root, canon, fps, args)
     err = link_direction_error(res.positions, canon, sk, sk.target_indices(list(CANONICAL_NAMES)))
     lo, hi = sk.lower.to(res.params), sk.upper.to(res.params)
-    at = ((res.params - lo).abs() < 1e-4) | ((hi - res.params).abs() < 1e-4)
+    at = ((res.params - lo).abs() < ON_BOUND_TOL) | ((hi - res.params).abs() < ON_BOUND_TOL)
     summary = {"input": str(path), "output": str(out), "frames": res.num_frames,
                "fit_s": res.time_s, "wall_s": time.perf_counter() - t0,
                "link_error_deg": float(err.mean()),

@@ -6,6 +6,7 @@ Run ``kinepose --help`` or ``kinepose COMMAND --help``.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from ..ik.fitter import MODES
@@ -81,7 +82,7 @@ def demo(args: argparse.Namespace) -> int:
              ("extended & bent", data.indices(kind="extended"))]
     for name, idx in rows:
         e = float(mpjas(res.global_rotations[idx], gt[idx], skeleton=sk))
-        print(f"{name:<22}{e:>12.4f}{e * 57.29578:>8.2f}")
+        print(f"{name:<22}{e:>12.4f}{math.degrees(e):>8.2f}")
     print(f"paper's best (2, M=5): 0.0653 rad. speed: {res.fps:,.0f} frames/s "
           f"({res.time_s * 1e3:.0f} ms for {res.params[..., 0].numel()} frames), "
           f"converged {int(res.converged.sum())}/{len(data)}")

@@ -76,8 +76,7 @@ def geodesic_angle(r1: torch.Tensor, r2: torch.Tensor) -> torch.Tensor:
 def euler_to_rotmat(angles: torch.Tensor, order: str = "xyz") -> torch.Tensor:
     """Cardan angles to rotation matrices (scipy convention, see module doc).
 
-    Composes the three elementary rotations with two batched matmuls (about 4x faster than
-    ``roma.euler_to_rotmat`` on large batches; tested against scipy).
+    Composes the three elementary rotations with two batched matmuls (tested against scipy).
 
     Args:
         angles: ``(..., 3)`` radians, one per letter of ``order``.

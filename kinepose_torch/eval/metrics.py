@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import torch
@@ -202,7 +201,7 @@ def link_direction_error(positions: torch.Tensor, keypoints: torch.Tensor, skele
     ok = torch.isfinite(tv).all(-1)
     ang = angle_between(link_vectors(positions, pairs), torch.nan_to_num(tv))
     ang = torch.where(ok, ang, torch.zeros_like(ang))
-    return ang.sum(-1) / ok.sum(-1).clamp_min(1) * (180.0 / math.pi)
+    return torch.rad2deg(ang.sum(-1) / ok.sum(-1).clamp_min(1))
 
 
 def rom_violations(params: torch.Tensor, skeleton: Skeleton, tol: float = 1e-6) -> torch.Tensor:

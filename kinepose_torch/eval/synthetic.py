@@ -66,6 +66,10 @@ SPEEDS: dict[str, float] = {"a": math.pi / 500, "b": math.pi / 200, "c": math.pi
 EXTENDED_PHASES: tuple[int, ...] = (3, 9, 6, 9, 3)
 
 _STREAM_PAPER, _STREAM_ABLATION = 0x5EED_0001, 0x5EED_0002
+_ROM_MARGIN = 0.02  # fraction of each ROM range kept free at both ends
+_MIN_SPEED_FRACTION = 0.25  # u ~ U(_MIN_SPEED_FRACTION, 1) of the speed limit per angle
+_ROOT_TILT = 0.25  # rad: root pitch and roll range +-_ROOT_TILT
+_CYCLE_FRAMES = 30.0  # sinusoid frequencies are 0.2-1.2 cycles per this many frames
 
 
 @dataclass
@@ -181,7 +185,7 @@ def _smooth_signals(shape: tuple[int, ...], frames: int, g: torch.Generator) -> 
     freq = 0.2 + torch.rand(shape + (3, 1), **kw)
     phase = 2 * math.pi * torch.rand(shape + (3, 1), **kw)
     t = torch.arange(frames, dtype=torch.float64, device=g.device)
-    return (amp * torch.sin(2 * math.pi * freq * t / 30.0 + phase)).sum(-2)
+    return (amp * torch.sin(2 * math.pi * freq * t / _CYCLE_FRAMES + phase)).sum(-2)
 
 
 def _fit_signals(sig: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor, vel: torch.Tensor,
@@ -264,7 +268,7 @@ def generate_sequences(skeleton: Skeleton, speeds: list[str] | tuple[str, ...] =
 
     lo, hi = sk.lower.clone(), sk.upper.clone()
     cardan = torch.isfinite(lo)
-    margin = torch.where(cardan, 0.02 * (hi - lo), torch.zeros_like(lo))
+    margin = torch.where(cardan, _ROM_MARGIN * (hi - lo), torch.zeros_like(lo))
     lo, hi = lo + margin, hi - margin
     hinges = hinge_params(sk)
     for p in hinges:  # bent: keep away from straight (0)
@@ -285,17 +289,19 @@ def generate_sequences(skeleton: Skeleton, speeds: list[str] | tuple[str, ...] =
         raise ValueError(f"frames={frames}: no angle's ROM is wide enough for the speed limit")
     key = torch.rand((n, p_count), generator=g, dtype=torch.float64, device=g.device)
     lead = torch.where(fits, key, torch.full_like(key, -1.0)).argmax(-1)
-    frac = 0.25 + 0.75 * torch.rand((n, p_count), generator=g, dtype=torch.float64,
-                                    device=g.device)
+    frac = _MIN_SPEED_FRACTION + (1 - _MIN_SPEED_FRACTION) * torch.rand(
+        (n, p_count), generator=g, dtype=torch.float64, device=g.device)
     frac[torch.arange(n), lead] = 1.0
     vel = (lim[:, None] * frac).reshape(-1)
     params = _fit_signals(sig.reshape(n * p_count, frames), lo.repeat(n), hi.repeat(n), vel, g)
     params = params.reshape(n, p_count, frames).transpose(1, 2).contiguous()  # (n, T, P)
 
-    # root: heading (free), pitch and roll (+-0.25 rad), same speed bound
+    # root: heading (free), pitch and roll (+-_ROOT_TILT), same speed bound
     rsig = _smooth_signals((n, 3), frames, g).reshape(n * 3, frames)
-    rfrac = 0.25 + 0.75 * torch.rand((n * 3,), generator=g, dtype=torch.float64, device=g.device)
-    rlo = torch.tensor([-math.pi, -0.25, -0.25], dtype=torch.float64, device=g.device).repeat(n)
+    rfrac = _MIN_SPEED_FRACTION + (1 - _MIN_SPEED_FRACTION) * torch.rand(
+        (n * 3,), generator=g, dtype=torch.float64, device=g.device)
+    rlo = torch.tensor([-math.pi, -_ROOT_TILT, -_ROOT_TILT], dtype=torch.float64,
+                       device=g.device).repeat(n)
     ypr = _fit_signals(rsig, rlo, -rlo, lim.repeat_interleave(3) * rfrac, g)
     ypr = ypr.reshape(n, 3, frames).transpose(1, 2)
     params[..., ~cardan] = _root_rotvecs(ypr)

@@ -19,6 +19,9 @@ from ..core.skeleton import Skeleton
 
 __all__ = ["keypoints_from_fk", "realistic_keypoints"]
 
+_NOSE_UP = 0.5  # the Nose at rest: this fraction of the way from Neck to Head,
+_NOSE_FORWARD = 0.9  # and this many head-segment lengths forward
+
 
 def keypoints_from_fk(skeleton: Skeleton, global_rotations: torch.Tensor,
                       positions: torch.Tensor, keypoint_names: tuple[str, ...] | list[str]
@@ -52,7 +55,7 @@ def _nose(skeleton: Skeleton, g: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
     rest_p = skeleton.rest_positions.to(p)
     seg = rest_p[h] - rest_p[n]
     fwd = torch.tensor([1.0, 0.0, 0.0], dtype=p.dtype, device=p.device)
-    offset_rest = 0.5 * seg + 0.9 * seg.norm() * fwd  # global rest coordinates
+    offset_rest = _NOSE_UP * seg + _NOSE_FORWARD * seg.norm() * fwd  # global rest coordinates
     carry = g[..., n, :, :] @ skeleton.rest_rotations.to(p)[n].transpose(-1, -2)
     return p[..., n, :] + (carry @ offset_rest[:, None])[..., 0]
 

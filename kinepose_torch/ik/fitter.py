@@ -168,9 +168,8 @@ class KinePose(nn.Module):
             max_iter: solver iteration cap (solver default if None).
             num_threads: torch intra-op threads while fitting (restored afterwards). Default
                 1: the solvers run thousands of small batched ops, where more threads mostly
-                add synchronisation — measured up to 20x slower on a busy 2-core machine
-                (``experiments/bench_lm.py``). ``None`` keeps torch's setting (worth it for
-                very large batches on many cores).
+                add synchronisation (timings: README, "Speed"). ``None`` keeps torch's
+                setting (for very large batches on many cores).
             **solver_options: passed to the solver, except ``preoptimize`` (temporal modes:
                 start from a frame-mode fit — the paper's Algorithm 1 before 2 — rather than
                 from the analytic init; default True for ``patch``, False for ``sequence``).

@@ -28,6 +28,9 @@ __all__ = ["analytic_init"]
 _REG = 1e-3  # weight of the "no rotation" regulariser
 _GLOBAL_W = 0.5  # weight of global (root-stemming) vectors in the root's fit
 _GLOBAL_PATH_ROM = 0.5  # rad: global vectors whose path can bend more than this are skipped
+# hinge-plane weight ramps with the bend, |a x b| = sin(angle) of the two unit target links:
+_HINGE_SIN_STRAIGHT = 0.03  # weight 0 up to here (~1.7 deg: a straight limb, twist ambiguous)
+_HINGE_SIN_BENT = 0.15  # full weight from here (~8.6 deg)
 
 
 def _plan(sk: Skeleton) -> list[dict]:
@@ -140,8 +143,8 @@ def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: 
                 i1, i2, axis, sign = plan["hinge"]
                 n = torch.linalg.cross(target_local[..., i1, :], target_local[..., i2, :])
                 s = n.norm(dim=-1)
-                ramp = ((s - 0.03) / 0.12).clamp(0, 1) * weight_local[..., i1] * weight_local[
-                    ..., i2]
+                bend = (s - _HINGE_SIN_STRAIGHT) / (_HINGE_SIN_BENT - _HINGE_SIN_STRAIGHT)
+                ramp = bend.clamp(0, 1) * weight_local[..., i1] * weight_local[..., i2]
                 vs.append(axis.to(dt).to(dev))
                 ts.append(sign * _unit(n))
                 ws.append(ramp)

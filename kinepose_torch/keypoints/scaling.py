@@ -36,6 +36,8 @@ from .sides import mirror_name
 __all__ = ["LinkLength", "ScalingReport", "robust_length", "scale_skeleton",
            "write_skeleton_yaml"]
 
+_MAD_TO_STD = 1.4826  # median absolute deviation times this = std, for normal data
+
 
 @dataclass(frozen=True)
 class LinkLength:
@@ -111,7 +113,7 @@ def robust_length(lengths: np.ndarray, outlier_mads: float = 3.0, foreshorten: f
         return float("nan"), float("nan"), float("nan"), 0
     med = np.median(x)
     mad = np.median(np.abs(x - med))
-    x = x[np.abs(x - med) <= max(outlier_mads * 1.4826 * mad, 1e-9 * med)]  # floor: rounding
+    x = x[np.abs(x - med) <= max(outlier_mads * _MAD_TO_STD * mad, 1e-9 * med)]  # floor: rounding
     hi = np.percentile(x, max_percentile)
     x = x[x >= foreshorten * hi]
     q25, q50, q75 = np.percentile(x, [25, 50, 75])

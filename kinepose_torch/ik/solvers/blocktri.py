@@ -8,9 +8,10 @@ system, so an ``M``-block system takes ``O(log M)`` batched levels instead of ``
 block-Thomas steps. Work is ``O(M P^3)`` like block Cholesky; memory ``O(M P^2)``. No dense
 ``(M P) x (M P)`` matrix is ever formed (except for the last 2-3 blocks).
 
-Small batched LAPACK calls run much slower multi-threaded on small CPUs (thread start-up per
-28 x 28 matrix), so they run under :func:`lapack_threads` (one thread by default); this only
-changes ``torch.get_num_threads()`` for the duration of each call.
+Small batched LAPACK calls gain nothing from more threads (each 28 x 28 matrix is too small to
+split; threads add start-up and synchronisation), so they run under :func:`lapack_threads`
+(one thread by default); this only changes ``torch.get_num_threads()`` for the duration of
+each call.
 """
 
 from __future__ import annotations

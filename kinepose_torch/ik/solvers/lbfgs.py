@@ -266,8 +266,9 @@ def solve_lbfgs(problem: IKProblem, max_iter: int = 200, history: int | None = N
         problem: ``B`` problems of ``M`` frames, ``P`` params (:class:`IKProblem`).
         max_iter: Iteration limit per problem (``torch``: for the whole batch).
         history: L-BFGS memory ``m``; ``None`` (default): dense BFGS, a ``(B, n, n)``
-            inverse Hessian with ``n = M * P`` (cheap at IK sizes; measured far better than
-            ``m = 10`` on these kinked, badly conditioned losses).
+            inverse Hessian with ``n = M * P`` (``O(B n^2)`` memory, small at IK sizes; the
+            kinked, badly conditioned losses need the full curvature estimate, see
+            ``experiments/bench_lbfgs.py``).
         tol: Stop when an iteration lowers the objective by at most ``tol * |f|``
             (default ``1e-10`` in float64, ``1e-6`` in float32).
         margin: Widen each finite ROM range by this fraction on both sides before the

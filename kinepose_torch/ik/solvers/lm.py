@@ -36,7 +36,7 @@ from ..problem import IKProblem, SolverOutput, problem_loss
 from .blocktri import blocktri_solve, lapack_threads
 from .lm_jacobian import LMLayout, lm_state
 
-__all__ = ["solve_lm", "lm_normal_equations", "LMLayout", "LMSetup", "lm_state"]
+__all__ = ["solve_lm", "LMLayout", "LMSetup", "lm_state"]
 
 _DEFAULTS = dict(atol=None, diag_floor=1e-6, max_damping=1e10, min_accept=0.0, num_threads=None,
                  compact=True, robust=3, robust_eps=1e-3, huber=3.0, robust_iter=8)
@@ -232,9 +232,8 @@ def solve_lm(problem: IKProblem, max_iter: int = 20, tol: float = 1e-6,
             cost reduction is positive and exceeds ``min_accept`` times the predicted one),
             ``num_threads`` (default ``None``: keep the caller's torch intra-op threads; an
             int sets them while solving and restores them afterwards. The small batched
-            LAPACK calls always run single-threaded, see :mod:`.blocktri`. On a 2-core CPU
-            2 threads were ~1.4x faster than 1 when the machine was otherwise idle, but
-            up to 20x slower when it was oversubscribed: see experiments/bench_lm.py),
+            LAPACK calls always run single-threaded, see :mod:`.blocktri`; thread timings:
+            README, "Speed"),
             ``compact`` (default ``True``: drop finished problems from the working batch),
             ``robust`` (default ``3``: number of iteratively-reweighted rounds after the
             least-squares solve; each reweights every loss vector by ``1 / max(chord,
@@ -367,21 +366,6 @@ def _iterate(setup: LMSetup, max_iter: int, tol: float, damping: float, opt: dic
         active &= mu <= opt["max_damping"]
     flush(torch.ones_like(active))
     return x_out.reshape(-1, p_n), iters, converged
-
-
-def lm_normal_equations(problem: IKProblem, params: torch.Tensor) -> dict[str, torch.Tensor]:
-    """Cost and Gauss-Newton normal equations of :func:`solve_lm`'s residuals (for tests).
-
-    Args:
-        problem: The problem.
-        params: ``(B, M, P)``.
-    Returns:
-        dict with ``total`` (cost per independent problem), ``G`` (``J^T r``), ``D`` and ``U``
-        (block-tridiagonal ``J^T J``) in increment coordinates (global-frame root rotation,
-        then the Euler parameters), and the :func:`lm_state` entries.
-    """
-    with torch.no_grad():
-        return LMSetup(problem).evaluate(params.reshape(-1, params.shape[-1]))
 
 
 def clamp_box(x: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> torch.Tensor:

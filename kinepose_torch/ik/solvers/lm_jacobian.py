@@ -142,7 +142,8 @@ def _xyz_rotations_and_axes(lay: LMLayout, x: torch.Tensor, angles: torch.Tensor
 
 
 def _cross(a: torch.Tensor, b: torch.Tensor, dim: int = -1) -> torch.Tensor:
-    """``a x b`` along ``dim`` (size 3; faster than ``torch.linalg.cross`` here)."""
+    """``a x b`` along ``dim`` (size 3), from the components (no broadcasting or dtype
+    checks, unlike ``torch.linalg.cross``)."""
     a0, a1, a2 = a.unbind(dim)
     b0, b1, b2 = b.unbind(dim)
     return torch.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], dim)
