@@ -48,6 +48,7 @@ def test_fit_writes_each_format(clip, tmp_path, ext, capsys):
     elif ext == "mot":
         header, columns, values = read_mot(out)
         assert columns[0] == "time" and values.shape[0] == 10
+        assert out.with_suffix(".osim").is_file()  # the matching OpenSim model
     elif ext == "npz":
         data = read_npz(out)
         assert data["global_rotations"].shape == (10, 19, 3, 3) and data["fps"] == 30.0
@@ -70,7 +71,7 @@ def test_fit_folder_batch_mode(clip, tmp_path, capsys):
         (src / f"c{i}.npy").write_bytes(clip.read_bytes())
     out = tmp_path / "out"
     assert main(["fit", str(src), "--out", str(out), "--ext", "mot", "--mode", "frame"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["c0.mot", "c1.mot"]
+    assert sorted(p.name for p in out.iterdir()) == ["c0.mot", "c0.osim", "c1.mot", "c1.osim"]
 
 
 def test_bad_input_is_a_clear_error(tmp_path, capsys):

@@ -8,6 +8,7 @@ import torch
 
 from kinepose_torch.core.rotations import euler_to_rotmat
 from kinepose_torch.io.opensim import mot_column_names, read_mot, write_mot
+from kinepose_torch.io.placement import world_rotation
 
 
 @pytest.fixture()
@@ -27,21 +28,64 @@ def test_mot_header_and_columns_parse(tmp_path, skeleton64, params):
     header, cols, data = read_mot(f)
     assert header["inDegrees"] == "yes" and header["name"] == "walk"
     assert int(header["nRows"]) == 8 and int(header["nColumns"]) == len(cols) == data.shape[1]
-    assert cols[0] == "time" and cols[1:] == mot_column_names(skeleton64, True)
-    for c in ("hip_r_x", "hip_r_y", "hip_r_z", "knee_r_flexion", "elbow_l_flexion", "spine_x",
-              "pelvis_rot_z", "pelvis_tx"):
+    assert cols[0] == "time" and cols[1:] == mot_column_names(skeleton64)
+    for c in ("pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx", "pelvis_ty",
+              "pelvis_tz", "hip_flexion_r", "hip_adduction_l", "knee_angle_r", "knee_angle_l",
+              "elbow_flex_l", "arm_rot_r", "spine_x", "spine_up_x", "neck_y"):
         assert c in cols
     np.testing.assert_allclose(data[:, 0], np.arange(8) / 50)
-    np.testing.assert_allclose(data[:, cols.index("pelvis_ty")], root[:, 1].numpy())
-    for i, name in enumerate(skeleton64.param_names[3:]):
-        np.testing.assert_allclose(data[:, 7 + i], np.rad2deg(params[:, 3 + i].numpy()),
-                                   atol=1e-6, err_msg=name)
-    # the root as unwrapped extrinsic xyz angles reproduces the root rotation
+    # translations in OpenSim's ground frame (Y up, X forward, Z right), metres
+    np.testing.assert_allclose(data[:, cols.index("pelvis_ty")], root[:, 2].numpy())
+    np.testing.assert_allclose(data[:, cols.index("pelvis_tz")], -root[:, 1].numpy())
+    # knee flexion is negative, as in OpenSim's gait models; our angle is flexion positive
+    knee = skeleton64.param_names.index("KneeR.y")
+    np.testing.assert_allclose(data[:, cols.index("knee_angle_r")],
+                               -np.rad2deg(params[:, knee].numpy()), atol=1e-6)
+    # the shared spine DOFs: the dependent column repeats the independent one
+    np.testing.assert_allclose(data[:, cols.index("spine_up_x")], data[:, cols.index("spine_x")])
+    # the root as unwrapped body-fixed Z-X-Y angles in the ground frame reproduces its rotation
     rot = np.deg2rad(data[:, 1:4])
     assert np.abs(np.diff(rot, axis=0)).max() < 1.0
-    want = skeleton64.params_to_local_rotations(params)[:, 0]
-    np.testing.assert_allclose(euler_to_rotmat(torch.tensor(rot), "xyz").numpy(), want.numpy(),
+    c = world_rotation("opensim")
+    want = c @ skeleton64.params_to_local_rotations(params)[:, 0] @ c.T
+    np.testing.assert_allclose(euler_to_rotmat(torch.tensor(rot), "ZXY").numpy(), want.numpy(),
                                atol=1e-7)
+
+
+@pytest.mark.parametrize("param,sign,column,moves,direction", [
+    ("HipR.x", -1, "hip_flexion_r", "KneeR", (1, 0, 0)),       # flexion: knee forward
+    ("HipL.x", -1, "hip_flexion_l", "KneeL", (1, 0, 0)),
+    ("HipR.z", 1, "hip_adduction_r", "KneeR", (0, 1, 0)),      # adduction: knee medial
+    ("HipL.z", -1, "hip_adduction_l", "KneeL", (0, -1, 0)),
+    ("KneeR.y", 1, "knee_angle_r", "AnkleR", (-1, 0, 0)),      # flexion: ankle backward
+    ("ShoulderR.x", -1, "arm_flex_r", "ElbowR", (1, 0, 0)),    # flexion: elbow forward
+    ("ShoulderL.z", -1, "arm_add_l", "ElbowL", (0, -1, 0)),     # adduction: elbow medial
+])
+def test_gait_model_signs(tmp_path, skeleton64, param, sign, column, moves, direction):
+    """A small anatomical motion (flexion, adduction) gives the gait models' sign."""
+    p = skeleton64.rest_params((2,))
+    k = skeleton64.param_names.index(param)
+    p[1, k] = p[0, k] + sign * 0.1  # our angle moved so that the joint moves as named
+    pos = skeleton64(p).positions
+    step = pos[1, skeleton64.index(moves)] - pos[0, skeleton64.index(moves)]
+    assert float(step @ torch.tensor(direction, dtype=step.dtype)) > 0.5 * float(step.norm())
+    f = tmp_path / "s.mot"
+    write_mot(f, skeleton64, fps=10, params=p)
+    _, cols, data = read_mot(f)
+    change = data[1, cols.index(column)] - data[0, cols.index(column)]
+    # + = flexion / adduction, but knee flexion is negative (knee_angle: + = extension)
+    assert np.sign(change) == (-1 if column.startswith("knee") else 1)
+    assert abs(change) == pytest.approx(np.rad2deg(0.1), rel=1e-6)
+
+
+def test_mot_default_root_stands_on_the_floor(tmp_path, skeleton64, params):
+    f = tmp_path / "r.mot"
+    write_mot(f, skeleton64, fps=10, params=params)
+    _, cols, data = read_mot(f)
+    rel = skeleton64(params).positions
+    rel = rel - rel[:, :1]
+    np.testing.assert_allclose(data[:, cols.index("pelvis_ty")], -float(rel[..., 2].min()))
+    np.testing.assert_allclose(data[:, [cols.index("pelvis_tx"), cols.index("pelvis_tz")]], 0.0)
 
 
 def test_mot_options_and_errors(tmp_path, skeleton64, params):

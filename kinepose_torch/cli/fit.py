@@ -203,9 +203,9 @@ def _export(out: Path, sk, res, root, canon, fps: float, args: argparse.Namespac
         write_bvh(out, sk, root_positions=root, units=args.out_units,
                   up=getattr(args, "bvh_up", "y"), **kw)
     elif suffix == ".mot":
-        from ..io.opensim import write_mot
+        from ..io.opensim import write_opensim
 
-        write_mot(out, sk, root_positions=root, **kw)
+        write_opensim(out, sk, root_positions=root, **kw)  # and the model, <stem>.osim
     elif suffix == ".npz":
         from ..io.tables import write_npz
 

@@ -1,15 +1,16 @@
-"""File formats: keypoint readers and result writers (BVH, OpenSim .mot, CSV, NPZ, URDF).
+"""File formats: keypoint readers and result writers (BVH, OpenSim .mot/.osim, CSV, NPZ, URDF).
 
 Not imported by ``import kinepose_torch``; ``import kinepose_torch.io`` loads the writers
 (numpy/torch only; URDF import needs pytorch-kinematics, c3d reading the ``c3d`` package).
 """
 
 from .bvh import BvhMotion, read_bvh, skeleton_from_bvh, write_bvh
-from .opensim import read_mot, write_mot
+from .opensim import read_mot, write_mot, write_opensim
+from .osim_model import write_osim
 from .readers import read_keypoints
 from .tables import read_csv, read_npz, write_csv, write_motion_csv, write_npz
 from .urdf import skeleton_from_urdf, skeleton_to_urdf
 
 __all__ = ["BvhMotion", "read_bvh", "skeleton_from_bvh", "write_bvh", "read_mot", "write_mot",
-           "read_keypoints", "read_csv", "read_npz", "write_csv", "write_motion_csv",
-           "write_npz", "skeleton_from_urdf", "skeleton_to_urdf"]
+           "write_opensim", "write_osim", "read_keypoints", "read_csv", "read_npz", "write_csv",
+           "write_motion_csv", "write_npz", "skeleton_from_urdf", "skeleton_to_urdf"]

@@ -1,78 +1,51 @@
-"""OpenSim motion files (``.mot``): joint angles per DOF over time, in degrees.
+"""OpenSim motion files (``.mot``): coordinate values over time, and the model they drive.
 
 Layout written by :func:`write_mot` (tab separated)::
 
     <name>
     version=1
     nRows=<T>
-    nColumns=<1 + number of DOF columns>
+    nColumns=<1 + number of coordinates>
     inDegrees=yes
     endheader
-    time	pelvis_rot_x	...	hip_r_x	hip_r_y	hip_r_z	knee_r_flexion	...
+    time	pelvis_tilt	pelvis_list	pelvis_rotation	pelvis_tx	...	hip_flexion_r	...
     0.00000000	...
 
-Columns: ``time`` (s); a free (``root``-type) root's rotation as extrinsic ``xyz`` Cardan
-angles about its rest axes (``<root>_rot_x/y/z``, unwrapped across frames), then, with
-``root_positions``, its translation ``<root>_tx/ty/tz`` in metres; then one column per
-skeleton parameter, named from ``param_names`` in snake case (``HipR.x`` -> ``hip_r_x``,
-shared group ``spine.y`` -> ``spine_y``), a joint with a single DOF as ``<joint>_flexion``.
-Angles in degrees.
+Columns: ``time`` (s), then one per OpenSim coordinate of the skeleton
+(:func:`~kinepose_torch.io.opensim_coords.opensim_coordinates`: the root's free joint in
+OpenSim's ground frame, Y up, then every DOF, named and signed as in OpenSim's gait models
+where they apply — ``knee_angle_r`` is negative in flexion). Angles in degrees, unwrapped
+across frames; translations in metres. :func:`write_opensim` writes the ``.mot`` and the
+matching ``.osim`` model (:mod:`.osim_model`, same stem) whose coordinates are these columns.
 """
 
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from ..core.motion import check_fps, unwrap_euler
-from ..core.rotations import rotmat_to_euler
+from ..core.motion import check_fps
 from ..core.units import unit_scale
 from .atomic import atomic_write, check_writable
+from .opensim_coords import coordinate_values, opensim_coordinates
+from .placement import root_trajectory
 from .tables import motion_arrays
 
-__all__ = ["write_mot", "read_mot", "mot_column_names"]
+__all__ = ["write_mot", "read_mot", "mot_column_names", "write_opensim"]
 
 
-def _snake(name: str) -> str:
-    s = re.sub(r"(?<=[a-z0-9])(?=[A-Z])", "_", name)
-    return re.sub(r"[^0-9a-zA-Z]+", "_", s).strip("_").lower()
+def mot_column_names(skeleton) -> list[str]:
+    """Coordinate column names of :func:`write_mot` (without ``time``), see the module doc."""
+    return [c.name for c in opensim_coordinates(skeleton)]
 
 
-def _rotvec_root(skeleton) -> bool:
-    return skeleton.joint_types[0] == "root"
-
-
-def _dof_params(skeleton) -> list[int]:
-    """Parameters written as they are (all but a rotation-vector root's)."""
-    return [i for i, own in enumerate(skeleton.param_owners)
-            if not (_rotvec_root(skeleton) and own[0][0] == 0)]
-
-
-def mot_column_names(skeleton, with_translation: bool = False) -> list[str]:
-    """DOF column names of :func:`write_mot` (without ``time``), see the module doc."""
-    root = _snake(skeleton.joint_names[0])
-    cols = [f"{root}_rot_{a}" for a in "xyz"] if _rotvec_root(skeleton) else []
-    if with_translation:
-        cols += [f"{root}_t{a}" for a in "xyz"]
-    per_owner: dict[str, int] = {}
-    names = [skeleton.param_names[i] for i in _dof_params(skeleton)]
-    for n in names:
-        owner = n.rsplit(".", 1)[0]
-        per_owner[owner] = per_owner.get(owner, 0) + 1
-    for n in names:
-        owner, axis = n.rsplit(".", 1)
-        cols.append(f"{_snake(owner)}_flexion" if per_owner[owner] == 1
-                    else f"{_snake(owner)}_{axis}")
-    if len(set(cols)) != len(cols):
-        dup = sorted({c for c in cols if cols.count(c) > 1})
-        raise ValueError(f"skeleton parameter names give duplicate .mot columns {dup}; pass "
-                         "column_names")
-    return cols
+def _metres(skeleton) -> float:
+    units = skeleton.config.units
+    return 1.0 if units in ("unknown", "normalized") else unit_scale(units, "m")
 
 
 def write_mot(path: str | os.PathLike, skeleton, *, fps: float, params=None, angles=None,
@@ -82,22 +55,28 @@ def write_mot(path: str | os.PathLike, skeleton, *, fps: float, params=None, ang
     """Write joint angles as an OpenSim ``.mot`` table (layout in the module doc), atomically.
 
     Give one of ``params (T, P)``, ``angles (T, J, 3)``, ``local_rotations`` /
-    ``global_rotations (T, J, 3, 3)``. The columns follow the skeleton's own DOFs; mapping
-    them onto an OpenSim model's coordinates (which have their own axes and signs) is the
-    model's business.
+    ``global_rotations (T, J, 3, 3)``. The columns are the coordinates of the model that
+    :func:`~kinepose_torch.io.osim_model.write_osim` writes for ``skeleton``.
 
     Args:
         path: Output file.
         skeleton: The :class:`~kinepose_torch.core.skeleton.Skeleton`.
         fps: Frames per second.
-        root_positions: optional ``(T, 3)`` root translation, skeleton units (written in m).
-        column_names: Override the DOF column names (length as :func:`mot_column_names`).
+        root_positions: optional ``(T, 3)`` root translation in world space, skeleton units,
+            our frame. Default: the root above the origin, the lowest joint of the clip on the
+            floor (:func:`~kinepose_torch.io.placement.root_trajectory`).
+        column_names: Override the coordinate column names (length as
+            :func:`mot_column_names`).
         name: First header line (default: the file stem).
         overwrite: Replace an existing file.
+    Raises:
+        ValueError: bad names or motion arrays; FileExistsError: ``path`` exists and
+            ``overwrite`` is False.
     """
     fps = check_fps(fps)
     check_writable(path, overwrite)
-    cols = mot_column_names(skeleton, root_positions is not None)
+    coords = opensim_coordinates(skeleton)
+    cols = [c.name for c in coords]
     if column_names is not None:
         if len(column_names) != len(cols):
             raise ValueError(f"column_names: expected {len(cols)} names, got "
@@ -108,21 +87,45 @@ def write_mot(path: str | os.PathLike, skeleton, *, fps: float, params=None, ang
         raise ValueError(f"column names must be non-empty without whitespace: {bad}")
     m = motion_arrays(skeleton, params, angles, local_rotations, global_rotations, root_positions)
     t_len = m["params"].shape[0]
-    parts = []
-    if _rotvec_root(skeleton):
-        root = unwrap_euler(rotmat_to_euler(m["local_rotations"][:, 0], "xyz"), "xyz")
-        parts.append(torch.rad2deg(root))
-    if root_positions is not None:
-        parts.append(m["positions"][:, 0] * unit_scale(skeleton.config.units, "m"))
-    parts.append(torch.rad2deg(m["params"][:, _dof_params(skeleton)]))
+    root = (m["positions"][:, 0] if root_positions is not None
+            else root_trajectory(m["positions"])[0])
+    vals = coordinate_values(skeleton, m["local_rotations"], m["params"], root, coords,
+                             _metres(skeleton))
+    deg = torch.tensor([c.kind != "root_translation" for c in coords])
+    vals = torch.where(deg, torch.rad2deg(vals), vals)
     time = torch.arange(t_len, dtype=torch.float64)[:, None] / fps
-    data = torch.cat([time] + parts, dim=1).numpy()
+    data = torch.cat([time, vals], dim=1).numpy()
     header = [name or Path(path).stem, "version=1", f"nRows={t_len}",
               f"nColumns={len(cols) + 1}", "inDegrees=yes", "endheader",
               "\t".join(["time"] + cols)]
     with atomic_write(path, "w", overwrite=overwrite) as fh:
         fh.write("\n".join(header) + "\n")
         np.savetxt(fh, data, fmt="%.8f", delimiter="\t")
+
+
+def write_opensim(path: str | os.PathLike, skeleton, *, fps: float, params=None, angles=None,
+                  local_rotations=None, global_rotations=None, root_positions=None,
+                  markers: dict[str, str] | None = None, overwrite: bool = False) -> Path:
+    """Write the ``.mot`` at ``path`` and the matching model ``<stem>.osim`` beside it.
+
+    Arguments as :func:`write_mot`; ``markers`` as
+    :func:`~kinepose_torch.io.osim_model.write_osim`. Both files are checked for being
+    writable before either is written.
+
+    Returns:
+        The ``.osim`` path.
+    """
+    from .osim_model import write_osim
+
+    path = Path(path)
+    model = path.with_suffix(".osim")
+    check_writable(path, overwrite)
+    check_writable(model, overwrite)
+    write_mot(path, skeleton, fps=fps, params=params, angles=angles,
+              local_rotations=local_rotations, global_rotations=global_rotations,
+              root_positions=root_positions, overwrite=overwrite)
+    write_osim(model, skeleton, markers=markers, overwrite=overwrite)
+    return model
 
 
 def read_mot(path: str | os.PathLike) -> tuple[dict[str, str], list[str], np.ndarray]:
