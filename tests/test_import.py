@@ -5,7 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
-HEAVY = ("scipy", "matplotlib", "lightning", "pytorch_lightning", "pytorch_kinematics")
+HEAVY = ("scipy", "matplotlib", "lightning", "pytorch_lightning", "pytorch_kinematics", "optuna",
+         "jsonargparse")
 
 
 def test_import_loads_no_heavy_modules():

@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..core.units import KEYPOINT_UNITS, UNIT_M
 from ..ik.fitter import MODES
@@ -14,7 +16,8 @@ from ..io.placement import UP_CHOICES
 from ..io.readers import READERS
 from ..keypoints.formats import AXES
 
-__all__ = ["add_fit_parsers", "run_command", "fit_file"]
+__all__ = ["add_fit_parsers", "run_command", "fit_file", "fit_path", "export_fitted", "FittedClip",
+           "check_output", "input_files"]
 
 OUT_TYPES = (".bvh", ".mot", ".npz", ".csv")  # what _export writes
 IN_TYPES = tuple(READERS)
@@ -69,6 +72,9 @@ def add_fit_parsers(sub) -> None:
     f.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     f.add_argument("--float64", action="store_true", help="fit in float64 (default float32)")
     f.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    from .fit_distributed import add_distributed_arguments
+
+    add_distributed_arguments(f)
 
     fm = sub.add_parser("formats", help="list the keypoint formats and their defaults")
     fm.add_argument("name", nargs="?", help="show one format's keypoints")
@@ -125,6 +131,56 @@ def _mode(args: argparse.Namespace) -> tuple[str, int]:
 
 def fit_file(path: Path, out: Path, args: argparse.Namespace, quiet: bool = False) -> dict:
     """Fit one keypoint file and write ``out``; returns a summary dict."""
+    check_output(out, args)
+    t0 = time.perf_counter()
+    fitted = fit_path(path, args)
+    export_fitted(out, fitted, args)
+    summary = {"input": str(path), "output": str(out), **fitted.summary,
+               "wall_s": time.perf_counter() - t0}
+    if not quiet:
+        res = fitted.result
+        print(f"{path.name}: {res.num_frames} frames -> {out} in {summary['wall_s']:.2f} s "
+              f"(fit {res.time_s:.2f} s, {res.fps:,.0f} frames/s, {summary['mode']}/"
+              f"{args.method}); mean link-direction error {summary['link_error_deg']:.2f} deg; "
+              f"{summary['frames_on_bound']} frames with a DOF on a ROM bound")
+        top = sorted(summary["frames_on_bound_per_dof"].items(), key=lambda kv: -kv[1])[:5]
+        if top:
+            print("  frames on a bound per DOF (top 5): "
+                  + ", ".join(f"{n} {c}" for n, c in top))
+    return summary
+
+
+def check_output(out: Path, args: argparse.Namespace) -> None:
+    """Refuse an unknown output type, or an existing output without ``--force``."""
+    if out.suffix.lower() not in OUT_TYPES:
+        raise ValueError(f"--out: unknown output type {out.suffix!r}; use one of {OUT_TYPES}")
+    if out.exists() and not args.force:
+        raise FileExistsError(f"{out} exists; pass --force to overwrite")
+
+
+@dataclass
+class FittedClip:
+    """What :func:`fit_path` computed for one file, ready for :func:`export_fitted`.
+
+    Attributes:
+        skeleton: The (subject-scaled) chain the motion was fitted with.
+        result: The :class:`~kinepose_torch.ik.fitter.FitResult`.
+        root: ``(T, 3)`` root translation (the keypoints' pelvis), metres.
+        canonical: ``(T, 17, 3)`` the keypoints in the canonical H36M-17 layout, metres.
+        fps: Frame rate.
+        summary: Quality figures (``frames``, ``fit_s``, ``link_error_deg``, ...).
+    """
+
+    skeleton: Any
+    result: Any
+    root: Any
+    canonical: Any
+    fps: float
+    summary: dict
+
+
+def fit_path(path: Path, args: argparse.Namespace) -> FittedClip:
+    """Read, convert, scale and fit one keypoint file (no output written)."""
     import torch
 
     from .. import KinePose, load_skeleton
@@ -134,12 +190,7 @@ def fit_file(path: Path, out: Path, args: argparse.Namespace, quiet: bool = Fals
     from ..keypoints.formats import CANONICAL_NAMES, as_format, joint_points, to_canonical
     from ..keypoints.reference_frames import to_skeleton_frame
 
-    if out.suffix.lower() not in OUT_TYPES:
-        raise ValueError(f"--out: unknown output type {out.suffix!r}; use one of {OUT_TYPES}")
-    if out.exists() and not args.force:
-        raise FileExistsError(f"{out} exists; pass --force to overwrite")
     fmt = as_format(args.format)
-    t0 = time.perf_counter()
     points, meta = read_keypoints(path, fmt, key=args.key)
     units = args.units or meta.get("units")
     pts = to_skeleton_frame(points, up_axis=args.up_axis, forward_axis=args.forward_axis,
@@ -168,12 +219,10 @@ def fit_file(path: Path, out: Path, args: argparse.Namespace, quiet: bool = Fals
     # world-space input keeps its pelvis; root-relative input stands on the floor
     root, _ = root_trajectory(res.positions.detach(), joint_points(sk, kpt, fmt)[:, 0])
     canon = to_canonical(kpt, fmt)
-    _export(out, sk, res, root, canon, fps, args)
     err = link_direction_error(res.positions, canon, sk, sk.target_indices(list(CANONICAL_NAMES)))
     lo, hi = sk.lower.to(res.params), sk.upper.to(res.params)
     at = ((res.params - lo).abs() < ON_BOUND_TOL) | ((hi - res.params).abs() < ON_BOUND_TOL)
-    summary = {"input": str(path), "output": str(out), "frames": res.num_frames,
-               "fit_s": res.time_s, "wall_s": time.perf_counter() - t0,
+    summary = {"frames": res.num_frames, "fit_s": res.time_s,
                "link_error_deg": float(err.mean()),
                "frames_on_bound": int(at.any(-1).sum()),
                "frames_on_bound_per_dof": {n: int(c) for n, c in
@@ -182,16 +231,13 @@ def fit_file(path: Path, out: Path, args: argparse.Namespace, quiet: bool = Fals
                "mode": mode, "method": args.method, "fps": fps}
     if scale_report is not None:
         summary["scale"] = scale_report
-    if not quiet:
-        print(f"{path.name}: {res.num_frames} frames -> {out} in {summary['wall_s']:.2f} s "
-              f"(fit {res.time_s:.2f} s, {res.fps:,.0f} frames/s, {mode}/{args.method}); "
-              f"mean link-direction error {summary['link_error_deg']:.2f} deg; "
-              f"{summary['frames_on_bound']} frames with a DOF on a ROM bound")
-        top = sorted(summary["frames_on_bound_per_dof"].items(), key=lambda kv: -kv[1])[:5]
-        if top:
-            print("  frames on a bound per DOF (top 5): "
-                  + ", ".join(f"{n} {c}" for n, c in top))
-    return summary
+    return FittedClip(sk, res, root, canon, fps, summary)
+
+
+def export_fitted(out: Path, fitted: FittedClip, args: argparse.Namespace) -> None:
+    """Write a fitted clip by suffix of ``out`` (atomically: the writers use
+    :mod:`kinepose_torch.io.atomic`)."""
+    _export(out, fitted.skeleton, fitted.result, fitted.root, fitted.canonical, fitted.fps, args)
 
 
 def _export(out: Path, sk, res, root, canon, fps: float, args: argparse.Namespace) -> None:
@@ -222,12 +268,14 @@ def _fit(args: argparse.Namespace) -> int:
     src, out = Path(args.input), Path(args.out)
     if not src.exists():
         raise FileNotFoundError(f"{src}: no such file or folder")
+    if getattr(args, "devices", None) is not None:
+        from .fit_distributed import fit_distributed
+
+        return fit_distributed(src, out, args)
     if src.is_file():
         fit_file(src, out, args)
         return 0
-    files = sorted(p for p in src.iterdir() if p.suffix.lower() in IN_TYPES)
-    if not files:
-        raise ValueError(f"{src}: no keypoint files ({', '.join(IN_TYPES)})")
+    files = input_files(src)
     out.mkdir(parents=True, exist_ok=True)
     failed = 0
     for p in _progress(files, "fitting"):
@@ -238,6 +286,14 @@ def _fit(args: argparse.Namespace) -> int:
             print(f"kinepose fit: {p.name}: {e}", file=sys.stderr)
     print(f"fitted {len(files) - failed}/{len(files)} files into {out}")
     return 1 if failed else 0
+
+
+def input_files(src: Path) -> list[Path]:
+    """The keypoint files of a folder, sorted by name."""
+    files = sorted(p for p in src.iterdir() if p.suffix.lower() in IN_TYPES)
+    if not files:
+        raise ValueError(f"{src}: no keypoint files ({', '.join(IN_TYPES)})")
+    return files
 
 
 def _progress(items, desc: str):
