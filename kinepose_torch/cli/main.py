@@ -1,4 +1,4 @@
-"""The ``kinepose`` command line: ``demo``, ``fit``, ``formats``, ``plot``.
+"""The ``kinepose`` command line: ``demo``, ``fit``, ``formats``, ``plot``, ``sweep``.
 
 Run ``kinepose --help`` or ``kinepose COMMAND --help``.
 """
@@ -21,6 +21,8 @@ _EPILOG = """examples:
   kinepose fit pose.npy --out motion.mot --mode patch --patch 5 --lambda 0.1 --fps 50
   kinepose fit folder_of_npy/ --out results/ --ext bvh     batch mode over a folder
   kinepose plot motion.npz --out plots/           angle curves with ROM bands, loss, 3D views
+  kinepose fit folder/ --out results/ --devices 2 --strategy ddp    fit a folder on 2 processes
+  kinepose sweep configs/sweeps/temporal_weight.yaml --trials 8 --out sweeps/tw   Optuna sweep
 """
 
 
@@ -50,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .fit import add_fit_parsers
 
     add_fit_parsers(sub)
+    from .sweep import add_sweep_parser
+
+    add_sweep_parser(sub)
     return p
 
 
@@ -99,6 +104,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "demo":
             return demo(args)
+        if args.command == "sweep":
+            from .sweep import run_sweep_command
+
+            return run_sweep_command(args)
         from .fit import run_command
 
         return run_command(args)

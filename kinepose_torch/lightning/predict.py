@@ -24,6 +24,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,7 +46,7 @@ REPORT_DIR = ".kinepose_fit"
 class FileList(Dataset):
     """Index -> ``(index, path)`` over a fixed, sorted list of files."""
 
-    def __init__(self, files: list[str | Path]):
+    def __init__(self, files: Sequence[str | Path]):
         self.files = [str(f) for f in files]
 
     def __len__(self) -> int:
