@@ -24,7 +24,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
@@ -33,7 +32,15 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import PeakMemory, machine_info, machine_line, md_table, timed, write_json  # noqa: E402
+from common import (  # noqa: E402
+    PeakMemory,
+    config_parser,
+    machine_info,
+    machine_line,
+    md_table,
+    timed,
+    write_json,
+)
 
 from kinepose_torch import KinePose, load_keypoint_format, load_skeleton  # noqa: E402
 from kinepose_torch.eval.metrics import frames_on_bound, link_direction_error, mpjas  # noqa: E402
@@ -173,7 +180,7 @@ def _table(rows: list) -> str:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = config_parser("benchmark", __doc__.split("\n")[0])
     ap.add_argument("--methods", default="lm,lbfgs,slsqp")
     ap.add_argument("--out", default="experiments/results/")
     ap.add_argument("--seed", type=int, default=0)

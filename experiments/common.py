@@ -200,3 +200,19 @@ def md_table(headers: list[str], rows: list[list[Any]]) -> str:
     out = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
     out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return "\n".join(out) + "\n"
+
+
+def config_parser(name: str, description: str):
+    """An argument parser whose defaults come from ``configs/experiments/<name>.yaml``.
+
+    jsonargparse (LightningCLI style): the YAML holds every option; ``--config FILE`` reads
+    another one on top; any option given on the command line wins. An unknown key, a wrong
+    type or a missing config file stops with an error naming it before any work.
+    """
+    from jsonargparse import ActionConfigFile, ArgumentParser
+
+    default = Path(__file__).resolve().parents[1] / "configs" / "experiments" / f"{name}.yaml"
+    ap = ArgumentParser(description=description, default_config_files=[str(default)])
+    ap.add_argument("--config", action=ActionConfigFile,
+                    help=f"YAML config (defaults: {default.name}); options given after it win")
+    return ap

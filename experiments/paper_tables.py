@@ -25,7 +25,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -33,7 +32,15 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine_info, machine_line, md_table, sci, write_json, write_text  # noqa: E402
+from common import (  # noqa: E402
+    config_parser,
+    machine_info,
+    machine_line,
+    md_table,
+    sci,
+    write_json,
+    write_text,
+)
 
 from kinepose_torch import KinePose, load_skeleton  # noqa: E402
 from kinepose_torch.eval.metrics import link_twist_axes, mpjas, swing_twist_error  # noqa: E402
@@ -159,7 +166,7 @@ def fig6_plot(path: Path, per_joint: dict, joint_names: list[str]) -> Path:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = config_parser("paper_tables", __doc__.split("\n")[0])
     ap.add_argument("--methods", default="lm,lbfgs,slsqp")
     ap.add_argument("--algorithms", default=",".join(ALGORITHMS))
     ap.add_argument("--out", default="experiments/results/")

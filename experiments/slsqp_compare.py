@@ -11,7 +11,6 @@ with the ratios to SLSQP. Prints a Markdown table and writes JSON.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -23,14 +22,14 @@ from kinepose_torch.eval.metrics import mpjas
 from kinepose_torch.eval.synthetic import paper_sequences
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine_info  # noqa: E402
+from common import config_parser, machine_info  # noqa: E402
 
 ALGORITHMS = {"1a": dict(mode="frame"), "1b": dict(mode="frame", warm_start=True),
               "2_5": dict(mode="patch", patch_size=5), "seq": dict(mode="sequence")}
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = config_parser("slsqp_compare", __doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=12)
     ap.add_argument("--methods", default="lm,lbfgs,slsqp")
     ap.add_argument("--algorithms", default=",".join(ALGORITHMS))
