@@ -16,10 +16,11 @@ and split by clip — bent / extended twins of the synthetic protocol stay toget
 train / val / test with a seeded permutation.
 
 :func:`corrupt_keypoints` imitates a lifter's errors for training a refiner: temporally
-correlated noise (white noise smoothed by a Gaussian of ``noise_frames`` frames, rescaled to
-``noise_std``), a per-clip per-joint bias and dropped detections (NaN). All draws come from a
-``torch.Generator``: the training windows from ``(seed, window index, draw count)`` (fresh
-noise every epoch, reproducible), validation / test windows from ``(seed, index)`` (fixed).
+correlated noise (:func:`kinepose_torch.eval.noise.smooth_noise`: white noise smoothed by a
+Gaussian of ``noise_frames`` frames, rescaled to ``noise_std``), a per-clip per-joint bias
+and dropped detections (NaN). All draws come from a ``torch.Generator``: the training windows
+from ``(seed, window index, draw count)`` (fresh noise every epoch, reproducible), validation
+/ test windows from ``(seed, index)`` (fixed).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from ..core.skeleton import load_skeleton
+from ..eval.noise import smooth_noise
 from ..keypoints.formats import CANONICAL_NAMES, as_format, to_canonical
 from ..keypoints.reference_frames import to_skeleton_frame
 
@@ -158,14 +160,12 @@ def corrupt_keypoints(points: torch.Tensor, generator: torch.Generator, noise_st
         raise ValueError(f"drop_prob: must be in [0, 1), got {drop_prob}")
     kw: dict[str, Any] = dict(generator=generator, device=points.device, dtype=points.dtype)
     *lead, T, K, _ = points.shape
-    r = int(math.ceil(3 * noise_frames))
-    white = torch.randn((*lead, K, 3, T + 2 * r), **kw).reshape(-1, 1, T + 2 * r)
-    if r > 0:
-        t = torch.arange(-r, r + 1, device=points.device, dtype=points.dtype)
-        kernel = torch.exp(-0.5 * (t / noise_frames) ** 2)
-        kernel = kernel / kernel.square().sum().sqrt()  # unit gain on white-noise variance
-        white = torch.nn.functional.conv1d(white, kernel.view(1, 1, -1))
-    noise = white.reshape(*lead, K, 3, T).movedim(-1, -3) * noise_std
+    if noise_frames > 0:
+        unit = smooth_noise(tuple(points.shape), -3, noise_frames, generator,
+                            dtype=points.dtype, device=points.device)
+    else:
+        unit = torch.randn(tuple(points.shape), **kw)
+    noise = unit * noise_std
     bias = torch.randn((*lead, 1, K, 3), **kw) * bias_std
     drop = torch.rand((*lead, T, K), **kw) < drop_prob
     visible = torch.isfinite(points).all(-1) & ~drop
