@@ -9,11 +9,14 @@ any 3D pose estimator (KinePose, IMVIP 2022), in PyTorch.
 
 from .core.config import JointConfig, SkeletonConfig, load_skeleton_config, parse_skeleton_config
 from .core.skeleton import FKOutput, Skeleton, load_skeleton
-from .ik.fitter import MODES, FitResult, KinePose
+from .ik.fitter import KinePose
 from .ik.initialization import analytic_init
 from .ik.losses import KinePoseLoss, direction_loss, temporal_energy
-from .ik.problem import IKProblem, SolverOutput, build_problem, problem_loss
+from .ik.options import MODES, FitOptions, LBFGSOptions, LMOptions, SLSQPOptions
+from .ik.problem import IKProblem, build_problem, problem_loss
+from .ik.result import FitResult, SolverOutput, SolverResult, StopReason
 from .ik.solvers import METHODS, get_solver
+from .ik.threads import torch_threads
 from .keypoints.formats import KeypointFormat, load_keypoint_format
 
 __version__ = "0.1.0"
@@ -30,6 +33,13 @@ __all__ = [
     "load_keypoint_format",
     "KinePose",
     "FitResult",
+    "FitOptions",
+    "LMOptions",
+    "LBFGSOptions",
+    "SLSQPOptions",
+    "SolverResult",
+    "StopReason",
+    "torch_threads",
     "MODES",
     "METHODS",
     "get_solver",

@@ -311,6 +311,17 @@ def test_clamp_params(skeleton):
     assert c[:3].tolist() == [10.0, 10.0, 10.0]  # root unbounded
 
 
+def test_clamp_box_pure_function():
+    from kinepose_torch.core.skeleton import clamp_box
+
+    x = torch.tensor([[-5.0, 0.5, 5.0], [0.0, -2.0, 2.0]], dtype=torch.float64)
+    lo = torch.tensor([-1.0, -float("inf"), 0.0])  # float32 bounds cast to x's dtype
+    hi = torch.tensor([1.0, 1.0, float("inf")])
+    out = clamp_box(x, lo, hi)
+    assert out.dtype == torch.float64
+    assert out.tolist() == [[-1.0, 0.5, 5.0], [0.0, -2.0, 2.0]]
+
+
 def test_target_indices(skeleton, h36m_names):
     t = skeleton.target_indices(list(h36m_names))
     assert t.shape == (skeleton.num_joints,)

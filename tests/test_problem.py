@@ -190,3 +190,49 @@ def test_solver_output_dataclass():
                        iterations=torch.zeros(2, dtype=torch.long),
                        converged=torch.ones(2, dtype=torch.bool))
     assert out.params.shape == (2, 1, 28) and bool(out.converged.all())
+
+
+def test_select_window_as_frames(skeleton, targets, make_params, make_keypoints, gen):
+    params, kp = _gt(skeleton, make_params, make_keypoints, gen, b=3, m=4)
+    conf = torch.rand(3, 4, 17, generator=gen, dtype=F64)
+    prev = params[:, 0] + 0.01
+    prob = build_problem(skeleton, kp, targets, confidence=conf, init=params,
+                         temporal_weight=torch.tensor([0.1, 0.2, 0.3], dtype=F64),
+                         previous=prev, previous_mask=torch.tensor([True, False, True]))
+    idx = torch.tensor([2, 0])
+    sub = prob.select(idx)
+    assert prob.select(torch.arange(3)) is prob
+    for name in ("target_local", "weight_global", "init", "temporal_weight", "previous",
+                 "previous_mask"):
+        torch.testing.assert_close(getattr(sub, name), getattr(prob, name)[idx])
+    torch.testing.assert_close(problem_loss(sub, params[idx]), problem_loss(prob, params)[idx])
+    # a window of frames: per-frame fields sliced; 'previous' only where the window starts at 0
+    win = prob.window(1, 3)
+    assert win.frames == 2 and win.previous is None and win.previous_mask is None
+    torch.testing.assert_close(win.target_global, prob.target_global[:, 1:3])
+    torch.testing.assert_close(win.temporal_weight, prob.temporal_weight)
+    assert prob.window(0, 2).previous is prob.previous
+    # identical build from the keypoints of those frames
+    direct = build_problem(skeleton, kp[:, 1:3], targets, confidence=conf[:, 1:3])
+    torch.testing.assert_close(win.target_local, direct.target_local)
+    torch.testing.assert_close(win.weight_local, direct.weight_local)
+    with pytest.raises(ValueError, match="window"):
+        prob.window(2, 2)
+    # frames as independent problems: L_frame per frame unchanged, no temporal term
+    frames = prob.as_frames()
+    assert (frames.batch, frames.frames) == (12, 1) and frames.previous is None
+    assert bool((frames.temporal_weight == 0).all())
+    torch.testing.assert_close(problem_loss(frames, params.reshape(12, 1, -1)),
+                               frame_losses(prob, params).reshape(12))
+
+
+def test_kinepose_loss_equals_frame_losses(skeleton, targets, make_params, make_keypoints, gen):
+    """The training loss and the fitter's L_frame are one computation."""
+    params, kp = _gt(skeleton, make_params, make_keypoints, gen)
+    kp = kp + 0.02 * torch.randn(kp.shape, generator=gen, dtype=F64)
+    kp[0, 1, 5] = float("nan")
+    conf = torch.rand(3, 4, 17, generator=gen, dtype=F64)
+    x = make_params(skeleton, (3, 4), gen)
+    loss_fn = KinePoseLoss(skeleton.local_pairs, skeleton.global_pairs, targets)
+    prob = build_problem(skeleton, kp, targets, confidence=conf)
+    torch.testing.assert_close(loss_fn(skeleton(x).positions, kp, conf), frame_losses(prob, x))

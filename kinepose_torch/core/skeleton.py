@@ -23,7 +23,15 @@ from .config import SkeletonConfig, load_skeleton_config
 from .fk import forward_kinematics, tree_levels
 from .rotations import euler_to_rotmat, rotvec_to_rotmat
 
-__all__ = ["Skeleton", "FKOutput", "load_skeleton"]
+__all__ = ["Skeleton", "FKOutput", "load_skeleton", "clamp_box"]
+
+
+def clamp_box(x: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> torch.Tensor:
+    """Project ``x (..., P)`` onto the box ``[lower, upper]`` (``(P,)``, ``+-inf`` allowed).
+
+    The one ROM clamp of the package: bounds are cast to ``x``'s dtype and device.
+    """
+    return torch.maximum(torch.minimum(x, upper.to(x)), lower.to(x))
 
 
 @dataclass
@@ -242,8 +250,8 @@ class Skeleton(nn.Module):
         return self.angles_to_local_rotations(self.params_to_angles(params))
 
     def clamp_params(self, params: torch.Tensor) -> torch.Tensor:
-        """Project parameters ``(..., P)`` onto the ROM box."""
-        return torch.maximum(torch.minimum(params, self.upper.to(params)), self.lower.to(params))
+        """Project parameters ``(..., P)`` onto the ROM box (:func:`clamp_box`)."""
+        return clamp_box(params, self.lower, self.upper)
 
     def rest_params(self, batch_shape: tuple[int, ...] = (), dtype: torch.dtype | None = None,
                     device: torch.device | str | None = None) -> torch.Tensor:

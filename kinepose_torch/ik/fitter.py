@@ -16,14 +16,21 @@ with ``s`` the clip's typical per-frame angular speed of the target link directi
 smaller one, as in the paper's per-speed ablation. The defaults (0.5 for ``sequence``, 0.1
 for ``patch``) are the values picked per algorithm by the lambda ablation of
 ``experiments/paper_tables.py`` on its 12 ablation sequences.
+
+Options: the algorithm in :class:`~kinepose_torch.ik.options.FitOptions`, the solver's in
+:class:`~kinepose_torch.ik.options.LMOptions` / ``LBFGSOptions`` / ``SLSQPOptions``; the loose
+keywords of :meth:`KinePose.fit` (``mode=``, ``max_iter=``, ``robust=``, ...) fill the same
+objects. The result is a frozen :class:`~kinepose_torch.ik.result.FitResult`.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 import torch
@@ -40,61 +47,21 @@ from ..keypoints.formats import (
 )
 from .initialization import analytic_init
 from .losses import motion_scale
+from .options import MODES, SOLVER_OPTIONS, FitOptions, _Options
+from .options import solver_options as make_solver_options
 from .problem import IKProblem, build_problem, frame_losses, problem_loss
-from .solvers import METHODS, get_solver
+from .result import FitResult, SolverResult
+from .solvers import get_solver
+from .threads import torch_threads
 
-__all__ = ["KinePose", "FitResult", "MODES", "REFERENCE_SPEED", "DEFAULT_TEMPORAL_WEIGHT"]
+__all__ = ["KinePose", "FitResult", "FitOptions", "MODES", "REFERENCE_SPEED",
+           "DEFAULT_TEMPORAL_WEIGHT"]
 
-MODES = ("frame", "patch", "sequence")
 REFERENCE_SPEED = math.pi / 200  # rad/frame at which temporal_weight equals the paper's lambda
 #: Default lambda per mode: the optima of the lambda ablation (experiments/paper_tables.py)
-DEFAULT_TEMPORAL_WEIGHT = {"sequence": 0.5, "patch": 0.1}
+DEFAULT_TEMPORAL_WEIGHT = FitOptions.DEFAULT_TEMPORAL_WEIGHT
 
-
-@dataclass
-class FitResult:
-    """The fitted motion. Leading dims ``...`` are those of the input without ``(T, K, 3)``.
-
-    Attributes:
-        params: ``(..., T, P)`` solver parameters (radians; root = rotation vector).
-        angles: ``(..., T, J, 3)`` per-joint angles (root row = rotation vector; others
-            Cardan angles about local x, y, z), radians.
-        local_rotations: ``(..., T, J, 3, 3)`` reorientations in each joint's rest frame.
-        global_rotations: ``(..., T, J, 3, 3)`` joint frames in the global frame.
-        positions: ``(..., T, J, 3)`` joint positions, skeleton units, root at rest position.
-        frame_loss: ``(..., T)`` ``L_frame`` (Eq. 9) per frame, radians.
-        loss: ``(...)`` mean ``L_frame`` plus the temporal term where one was used.
-        iterations: ``(...)`` solver iterations summed over the solves of each sequence.
-        converged: ``(...)`` whether every solve of the sequence met its stopping test.
-        time_s: wall time of the fit, seconds.
-        method, mode: what ran.
-        joint_names: the skeleton's joint names.
-        skeleton: the skeleton (on the result's device and dtype).
-    """
-
-    params: torch.Tensor
-    angles: torch.Tensor
-    local_rotations: torch.Tensor
-    global_rotations: torch.Tensor
-    positions: torch.Tensor
-    frame_loss: torch.Tensor
-    loss: torch.Tensor
-    iterations: torch.Tensor
-    converged: torch.Tensor
-    time_s: float
-    method: str
-    mode: str
-    joint_names: list[str]
-    skeleton: Skeleton
-
-    @property
-    def num_frames(self) -> int:
-        return self.params.shape[-2]
-
-    @property
-    def fps(self) -> float:
-        """Frames solved per second (all sequences of the batch)."""
-        return self.params[..., 0].numel() / max(self.time_s, 1e-12)
+_UNSET: Any = object()  # "keyword not given" (None is a meaningful num_threads)
 
 
 class KinePose(nn.Module):
@@ -145,160 +112,157 @@ class KinePose(nn.Module):
             names = list(CANONICAL_NAMES)
         return kp, conf, names
 
-    def fit(self, points, keypoint_format: str | KeypointFormat | list[str] | None = None,
-            mode: str = "sequence", warm_start: bool = False, patch_size: int = 5,
-            temporal_weight: float | None = None, method: str = "lm", init: str = "analytic",
-            confidence=None, max_iter: int | None = None, num_threads: int | None = 1,
-            **solver_options) -> FitResult:
+    def fit(self, points, *, keypoint_format: str | KeypointFormat | list[str] | None = None,
+            confidence=None, options: FitOptions | None = None,
+            solver_options: _Options | Mapping[str, Any] | None = None,
+            mode: str | None = None, method: str | None = None,
+            warm_start: bool | None = None, patch_size: int | None = None,
+            temporal_weight: float | None = None, preoptimize: bool | None = None,
+            init: str | None = None, num_threads: int | None = _UNSET,
+            max_iter: int | None = None, **solver_kwargs: Any) -> FitResult:
         """Fit the skeleton to keypoint sequences.
 
-        Args:
-            points: ``(T, K, 3)`` or ``(B, T, K, 3)`` keypoints (tensor or array; any scale
-                and units, skeleton's axes — Z up for kinepose19; NaN = missing).
-            keypoint_format: Layout of the ``K`` keypoints (name, format or list of names).
-            mode: ``"frame"``, ``"patch"`` or ``"sequence"`` (see module doc).
-            warm_start: Frame mode: start each frame from the previous frame's answer (1b).
-            patch_size: Patch mode: frames per patch M.
-            temporal_weight: lambda of Eq. 10, motion-scaled (see module doc); default
-                :data:`DEFAULT_TEMPORAL_WEIGHT` of the mode (0.5 sequence, 0.1 patch).
-            method: ``"lm"``, ``"lbfgs"`` or ``"slsqp"``.
-            init: ``"analytic"`` (swing/twist from link directions), ``"rest"`` (the paper's
-                rest-pose start) or ``"previous"`` (frame mode: as ``warm_start=True``).
-            confidence: optional ``(T, K)`` / ``(B, T, K)`` weights in [0, 1].
-            max_iter: solver iteration cap (solver default if None).
-            num_threads: torch intra-op threads while fitting (restored afterwards). Default
-                1: the solvers run thousands of small batched ops, where more threads mostly
-                add synchronisation (timings: README, "Speed"). ``None`` keeps torch's
-                setting (for very large batches on many cores).
-            **solver_options: passed to the solver, except ``preoptimize`` (temporal modes:
-                start from a frame-mode fit — the paper's Algorithm 1 before 2 — rather than
-                from the analytic init; default True for ``patch``, False for ``sequence``).
-        Returns:
-            :class:`FitResult`.
-        Raises:
-            ValueError: bad shapes, no finite keypoint, unknown mode/method/init.
-        """
-        threads = torch.get_num_threads()
-        if num_threads is not None:
-            if not (isinstance(num_threads, int) and num_threads >= 1):
-                raise ValueError(f"num_threads: a positive int or None, got {num_threads!r}")
-            torch.set_num_threads(num_threads)
-        try:
-            return self._fit(points, keypoint_format, mode, warm_start, patch_size,
-                             temporal_weight, method, init, confidence, max_iter,
-                             solver_options)
-        finally:
-            torch.set_num_threads(threads)
+        Options come as objects or as the loose keywords of earlier versions; a loose keyword
+        overrides the same field of the object (``None`` / not given: keep it). All are
+        validated before anything runs (``ValueError`` naming the option).
 
-    def _fit(self, points, keypoint_format, mode, warm_start, patch_size, temporal_weight,
-             method, init, confidence, max_iter, solver_options) -> FitResult:
+        Args:
+            points: ``(..., T, K, 3)`` keypoints (tensor or array): ``(T, K, 3)`` one
+                sequence, ``(B, T, K, 3)`` a batch, or any leading dims (flattened into one
+                batch and restored in the result). Any scale and units, skeleton's axes —
+                Z up for kinepose19; NaN = missing.
+            keypoint_format: Layout of the ``K`` keypoints (name, format or list of names).
+            confidence: optional ``(..., T, K)`` weights in [0, 1].
+            options: :class:`~kinepose_torch.ik.options.FitOptions` (default: its defaults).
+            solver_options: The method's options object
+                (:class:`~kinepose_torch.ik.options.LMOptions`, ``LBFGSOptions``,
+                ``SLSQPOptions``; its type sets the method when ``method`` is not given) or
+                a mapping of option names.
+            mode, method, warm_start, patch_size, temporal_weight, preoptimize, init,
+                num_threads: Fields of :class:`~kinepose_torch.ik.options.FitOptions`.
+            max_iter: The solver's iteration cap (solver default if None).
+            **solver_kwargs: Further fields of the method's options class (e.g.
+                ``robust=0`` for ``"lm"``); an unknown name raises ``ValueError`` listing
+                the valid ones.
+        Returns:
+            :class:`~kinepose_torch.ik.result.FitResult` with leading dims ``...``.
+        Raises:
+            ValueError: bad shapes, no finite keypoint, unknown or invalid option.
+        """
+        given = dict(mode=mode, method=method, warm_start=warm_start, patch_size=patch_size,
+                     temporal_weight=temporal_weight, preoptimize=preoptimize, init=init)
+        changes = {k: v for k, v in given.items() if v is not None}
+        if num_threads is not _UNSET:
+            changes["num_threads"] = num_threads
+        base = options if options is not None else FitOptions()
+        if not isinstance(base, FitOptions):
+            raise ValueError(f"options: expected FitOptions, got {type(base).__name__}")
+        if method is None and solver_options is not None and not isinstance(
+                solver_options, Mapping):
+            for name, cls in SOLVER_OPTIONS.items():
+                if type(solver_options) is cls:
+                    changes["method"] = name
+        fit_opts = dataclasses.replace(base, **changes) if changes else base
+        if max_iter is not None:
+            solver_kwargs["max_iter"] = max_iter
+        solver_opts = make_solver_options(fit_opts.method, solver_options, **solver_kwargs)
+        with torch_threads(fit_opts.num_threads):
+            return self._fit(points, keypoint_format, confidence, fit_opts, solver_opts)
+
+    def _fit(self, points, keypoint_format, confidence, opts: FitOptions,
+             solver_opts: _Options) -> FitResult:
         t0 = time.perf_counter()
-        kp, conf, squeeze = self._check_points(points, confidence)
-        if mode not in MODES:
-            raise ValueError(f"mode: must be one of {MODES}, got {mode!r}")
-        if method not in METHODS:
-            raise ValueError(f"method: must be one of {METHODS}, got {method!r}")
-        if init not in ("analytic", "rest", "previous"):
-            raise ValueError(f"init: must be 'analytic', 'rest' or 'previous', got {init!r}")
-        if mode == "patch" and (not isinstance(patch_size, int) or patch_size < 1):
-            raise ValueError(f"patch_size: must be a positive int, got {patch_size!r}")
-        if temporal_weight is None:
-            temporal_weight = DEFAULT_TEMPORAL_WEIGHT.get(mode, 0.0)
-        if not (isinstance(temporal_weight, (int, float)) and temporal_weight >= 0):
-            raise ValueError(f"temporal_weight: must be a number >= 0, got {temporal_weight!r}")
+        kp, conf, lead = self._check_points(points, confidence)
         kp, conf, names = self._canonical(kp, conf, keypoint_format)
         sk = self._skeleton_for(kp.dtype, kp.device)
         targets = sk.target_indices(names)
-        opts = dict(solver_options)
-        preoptimize = bool(opts.pop("preoptimize", mode == "patch"))
-        if max_iter is not None:
-            opts["max_iter"] = max_iter
-        solve = get_solver(method)
+        solve = get_solver(opts.method)
         full = build_problem(sk, kp, targets, conf)
-        lam = temporal_weight * REFERENCE_SPEED / motion_scale(full.target_local)
-        if init == "previous":
-            warm_start = True
+        lam = opts.resolved_temporal_weight * REFERENCE_SPEED / motion_scale(full.target_local)
         B, T = kp.shape[:2]
-        iters = torch.zeros(B, dtype=torch.long, device=kp.device)
-        conv = torch.ones(B, dtype=torch.bool, device=kp.device)
+        solves: list[SolverResult] = []
 
         def start(prob: IKProblem) -> torch.Tensor:
-            if init == "rest":
+            if opts.init == "rest":
                 return prob.init
             return analytic_init(sk, prob.target_local, prob.weight_local, prob.target_global,
                                  prob.weight_global)
 
-        def run(prob: IKProblem, per_frame: bool = False) -> torch.Tensor:
-            """Solve; add iterations / convergence to the per-sequence tallies."""
-            nonlocal iters, conv
-            out = solve(prob, **opts)
-            it, ok = out.iterations, out.converged
-            if per_frame:
-                it, ok = it.reshape(B, T).sum(1), ok.reshape(B, T).all(1)
-            iters = iters + it
-            conv = conv & ok
+        def run(prob: IKProblem) -> torch.Tensor:
+            """Solve; keep the solver's result for the per-sequence tallies."""
+            out = solve(prob, solver_opts)
+            solves.append(out)
             return out.params
 
-        if mode == "frame" and not warm_start:
-            prob = _reshape(full, B * T)
-            prob.init = start(prob)
-            params = run(prob, True).reshape(B, T, -1)
-        elif mode == "frame":
-            params = self._warm_frames(full, start, run, B, T)
+        if opts.mode == "frame" and not opts.resolved_warm_start:
+            prob = full.as_frames()
+            params = run(dataclasses.replace(prob, init=start(prob))).reshape(B, T, -1)
+        elif opts.mode == "frame":
+            params = self._warm_frames(full, start, run, T)
         else:
-            frame_prob = _reshape(full, B * T)
-            frame_prob.init = start(frame_prob)
-            if not preoptimize:
+            frame_prob = full.as_frames()
+            frame_prob = dataclasses.replace(frame_prob, init=start(frame_prob))
+            if not opts.resolved_preoptimize:
                 pre = frame_prob.init.reshape(B, T, -1)
             else:
-                pre = run(frame_prob, True).reshape(B, T, -1)
-            if mode == "sequence":
-                full.init = pre
-                full.temporal_weight = lam
-                params = run(full)
+                pre = run(frame_prob).reshape(B, T, -1)
+            if opts.mode == "sequence":
+                params = run(dataclasses.replace(full, init=pre, temporal_weight=lam))
             else:
-                params = self._patches(full, pre, lam, patch_size, run, B, T)
+                params = self._patches(full, pre, lam, opts.patch_size, run, T)
 
+        temporal = opts.mode in ("patch", "sequence")
         with torch.no_grad():
             out = sk(params)
             fl = frame_losses(full, params, positions=out.positions)
-            full.init = params
-            full.temporal_weight = lam if mode in ("patch", "sequence") else torch.zeros_like(lam)
-            loss = problem_loss(full, params, frame_loss=fl)
-        res = FitResult(params=params, angles=sk.params_to_angles(params),
-                        local_rotations=out.local_rotations,
-                        global_rotations=out.global_rotations, positions=out.positions,
-                        frame_loss=fl, loss=loss, iterations=iters, converged=conv,
-                        time_s=time.perf_counter() - t0, method=method, mode=mode,
-                        joint_names=list(sk.joint_names), skeleton=sk)
-        return _squeeze(res) if squeeze else res
+            final = dataclasses.replace(full, init=params, temporal_weight=lam if temporal
+                                        else torch.zeros_like(lam))
+            loss = problem_loss(final, params, frame_loss=fl)
+        iters, conv, code = _tallies(solves, B, kp.device)
+
+        def shaped(x: torch.Tensor, tail: int) -> torch.Tensor:
+            return x.reshape(lead + tuple(x.shape[x.dim() - tail:]) if tail else lead)
+
+        return FitResult(params=shaped(params, 2), angles=shaped(sk.params_to_angles(params), 3),
+                         local_rotations=shaped(out.local_rotations, 4),
+                         global_rotations=shaped(out.global_rotations, 4),
+                         positions=shaped(out.positions, 3), frame_loss=shaped(fl, 1),
+                         loss=shaped(loss, 0), iterations=shaped(iters, 0),
+                         converged=shaped(conv, 0), stop_code=shaped(code, 0),
+                         time_s=time.perf_counter() - t0, method=opts.method, mode=opts.mode,
+                         joint_names=list(sk.joint_names), skeleton=sk, options=opts,
+                         solver_options=solver_opts, solves=tuple(solves))
 
     # ------------------------------------------------------------------ algorithms
-    def _warm_frames(self, full: IKProblem, start, run, B: int, T: int) -> torch.Tensor:
+    def _warm_frames(self, full: IKProblem, start: Callable, run: Callable, T: int
+                     ) -> torch.Tensor:
         """Paper 1b: frames in order, each from its predecessor's solution (batched over B)."""
         sols: list[torch.Tensor] = []
+        no_temporal = torch.zeros_like(full.temporal_weight)
         for t in range(T):
-            prob = _slice(full, t, t + 1)
-            prob.init = start(prob) if t == 0 else sols[-1].unsqueeze(1)
-            sols.append(run(prob)[:, 0])
+            prob = dataclasses.replace(full.window(t, t + 1), temporal_weight=no_temporal)
+            init = start(prob) if t == 0 else sols[-1].unsqueeze(1)
+            sols.append(run(dataclasses.replace(prob, init=init))[:, 0])
         return torch.stack(sols, dim=1)
 
-    def _patches(self, full: IKProblem, pre: torch.Tensor, lam: torch.Tensor, m: int, run,
-                 B: int, T: int) -> torch.Tensor:
+    def _patches(self, full: IKProblem, pre: torch.Tensor, lam: torch.Tensor, m: int,
+                 run: Callable, T: int) -> torch.Tensor:
         """Paper 2: patches of ``m`` frames, each stitched to the previous patch's last frame."""
         sols: list[torch.Tensor] = []
+        stitched = torch.ones(full.batch, dtype=torch.bool, device=pre.device)
         for s in range(0, T, m):
-            prob = _slice(full, s, min(s + m, T))
-            prob.init = pre[:, s:s + m]
-            prob.temporal_weight = lam
+            prob = dataclasses.replace(full.window(s, min(s + m, T)), init=pre[:, s:s + m],
+                                       temporal_weight=lam)
             if sols:
-                prob.previous = sols[-1][:, -1]
-                prob.previous_mask = torch.ones(B, dtype=torch.bool, device=pre.device)
+                prob = dataclasses.replace(prob, previous=sols[-1][:, -1],
+                                           previous_mask=stitched)
             sols.append(run(prob))
         return torch.cat(sols, dim=1)
 
     # ------------------------------------------------------------------ input checks
     def _check_points(self, points, confidence):
+        """Keypoints ``(B, T, K, 3)``, confidence ``(B, T, K)`` or None, and the leading
+        dims of the input (``()`` for ``(T, K, 3)``)."""
         dtype = self.skeleton.lower.dtype
         if isinstance(points, np.ndarray):
             if not np.issubdtype(points.dtype, np.number):
@@ -308,52 +272,44 @@ class KinePose(nn.Module):
             kp = points if points.is_floating_point() else points.to(dtype)
         else:
             raise ValueError(f"points: expected a tensor or array, got {type(points).__name__}")
-        if kp.dim() not in (3, 4) or kp.shape[-1] != 3:
-            raise ValueError(f"points: expected shape (T, K, 3) or (B, T, K, 3), got "
-                             f"{tuple(kp.shape)}")
+        if kp.dim() < 3 or kp.shape[-1] != 3:
+            raise ValueError(f"points: expected shape (..., T, K, 3), e.g. (T, K, 3) or "
+                             f"(B, T, K, 3), got {tuple(kp.shape)}")
         if kp.numel() == 0:
             raise ValueError(f"points: empty input of shape {tuple(kp.shape)}")
-        squeeze = kp.dim() == 3
-        if squeeze:
-            kp = kp.unsqueeze(0)
+        lead = tuple(kp.shape[:-3])
+        kp = kp.reshape((-1,) + tuple(kp.shape[-3:]))
         finite = torch.isfinite(kp).all(-1)
         if not bool(finite.any()):
             raise ValueError("points: no finite keypoint (all NaN or inf)")
         empty = ~finite.any(-1)
         if bool(empty.any()):
             b, t = (int(x) for x in empty.nonzero()[0])
-            raise ValueError(f"points: frame {t} of sequence {b} has no finite keypoint")
+            where = "the sequence" if not lead else "sequence " + ", ".join(
+                str(int(i)) for i in np.unravel_index(b, lead))
+            raise ValueError(f"points: frame {t} of {where} has no finite keypoint")
         conf = None
         if confidence is not None:
             conf = torch.as_tensor(confidence).to(kp)
-            if squeeze:
-                conf = conf.unsqueeze(0)
-            if conf.shape != kp.shape[:-1]:
-                raise ValueError(f"confidence: expected shape {tuple(kp.shape[:-1])}, got "
-                                 f"{tuple(conf.shape)}")
-        return kp, conf, squeeze
+            if tuple(conf.shape) != lead + tuple(kp.shape[1:-1]):
+                raise ValueError(f"confidence: expected shape "
+                                 f"{lead + tuple(kp.shape[1:-1])}, got {tuple(conf.shape)}")
+            conf = conf.reshape(kp.shape[:-1])
+        return kp, conf, lead
 
 
-def _slice(p: IKProblem, a: int, b: int) -> IKProblem:
-    return IKProblem(skeleton=p.skeleton, local_pairs=p.local_pairs, global_pairs=p.global_pairs,
-                     target_local=p.target_local[:, a:b], target_global=p.target_global[:, a:b],
-                     weight_local=p.weight_local[:, a:b], weight_global=p.weight_global[:, a:b],
-                     init=p.init[:, a:b], temporal_weight=torch.zeros_like(p.temporal_weight))
+def _tallies(solves: list[SolverResult], B: int, dev: torch.device
+             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per-sequence iterations (summed), converged (all) and worst stop code over the solves.
 
-
-def _reshape(p: IKProblem, n: int) -> IKProblem:
-    """All frames as ``n`` independent one-frame problems."""
-    def r(x: torch.Tensor) -> torch.Tensor:
-        return x.reshape((n, 1) + x.shape[2:])
-
-    return IKProblem(skeleton=p.skeleton, local_pairs=p.local_pairs, global_pairs=p.global_pairs,
-                     target_local=r(p.target_local), target_global=r(p.target_global),
-                     weight_local=r(p.weight_local), weight_global=r(p.weight_global),
-                     init=r(p.init), temporal_weight=p.init.new_zeros(n))
-
-
-def _squeeze(res: FitResult) -> FitResult:
-    for name in ("params", "angles", "local_rotations", "global_rotations", "positions",
-                 "frame_loss", "loss", "iterations", "converged"):
-        setattr(res, name, getattr(res, name)[0])
-    return res
+    A solve over ``B * T`` one-frame problems is first reduced per sequence."""
+    iters = torch.zeros(B, dtype=torch.long, device=dev)
+    conv = torch.ones(B, dtype=torch.bool, device=dev)
+    code = torch.zeros(B, dtype=torch.long, device=dev)
+    for out in solves:
+        it, ok, c = out.iterations, out.converged, out.stop_code
+        if it.shape[0] != B:  # frame problems of all sequences
+            it, ok, c = (it.reshape(B, -1).sum(1), ok.reshape(B, -1).all(1),
+                         c.reshape(B, -1).amax(1))
+        iters, conv, code = iters + it, conv & ok, torch.maximum(code, c)
+    return iters, conv, code

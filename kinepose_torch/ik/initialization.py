@@ -119,8 +119,6 @@ def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: 
     g: list[torch.Tensor] = []  # global frames after rotation, per joint
     angles = torch.zeros(batch + (J, 3), dtype=dt, device=dev)
     rest_local = skeleton.rest_local_rotations.to(dt)
-    lower = skeleton.lower.to(dt)
-    upper = skeleton.upper.to(dt)
     done_groups: dict[str, torch.Tensor] = {}
     for j in range(J):
         p = skeleton.parents[j]
@@ -161,8 +159,7 @@ def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: 
             if group is not None:
                 done_groups[group] = angles[..., j, :].clone()
         g.append(frame @ rot)
-    params = skeleton.angles_to_params(angles)
-    return torch.maximum(torch.minimum(params, upper), lower)
+    return skeleton.clamp_params(skeleton.angles_to_params(angles))
 
 
 def _local_rotation(sk: Skeleton, j: int, xyz: torch.Tensor) -> torch.Tensor:

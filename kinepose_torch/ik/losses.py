@@ -22,6 +22,8 @@ __all__ = [
     "temporal_loss",
     "motion_scale",
     "KinePoseLoss",
+    "keypoint_directions",
+    "link_direction_loss",
 ]
 
 
@@ -61,6 +63,50 @@ def direction_loss(pred: torch.Tensor, target: torch.Tensor,
         return ang.mean(-1)
     w = weights.to(ang)
     return (w * ang).sum(-1) / w.sum(-1).clamp_min(torch.finfo(ang.dtype).eps)
+
+
+def keypoint_directions(keypoints: torch.Tensor, local_keypoints: torch.Tensor,
+                        global_keypoints: torch.Tensor, confidence: torch.Tensor | None = None
+                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Unit target directions and weights of the loss vectors from keypoints.
+
+    Args:
+        keypoints: ``(..., K, 3)`` (any scale; NaN = missing).
+        local_keypoints: ``(L, 2)`` keypoint index pairs of the local vectors.
+        global_keypoints: ``(A, 2)`` keypoint index pairs of the global vectors.
+        confidence: optional ``(..., K)`` weights in [0, 1] (NaN counts as 0).
+    Returns:
+        ``target_local (..., L, 3)`` and ``target_global (..., A, 3)`` (unit; 0 where a
+        vector is missing or of zero length), their weights ``(..., L)`` and ``(..., A)``
+        (0 there).
+    """
+    valid = torch.isfinite(keypoints).all(-1)
+    conf = valid.to(keypoints.dtype) if confidence is None else (
+        torch.nan_to_num(confidence.to(keypoints.dtype), nan=0.0).clamp_min(0) * valid)
+    kp = torch.nan_to_num(keypoints, nan=0.0)
+
+    def unit(v: torch.Tensor) -> torch.Tensor:
+        n = v.norm(dim=-1, keepdim=True)
+        return torch.where(n > 0, v / n.clamp_min(torch.finfo(v.dtype).tiny), torch.zeros_like(v))
+
+    tl, tg = unit(link_vectors(kp, local_keypoints)), unit(link_vectors(kp, global_keypoints))
+    wl = vector_weights(conf, local_keypoints) * (tl.abs().sum(-1) > 0)
+    wg = vector_weights(conf, global_keypoints) * (tg.abs().sum(-1) > 0)
+    return tl, tg, wl, wg
+
+
+def link_direction_loss(positions: torch.Tensor, local_pairs: torch.Tensor,
+                        global_pairs: torch.Tensor, target_local: torch.Tensor,
+                        target_global: torch.Tensor, weight_local: torch.Tensor,
+                        weight_global: torch.Tensor, squared: bool = False) -> torch.Tensor:
+    """``L_frame`` (Eq. 9) ``(...)`` of chain positions ``(..., J, 3)`` against the target
+    directions of :func:`keypoint_directions`; radians (squared with ``squared``)."""
+    out = direction_loss(link_vectors(positions, local_pairs), target_local, weight_local,
+                         squared)
+    if global_pairs.shape[0]:
+        out = out + direction_loss(link_vectors(positions, global_pairs), target_global,
+                                   weight_global, squared)
+    return out
 
 
 def temporal_delta(angles: torch.Tensor, previous: torch.Tensor | None = None,
@@ -176,15 +222,7 @@ class KinePoseLoss(nn.Module):
         Returns:
             ``(...)`` loss, radians.
         """
-        valid = torch.isfinite(keypoints).all(-1)
-        conf = valid.to(positions.dtype) if confidence is None else (
-            torch.nan_to_num(confidence.to(positions.dtype), nan=0.0).clamp_min(0) * valid)
-        kp = torch.nan_to_num(keypoints.to(positions.dtype), nan=0.0)
-        tl, tg = self.target_vectors(kp)
-        wl, wg = vector_weights(conf, self.local_kp), vector_weights(conf, self.global_kp)
-        pl = link_vectors(positions, self.local_pairs)
-        pg = link_vectors(positions, self.global_pairs)
-        out = direction_loss(pl, tl, wl, self.squared)
-        if self.global_pairs.shape[0]:
-            out = out + direction_loss(pg, tg, wg, self.squared)
-        return out
+        kp = keypoints.to(positions.dtype)
+        tl, tg, wl, wg = keypoint_directions(kp, self.local_kp, self.global_kp, confidence)
+        return link_direction_loss(positions, self.local_pairs, self.global_pairs, tl, tg, wl,
+                                   wg, self.squared)

@@ -1,20 +1,33 @@
 """The IK problem handed to every solver, and the paper's objective on it.
 
 A batch of ``B`` independent problems, each a patch of ``M`` consecutive frames (``M = 1``:
-frame-by-frame IK). Solvers take an :class:`IKProblem` and return a :class:`SolverOutput`;
-:mod:`kinepose_torch.ik.fitter` builds problems from keypoints and stitches the answers.
+frame-by-frame IK). Solvers take an :class:`IKProblem` and return a
+:class:`~kinepose_torch.ik.result.SolverResult`; :mod:`kinepose_torch.ik.fitter` builds
+problems from keypoints and stitches the answers. Sub-batches of a problem (some of its
+problems, a window of its frames, its frames as independent problems) come from its methods
+:meth:`IKProblem.select`, :meth:`IKProblem.window` and :meth:`IKProblem.as_frames`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import torch
 
 from ..core.skeleton import Skeleton
-from .losses import direction_loss, link_vectors, temporal_energy, vector_weights
+from .losses import keypoint_directions, link_direction_loss, temporal_energy
+from .result import SolverOutput, SolverResult
 
-__all__ = ["IKProblem", "SolverOutput", "problem_loss", "frame_losses", "build_problem"]
+__all__ = ["IKProblem", "SolverResult", "SolverOutput", "problem_loss", "frame_losses",
+           "build_problem", "keypoint_directions", "link_direction_loss"]
+
+#: Fields of :class:`IKProblem` whose first dim is the problem index ``B``.
+_BATCH_FIELDS = ("target_local", "target_global", "weight_local", "weight_global", "init",
+                 "temporal_weight", "previous", "previous_mask", "temporal_weights",
+                 "robust_eps")
+#: Fields whose second dim is the frame index ``M``.
+_FRAME_FIELDS = ("target_local", "target_global", "weight_local", "weight_global", "init")
 
 
 @dataclass
@@ -72,22 +85,45 @@ class IKProblem:
     def upper(self) -> torch.Tensor:
         return self.skeleton.upper.to(self.init)
 
+    def select(self, index: torch.Tensor) -> IKProblem:
+        """The sub-batch of problems ``index`` (``(k,)`` long), sharing the skeleton."""
+        if index.numel() == self.batch and bool(
+                (index == torch.arange(self.batch, device=index.device)).all()):
+            return self
+        fields = {}
+        for name in _BATCH_FIELDS:
+            v = getattr(self, name)
+            if v is not None:
+                fields[name] = v.index_select(0, index.to(v.device))
+        return dataclasses.replace(self, **fields)
 
-@dataclass
-class SolverOutput:
-    """What a solver returns.
+    def window(self, start: int, stop: int) -> IKProblem:
+        """Frames ``start:stop`` of every problem (``B`` problems of ``stop - start`` frames).
 
-    Attributes:
-        params: ``(B, M, P)`` solution, inside the ROM box.
-        loss: ``(B,)`` objective at the solution (:func:`problem_loss`).
-        iterations: ``(B,)`` long, iterations used per problem.
-        converged: ``(B,)`` bool, whether the solver's stopping test was met.
-    """
+        The temporal weight and ``robust_eps`` are kept, ``temporal_weights`` sliced to the
+        window's steps; ``previous`` / ``previous_mask`` only for ``start == 0`` (they
+        describe the frame before frame 0). Change fields with :func:`dataclasses.replace`
+        (e.g. a new ``init`` or ``previous``).
+        """
+        if not 0 <= start < stop:
+            raise ValueError(f"window: need 0 <= start < stop, got {start}, {stop}")
+        fields: dict = {name: getattr(self, name)[:, start:stop] for name in _FRAME_FIELDS}
+        if self.temporal_weights is not None:
+            fields["temporal_weights"] = self.temporal_weights[:, start:stop - 1]
+        if start > 0:
+            fields.update(previous=None, previous_mask=None)
+        return dataclasses.replace(self, **fields)
 
-    params: torch.Tensor
-    loss: torch.Tensor
-    iterations: torch.Tensor
-    converged: torch.Tensor
+    def as_frames(self) -> IKProblem:
+        """All ``B * M`` frames as independent one-frame problems (no temporal term;
+        ``robust_eps`` repeated per frame)."""
+        n = self.batch * self.frames
+        fields = {name: getattr(self, name).reshape((n, 1) + getattr(self, name).shape[2:])
+                  for name in _FRAME_FIELDS}
+        if self.robust_eps is not None:
+            fields["robust_eps"] = self.robust_eps.repeat_interleave(self.frames, 0)
+        return dataclasses.replace(self, temporal_weight=self.init.new_zeros(n), previous=None,
+                                   previous_mask=None, temporal_weights=None, **fields)
 
 
 def frame_losses(problem: IKProblem, params: torch.Tensor, squared: bool = False,
@@ -97,12 +133,9 @@ def frame_losses(problem: IKProblem, params: torch.Tensor, squared: bool = False
     ``positions`` ``(B, M, J, 3)``: the FK of ``params`` when the caller already has it.
     """
     pos = problem.skeleton(params).positions if positions is None else positions
-    out = direction_loss(link_vectors(pos, problem.local_pairs), problem.target_local,
-                         problem.weight_local, squared)
-    if problem.global_pairs.shape[0]:
-        out = out + direction_loss(link_vectors(pos, problem.global_pairs),
-                                   problem.target_global, problem.weight_global, squared)
-    return out
+    return link_direction_loss(pos, problem.local_pairs, problem.global_pairs,
+                               problem.target_local, problem.target_global, problem.weight_local,
+                               problem.weight_global, squared)
 
 
 def problem_loss(problem: IKProblem, params: torch.Tensor, squared: bool = False,
@@ -153,20 +186,8 @@ def build_problem(skeleton: Skeleton, keypoints: torch.Tensor, targets: torch.Te
     """
     _check_inputs(skeleton, keypoints, targets, confidence, init, temporal_weight, previous,
                   previous_mask)
-    valid = torch.isfinite(keypoints).all(-1)
-    conf = valid.to(keypoints.dtype) if confidence is None else (
-        torch.nan_to_num(confidence.to(keypoints.dtype), nan=0.0).clamp_min(0) * valid)
-    kp = torch.nan_to_num(keypoints, nan=0.0)
-    lkp = targets[skeleton.local_pairs]
-    gkp = targets[skeleton.global_pairs]
-
-    def unit(v: torch.Tensor) -> torch.Tensor:
-        n = v.norm(dim=-1, keepdim=True)
-        return torch.where(n > 0, v / n.clamp_min(torch.finfo(v.dtype).tiny), torch.zeros_like(v))
-
-    tl, tg = unit(link_vectors(kp, lkp)), unit(link_vectors(kp, gkp))
-    wl = vector_weights(conf, lkp) * (tl.abs().sum(-1) > 0)
-    wg = vector_weights(conf, gkp) * (tg.abs().sum(-1) > 0)
+    tl, tg, wl, wg = keypoint_directions(keypoints, targets[skeleton.local_pairs],
+                                         targets[skeleton.global_pairs], confidence)
     b, m = keypoints.shape[:2]
     if init is None:
         init = skeleton.rest_params((b, m), dtype=keypoints.dtype, device=keypoints.device)

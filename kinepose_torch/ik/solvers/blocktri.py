@@ -20,24 +20,20 @@ import contextlib
 
 import torch
 
+from ..threads import torch_threads
+
 __all__ = ["blocktri_solve", "blocktri_to_dense", "blocktri_matvec", "lapack_threads"]
 
 _LAPACK_THREADS = 1
 
 
-@contextlib.contextmanager
-def lapack_threads(n: int | None = None):
-    """Context: run small batched LAPACK calls with ``n`` threads (default 1) on CPU."""
+def lapack_threads(n: int | None = None) -> contextlib.AbstractContextManager[None]:
+    """Context: run small batched LAPACK calls with ``n`` threads (default 1) on CPU.
+
+    ``n <= 0`` leaves the setting alone; see :func:`~kinepose_torch.ik.threads.torch_threads`.
+    """
     n = _LAPACK_THREADS if n is None else n
-    old = torch.get_num_threads()
-    if n == old or n <= 0:
-        yield
-        return
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(old)
+    return torch_threads(n if n > 0 else None)
 
 
 def _check(diag: torch.Tensor, upper: torch.Tensor, rhs: torch.Tensor) -> None:

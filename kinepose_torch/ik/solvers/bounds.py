@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import torch
 
+from ...core.skeleton import clamp_box
+
 __all__ = ["widen_box", "sigmoid_to_box", "box_to_sigmoid", "box_penalty"]
 
 
@@ -92,7 +94,6 @@ def box_penalty(x: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
         ``(clamped (..., P), excess (...))`` with ``excess = sum((x - clamped) ** 2)`` in
         radians squared.
     """
-    lo, hi = lower.to(x), upper.to(x)
-    clamped = torch.maximum(torch.minimum(x, hi), lo)
+    clamped = clamp_box(x, lower, upper)
     d = x - clamped
     return clamped, (d * d).sum(-1)

@@ -16,30 +16,19 @@ evaluated at the point clamped into the true box plus ``penalty * excess**2``
 
 from __future__ import annotations
 
-import dataclasses
-
 import torch
 
-from ..problem import IKProblem, SolverOutput, problem_loss
+from ..options import LBFGSOptions
+from ..problem import IKProblem, problem_loss
+from ..result import SolverResult, StopReason
 from .bounds import box_penalty, box_to_sigmoid, sigmoid_to_box, widen_box
 
-__all__ = ["solve_lbfgs", "take_problems"]
-
-_BATCH_FIELDS = ("target_local", "target_global", "weight_local", "weight_global", "init",
-                 "temporal_weight", "previous", "previous_mask")
+__all__ = ["solve_lbfgs", "take_problems", "LBFGSOptions"]
 
 
 def take_problems(problem: IKProblem, index: torch.Tensor) -> IKProblem:
-    """The sub-batch ``index`` (``(k,)`` long) of ``problem`` (shares the skeleton)."""
-    if index.numel() == problem.batch and bool(
-            (index == torch.arange(problem.batch, device=index.device)).all()):
-        return problem
-    fields = {}
-    for name in _BATCH_FIELDS:
-        v = getattr(problem, name)
-        if v is not None:
-            fields[name] = v.index_select(0, index.to(v.device))
-    return dataclasses.replace(problem, **fields)
+    """The sub-batch ``index`` of ``problem``: :meth:`IKProblem.select` (former name)."""
+    return problem.select(index)
 
 
 class _Objective:
@@ -66,7 +55,7 @@ class _Objective:
 
     def value(self, u: torch.Tensor, index: torch.Tensor | None = None) -> torch.Tensor:
         """Objective ``(k,)`` (differentiable in ``u``)."""
-        sub = self.problem if index is None else take_problems(self.problem, index)
+        sub = self.problem if index is None else self.problem.select(index)
         x = sigmoid_to_box(u.reshape((-1,) + tuple(self.shape)), self.wlower, self.wupper)
         clamped, excess = box_penalty(x, self.lower, self.upper)
         return problem_loss(sub, clamped, squared=self.squared) + self.penalty * excess.sum(-1)
@@ -158,7 +147,9 @@ def _bfgs_update(h: torch.Tensor, s: torch.Tensor, y: torch.Tensor, fresh: torch
 
 
 def _batched_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int | None,
-                   tol: float, gtol: float, max_ls: int, step0: float):
+                   tol: float, gtol: float, max_ls: int, step0: float, track: bool = False):
+    """Returns ``u``, iterations ``(B,)``, converged ``(B,)``, failed ``(B,)`` (non-finite
+    start) and the objective history ``(B, L)`` (``(B, 0)`` unless ``track``)."""
     b, n = u.shape
     dev = u.device
     dense = history is None
@@ -174,8 +165,10 @@ def _batched_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int
     iters = torch.zeros(b, dtype=torch.long, device=dev)
     converged = torch.zeros(b, dtype=torch.bool, device=dev)
     eps = torch.finfo(u.dtype).eps
+    failed = ~active
     converged |= active & (g.abs().amax(-1) <= gtol)
     active &= ~converged
+    hist = [f.clone()] if track else []
     for _ in range(max_iter):
         idx = active.nonzero().squeeze(1)
         if idx.numel() == 0:
@@ -226,7 +219,10 @@ def _batched_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int
         stop = small_f | small_g | stalled
         converged[idx] = stop
         active[idx] = ~stop
-    return u, iters, converged
+        if track:
+            hist.append(f.clone())
+    out = torch.stack(hist, -1) if track else u.new_zeros(b, 0)
+    return u, iters, converged, failed, out
 
 
 def _torch_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int, tol: float,
@@ -255,58 +251,46 @@ def _torch_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int, 
     return param.detach(), iters, conv
 
 
-def solve_lbfgs(problem: IKProblem, max_iter: int = 200, history: int | None = None,
-                tol: float | None = None, margin: float = 1.0, smooth: bool = False,
-                backend: str = "batched", gtol: float = 1e-9, penalty: float = 1.0,
-                max_ls: int = 25, step0: float = 0.1, stats: dict | None = None
-                ) -> SolverOutput:
+def solve_lbfgs(problem: IKProblem, options: LBFGSOptions | None = None, *,
+                stats: dict | None = None, **kwargs) -> SolverResult:
     """Solve ``B`` IK problems with L-BFGS under sigmoid-reparameterised ROM bounds.
 
     Args:
         problem: ``B`` problems of ``M`` frames, ``P`` params (:class:`IKProblem`).
-        max_iter: Iteration limit per problem (``torch``: for the whole batch).
-        history: L-BFGS memory ``m``; ``None`` (default): dense BFGS, a ``(B, n, n)``
-            inverse Hessian with ``n = M * P`` (``O(B n^2)`` memory, small at IK sizes; the
-            kinked, badly conditioned losses need the full curvature estimate, see
-            ``experiments/bench_lbfgs.py``).
-        tol: Stop when an iteration lowers the objective by at most ``tol * |f|``
-            (default ``1e-10`` in float64, ``1e-6`` in float32).
-        margin: Widen each finite ROM range by this fraction on both sides before the
-            sigmoid map (0: the plain sigmoid, whose gradient vanishes at the bounds; 1: the
-            true box is the middle third, where the map is nearly linear).
-        smooth: Minimise squared angles (smooth where residuals vanish) instead of angles;
-            the reported loss is still :func:`problem_loss` (angles).
-        backend: ``"batched"`` (per-problem L-BFGS, default) or ``"torch"``
-            (:class:`torch.optim.LBFGS` on the summed loss).
-        gtol: Stop when the largest gradient entry (in ``u``) is at most this.
-        penalty: Weight of the squared excess over the true box (radians squared).
-        max_ls: Line-search trials per iteration.
-        step0: Largest change of ``u`` on a first (steepest-descent) step.
+        options: :class:`~kinepose_torch.ik.options.LBFGSOptions` (default: its defaults).
         stats: Optional dict, filled with ``evaluations`` (batched objective+gradient calls)
             and ``problem_evaluations`` (summed sub-batch sizes).
+        **kwargs: Fields of :class:`~kinepose_torch.ik.options.LBFGSOptions` overriding
+            ``options`` (e.g. ``solve_lbfgs(problem, smooth=True)``).
     Returns:
-        :class:`SolverOutput`: params ``(B, M, P)`` in the ROM box, loss ``(B,)``
-        (:func:`problem_loss` at params), iterations ``(B,)``, converged ``(B,)``.
+        :class:`~kinepose_torch.ik.result.SolverResult`: params ``(B, M, P)`` in the ROM box,
+        loss ``(B,)`` (:func:`problem_loss` at params), iterations, converged and stop codes
+        ``(B,)`` (``failed`` where the start or the answer is not finite; a problem never ends
+        worse than its start), and with ``track_cost_history`` the optimised objective
+        ``(B, L)`` at the start and after each iteration, held once a problem stopped.
+    Raises:
+        ValueError: unknown option (listing the valid ones), invalid value, bad problem.
     """
-    if backend not in ("batched", "torch"):
-        raise ValueError(f"backend must be 'batched' or 'torch', got {backend!r}")
-    if max_iter < 1 or (history is not None and history < 1) or max_ls < 1:
-        raise ValueError("max_iter, history and max_ls must be >= 1, got "
-                         f"{max_iter}, {history}, {max_ls}")
+    opt = LBFGSOptions.from_kwargs(options, where="solve_lbfgs", **kwargs)
     if not problem.init.is_floating_point() or problem.init.dim() != 3:
         raise ValueError(f"problem.init: expected a float (B, M, P) tensor, got "
                          f"{tuple(problem.init.shape)} {problem.init.dtype}")
+    tol = opt.tol
     if tol is None:
         tol = 1e-10 if problem.init.dtype == torch.float64 else 1e-6
-    obj = _Objective(problem, margin, smooth, penalty)
+    obj = _Objective(problem, opt.margin, opt.smooth, opt.penalty)
     init = problem.skeleton.clamp_params(torch.nan_to_num(problem.init.detach()))
     u0 = obj.to_u(init)
+    history = None
     with torch.no_grad():
-        if backend == "batched":
-            u, iters, conv = _batched_lbfgs(obj, u0.clone(), max_iter, history, tol, gtol,
-                                            max_ls, step0)
+        if opt.backend == "batched":
+            u, iters, conv, failed, history = _batched_lbfgs(
+                obj, u0.clone(), opt.max_iter, opt.history, tol, opt.gtol, opt.max_ls,
+                opt.step0, opt.track_cost_history)
         else:
-            u, iters, conv = _torch_lbfgs(obj, u0, max_iter, history or u0.shape[1], tol, gtol)
+            u, iters, conv = _torch_lbfgs(obj, u0, opt.max_iter, opt.history or u0.shape[1],
+                                          tol, opt.gtol)
+            failed = torch.zeros_like(conv)
         params = obj.to_params(u)
         loss = problem_loss(problem, params)
         start = problem_loss(problem, init)
@@ -314,8 +298,13 @@ def solve_lbfgs(problem: IKProblem, max_iter: int = 200, history: int | None = N
         worse = ~(loss <= start)
         params = torch.where(worse[:, None, None], init, params)
         loss = torch.where(worse, start, loss)
-        conv = conv & torch.isfinite(loss)
+        failed = failed | ~torch.isfinite(loss)
+        conv = conv & ~failed
     if stats is not None:
         stats["evaluations"] = obj.calls
         stats["problem_evaluations"] = obj.problem_evals
-    return SolverOutput(params=params, loss=loss, iterations=iters, converged=conv)
+    code = torch.where(conv, int(StopReason.CONVERGED), torch.where(
+        failed, int(StopReason.FAILED), int(StopReason.MAX_ITER))).long()
+    return SolverResult(params=params, loss=loss, iterations=iters, converged=conv,
+                        stop_code=code,
+                        cost_history=history if opt.track_cost_history else None)

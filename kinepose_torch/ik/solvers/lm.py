@@ -32,14 +32,15 @@ from __future__ import annotations
 import torch
 
 from ...core.rotations import rotmat_to_rotvec, rotvec_to_rotmat
-from ..problem import IKProblem, SolverOutput, problem_loss
-from .blocktri import blocktri_solve, lapack_threads
+from ...core.skeleton import clamp_box
+from ..options import LMOptions
+from ..problem import IKProblem, problem_loss
+from ..result import SolverResult, StopReason
+from ..threads import torch_threads
+from .blocktri import blocktri_solve
 from .lm_jacobian import LMLayout, lm_state
 
-__all__ = ["solve_lm", "LMLayout", "LMSetup", "lm_state"]
-
-_DEFAULTS = dict(atol=None, diag_floor=1e-6, max_damping=1e10, min_accept=0.0, num_threads=None,
-                 compact=True, robust=3, robust_eps=1e-3, huber=3.0, robust_iter=8)
+__all__ = ["solve_lm", "LMLayout", "LMSetup", "lm_state", "LMOptions"]
 
 
 def _temporal(lay: LMLayout, st: dict, b: int, m: int, c2: torch.Tensor, c2p: torch.Tensor,
@@ -120,7 +121,7 @@ def _retract(lay: LMLayout, st: dict, step: torch.Tensor, lower, upper) -> torch
     if not lay.root_identity:
         delta = lay.root_rest.mT @ delta @ lay.root_rest
     root = rotmat_to_rotvec(delta @ st["root"])
-    rest = torch.maximum(torch.minimum(x[:, 3:] + step[:, 3:], upper[3:]), lower[3:])
+    rest = clamp_box(x[:, 3:] + step[:, 3:], lower[3:], upper[3:])
     return torch.cat([root, rest], -1)
 
 
@@ -206,121 +207,106 @@ class LMSetup:
         return st
 
 
-def solve_lm(problem: IKProblem, max_iter: int = 20, tol: float = 1e-6,
-             damping: float = 1e-3, **kw) -> SolverOutput:
+def solve_lm(problem: IKProblem, options: LMOptions | None = None, **kwargs) -> SolverResult:
     """Batched projected Levenberg-Marquardt on the least-squares counterpart of the paper's loss.
 
     See the module docstring for the residuals. Problems with ``temporal_weight == 0`` and no
     previous frame are split into independent frames (each its own damping and stopping
     test); otherwise each problem's ``M`` frames are solved jointly with block cyclic
     reduction. Converged problems stop changing while the others continue (and are dropped
-    from the batch once they are at most half of it, so stragglers iterate cheaply).
+    from the batch once they are at most half of it, so stragglers iterate cheaply). After
+    the least-squares solve, ``options.robust`` iteratively-reweighted rounds turn the chordal
+    data term into the paper's sum of angles (see :class:`~kinepose_torch.ik.options.LMOptions`).
 
     Args:
         problem: ``B`` problems of ``M`` frames (:class:`~kinepose_torch.ik.problem.IKProblem`).
-        max_iter: Maximum number of LM iterations (each: one FK + Jacobian + one solve).
-        tol: Relative stopping test: a problem has converged when the reduction of the cost
-            predicted by the Gauss-Newton model for the next step is ``<= tol * cost + atol``.
-        damping: Initial Marquardt damping ``mu`` (per problem; adapted by Nielsen's rule:
-            divided by up to 3 after a good step, doubled-and-more after each rejection).
-        **kw: ``atol`` (absolute floor of that test; default ``3 * R * eps**2`` with ``R`` the
-            number of frame residuals per problem and ``eps`` the dtype's machine epsilon),
-            ``diag_floor`` (default ``1e-6``: the damping matrix is ``diag(J^T J) +
-            diag_floor * mean(diag(J^T J))``, keeping directions without any effect solvable),
-            ``max_damping`` (default ``1e10``: a problem whose damping exceeds it stops, not
-            converged), ``min_accept`` (default ``0``: a step is accepted when the actual
-            cost reduction is positive and exceeds ``min_accept`` times the predicted one),
-            ``num_threads`` (default ``None``: keep the caller's torch intra-op threads; an
-            int sets them while solving and restores them afterwards. The small batched
-            LAPACK calls always run single-threaded, see :mod:`.blocktri`; thread timings:
-            README, "Speed"),
-            ``compact`` (default ``True``: drop finished problems from the working batch),
-            ``robust`` (default ``3``: number of iteratively-reweighted rounds after the
-            least-squares solve; each reweights every loss vector by ``1 / max(chord,
-            robust_eps)`` so that the data term tends to the paper's sum of angles (L1):
-            exact where the data are consistent, robust to outlier keypoints),
-            ``robust_eps`` (default ``1e-3``), ``huber`` (default ``3``: in the robust rounds
-            the temporal differences get Huber weights, quadratic up to ``huber`` times the
-            problem's median per-joint change and linear above, so that a limb
-            straightening in one frame is not smoothed away; ``0`` keeps them quadratic),
-            ``robust_iter`` (default ``8``: iteration cap of each robust round, which starts
-            from the previous answer; ``None`` uses ``max_iter``. On the real 900-frame clip
-            8 instead of 20 halved the time for a 5 % higher synthetic MPJAS).
+        options: :class:`~kinepose_torch.ik.options.LMOptions` (default: its defaults).
+        **kwargs: Fields of :class:`~kinepose_torch.ik.options.LMOptions` overriding
+            ``options`` (e.g. ``solve_lm(problem, robust=0, max_iter=50)``).
     Returns:
-        :class:`~kinepose_torch.ik.problem.SolverOutput`: ``params (B, M, P)`` inside the ROM box
-        (root rotation vectors of norm <= pi), ``loss`` = :func:`problem_loss` (the paper's
-        objective), ``iterations (B,)`` and ``converged (B,)`` (for split problems: the most
-        iterations of any frame, and whether all frames converged).
+        :class:`~kinepose_torch.ik.result.SolverResult`: ``params (B, M, P)`` inside the ROM
+        box (root rotation vectors of norm <= pi), ``loss`` = :func:`problem_loss` (the
+        paper's objective), ``iterations (B,)`` summed over the rounds, ``converged (B,)`` and
+        ``stop_code (B,)`` of the last round (for split problems: the most iterations of any
+        frame, whether all frames converged, the worst stop reason), and with
+        ``track_cost_history`` the least-squares cost ``(B, L)`` at the start and after each
+        iteration of every round (rounds concatenated; each round reweights the cost),
+        held at its last value once a problem has stopped.
     Raises:
-        ValueError: unknown option or invalid value.
+        ValueError: unknown option (listing the valid ones) or invalid value.
     """
-    bad = sorted(set(kw) - set(_DEFAULTS))
-    if bad:
-        raise ValueError(f"solve_lm: unknown option(s) {bad}; known: {sorted(_DEFAULTS)}")
-    opt = {**_DEFAULTS, **kw}
-    if int(max_iter) != max_iter or max_iter < 0:
-        raise ValueError(f"max_iter: expected an int >= 0, got {max_iter!r}")
-    if not tol >= 0 or not damping > 0:
-        raise ValueError(f"tol must be >= 0 and damping > 0, got tol={tol!r}, damping={damping!r}")
-    threads = opt["num_threads"] if opt["num_threads"] is not None else torch.get_num_threads()
-    with lapack_threads(threads), torch.no_grad():
+    opt = LMOptions.from_kwargs(options, where="solve_lm", **kwargs)
+    max_iter = opt.max_iter
+    with torch_threads(opt.num_threads), torch.no_grad():
         setup = LMSetup(problem)
-        x, iters, converged = _iterate(setup, int(max_iter), float(tol), float(damping), opt)
+        x, iters, code, hist = _iterate(setup, max_iter, opt)
+        history = [hist]
         base = setup.sw
-        eps = _robust_floor(problem, float(opt["robust_eps"]), base)
+        eps = _robust_floor(problem, opt.robust_eps, base)
         # IRLS rounds: chord^2 / chord -> the paper's L1 angles
-        for _ in range(int(opt["robust"]) if max_iter > 0 else 0):
+        for _ in range(opt.robust if max_iter > 0 else 0):
             st = lm_state(problem, setup.lay, x, setup.tl, base, False)
             chord = torch.where(base > 0, st["r"].norm(dim=-1) / base.clamp_min(1e-30), 0.0)
             setup.sw = base * torch.maximum(chord, eps).rsqrt()
-            if setup.temporal and opt["huber"]:
-                setup.tw, setup.twp = _temporal_weights(setup, x, float(opt["huber"]))
+            if setup.temporal and opt.huber:
+                setup.tw, setup.twp = _temporal_weights(setup, x, opt.huber)
                 if setup.tw0 is not None:
                     setup.tw = setup.tw * setup.tw0
-            cap = min(int(opt["robust_iter"] or max_iter), int(max_iter))
-            x, more, converged = _iterate(setup, cap, float(tol), float(damping), opt, x0=x)
+            cap = min(opt.robust_iter or max_iter, max_iter)
+            x, more, code, hist = _iterate(setup, cap, opt, x0=x)
             iters = iters + more
+            history.append(hist)
     b, m, p_n = problem.init.shape
     params = x.reshape(b, m, p_n)
+    cost_history = torch.cat(history, -1) if opt.track_cost_history else None
     if not setup.temporal:
         iters = iters.reshape(b, m).amax(-1)
-        converged = converged.reshape(b, m).all(-1)
-    return SolverOutput(params=params, loss=problem_loss(problem, params), iterations=iters,
-                        converged=converged)
+        code = code.reshape(b, m).amax(-1)
+        if cost_history is not None:
+            cost_history = cost_history.reshape(b, m, -1).sum(1)
+    return SolverResult(params=params, loss=problem_loss(problem, params), iterations=iters,
+                        converged=code == int(StopReason.CONVERGED), stop_code=code,
+                        cost_history=cost_history)
 
 
-def _iterate(setup: LMSetup, max_iter: int, tol: float, damping: float, opt: dict,
-             x0: torch.Tensor | None = None):
+def _iterate(setup: LMSetup, max_iter: int, opt: LMOptions, x0: torch.Tensor | None = None):
     """The LM loop from ``x0`` (default the problem's init); returns ``x (nb * mp, P)``,
-    iterations and converged flags ``(nb,)``."""
+    iterations ``(nb,)``, :class:`StopReason` codes ``(nb,)`` and the cost history
+    ``(nb, L)`` (``(nb, 0)`` unless ``opt.track_cost_history``)."""
+    tol, damping = opt.tol, opt.damping
     x0 = setup.problem.init if x0 is None else x0.reshape(setup.problem.init.shape)
     nb, mp, p_n = setup.nb, setup.mp, x0.shape[-1]
     dev, dt = x0.device, x0.dtype
     eps, tiny = torch.finfo(dt).eps, torch.finfo(dt).tiny
-    atol = opt["atol"] if opt["atol"] is not None else 3 * setup.n_res * eps * eps
+    atol = opt.atol if opt.atol is not None else 3 * setup.n_res * eps * eps
     lower, upper = setup.lower, setup.upper
     x_out = clamp_box(x0.reshape(-1, p_n), lower, upper).reshape(nb, mp, p_n)
     iters = torch.zeros(nb, dtype=torch.long, device=dev)
-    converged = torch.zeros(nb, dtype=torch.bool, device=dev)
+    stop = torch.full((nb,), int(StopReason.MAX_ITER), dtype=torch.long, device=dev)
     ids = torch.arange(nb, device=dev)  # working problems -> original index
     st = setup.evaluate(x_out.reshape(-1, p_n))
     mu = torch.full((nb,), damping, dtype=dt, device=dev)
     nu = torch.full_like(mu, 2.0)
     active = torch.ones(nb, dtype=torch.bool, device=dev)
     conv = torch.zeros_like(active)
+    damped = torch.zeros_like(active)  # stopped: damping above opt.max_damping
     it = torch.zeros_like(iters)
     keys = ("x", "root", "total", "G", "D", "U")
+    track = opt.track_cost_history
+    cost = st["total"].clone() if track else None  # per original problem
+    history = [cost.clone()] if track else []
 
     def flush(sel: torch.Tensor) -> None:  # write working problems `sel` to the outputs
         x_out[ids[sel]] = st["x"].reshape(-1, mp, p_n)[sel]
         iters[ids[sel]] = it[sel]
-        converged[ids[sel]] = conv[sel]
+        stop[ids[sel]] = torch.where(conv[sel], int(StopReason.CONVERGED), torch.where(
+            damped[sel], int(StopReason.MAX_DAMPING), int(StopReason.MAX_ITER)))
 
     for _ in range(max_iter):
         xb, g, dmat = st["x"].reshape(-1, mp, p_n), st["G"], st["D"]
         fr = (~(((xb <= lower) & (g > 0)) | ((xb >= upper) & (g < 0)))).to(dt)  # active set
         dg = dmat.diagonal(dim1=-2, dim2=-1)
-        scale = dg + opt["diag_floor"] * dg.mean((-1, -2), keepdim=True).clamp_min(eps)
+        scale = dg + opt.diag_floor * dg.mean((-1, -2), keepdim=True).clamp_min(eps)
         if bool(fr.all()):  # no variable on a bound: skip the masking
             a_mat, u_mat, rhs = dmat.clone(), st["U"], g
         else:
@@ -336,21 +322,21 @@ def _iterate(setup: LMSetup, max_iter: int, tol: float, damping: float, opt: dic
         n_act = int(active.sum())
         if n_act == 0:
             break
-        if opt["compact"] and n_act <= active.shape[0] // 2:
+        if opt.compact and n_act <= active.shape[0] // 2:
             flush(~active)
             keep = active.nonzero()[:, 0]
             f = (keep[:, None] * mp + torch.arange(mp, device=dev)).reshape(-1)
             for k in keys:
                 st[k] = st[k].index_select(0, f if k in ("x", "root") else keep)
             step = step.index_select(0, keep)
-            pred, mu, nu, it, conv, ids = (t.index_select(0, keep) for t in
-                                           (pred, mu, nu, it, conv, ids))
+            pred, mu, nu, it, conv, damped, ids = (t.index_select(0, keep) for t in
+                                                   (pred, mu, nu, it, conv, damped, ids))
             setup = setup.subset(keep)
             active = torch.ones(n_act, dtype=torch.bool, device=dev)
         step = torch.where(active[:, None, None], step, torch.zeros_like(step))
         new = setup.evaluate(_retract(setup.lay, st, step.reshape(-1, p_n), lower, upper))
         gain = st["total"] - new["total"]
-        accept = active & (gain > opt["min_accept"] * pred) & (gain > 0)
+        accept = active & (gain > opt.min_accept * pred) & (gain > 0)
         rho = gain / pred.clamp_min(tiny)
         mu = torch.where(accept, mu * torch.clamp(1 - (2 * rho - 1) ** 3, min=1 / 3),
                          torch.where(active, mu * nu, mu)).clamp_min(1e-15)
@@ -363,11 +349,11 @@ def _iterate(setup: LMSetup, max_iter: int, tol: float, damping: float, opt: dic
             for key in keys:
                 val, sel = new[key], acc_f if key in ("x", "root") else accept
                 st[key] = torch.where(sel.reshape((-1,) + (1,) * (val.dim() - 1)), val, st[key])
-        active &= mu <= opt["max_damping"]
+        if track:
+            cost[ids] = st["total"]
+            history.append(cost.clone())
+        damped |= active & (mu > opt.max_damping)
+        active &= ~damped
     flush(torch.ones_like(active))
-    return x_out.reshape(-1, p_n), iters, converged
-
-
-def clamp_box(x: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> torch.Tensor:
-    """Project ``x (..., P)`` onto the box ``[lower, upper]``."""
-    return torch.maximum(torch.minimum(x, upper), lower)
+    hist = torch.stack(history, -1) if track else x_out.new_zeros(nb, 0)
+    return x_out.reshape(-1, p_n), iters, stop, hist

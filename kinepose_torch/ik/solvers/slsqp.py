@@ -15,10 +15,13 @@ from typing import Any
 
 import torch
 
-from ..problem import IKProblem, SolverOutput, problem_loss
-from .lbfgs import take_problems
+from ..options import SLSQPOptions
+from ..problem import IKProblem, problem_loss
+from ..result import SolverResult, StopReason
 
-__all__ = ["solve_slsqp"]
+__all__ = ["solve_slsqp", "SLSQPOptions"]
+
+_SLSQP_ITERATION_LIMIT = 9  # scipy's SLSQP exit mode "Iteration limit reached"
 
 
 def _as_float64(problem: IKProblem) -> IKProblem:
@@ -34,26 +37,31 @@ def _as_float64(problem: IKProblem) -> IKProblem:
     return dataclasses.replace(problem, **fields)
 
 
-def solve_slsqp(problem: IKProblem, max_iter: int = 200, ftol: float = 1e-10,
-                smooth: bool = False) -> SolverOutput:
+def solve_slsqp(problem: IKProblem, options: SLSQPOptions | None = None,
+                **kwargs) -> SolverResult:
     """Solve each problem with scipy's SLSQP under the ROM bounds (paper, Sec. 3.3.3).
 
     Args:
         problem: ``B`` problems of ``M`` frames, ``P`` params.
-        max_iter: SLSQP iteration limit per problem.
-        ftol: SLSQP's precision goal on the objective.
-        smooth: Minimise squared angles instead (reported loss: angles, as always).
+        options: :class:`~kinepose_torch.ik.options.SLSQPOptions` (default: its defaults).
+        **kwargs: Fields of :class:`~kinepose_torch.ik.options.SLSQPOptions` overriding
+            ``options``.
     Returns:
-        :class:`SolverOutput` on the problem's device and dtype: params ``(B, M, P)`` in the
-        ROM box, loss ``(B,)`` (:func:`problem_loss`), iterations ``(B,)`` (SLSQP's ``nit``),
-        converged ``(B,)`` (scipy's ``success``; False if scipy raised or returned a
-        non-finite point). A problem never ends worse than its (clamped) start.
+        :class:`~kinepose_torch.ik.result.SolverResult` on the problem's device and dtype:
+        params ``(B, M, P)`` in the ROM box, loss ``(B,)`` (:func:`problem_loss`), iterations
+        ``(B,)`` (SLSQP's ``nit``), converged ``(B,)`` (scipy's ``success``), stop codes
+        (``max_iter`` for scipy's iteration limit, ``line_search`` for its other failures,
+        ``failed`` if scipy raised, returned a non-finite point or ended worse than the
+        clamped start, which is then returned), and with ``track_cost_history`` the
+        objective ``(B, L)`` at the start and after each iteration, held once a problem
+        stopped.
+    Raises:
+        ValueError: unknown option (listing the valid ones), invalid value, bad problem.
     """
     import numpy as np
     from scipy.optimize import minimize
 
-    if max_iter < 1:
-        raise ValueError(f"max_iter must be >= 1, got {max_iter}")
+    opt = SLSQPOptions.from_kwargs(options, where="solve_slsqp", **kwargs)
     if not problem.init.is_floating_point() or problem.init.dim() != 3:
         raise ValueError(f"problem.init: expected a float (B, M, P) tensor, got "
                          f"{tuple(problem.init.shape)} {problem.init.dtype}")
@@ -66,14 +74,16 @@ def solve_slsqp(problem: IKProblem, max_iter: int = 200, ftol: float = 1e-10,
     out = init.clone()
     iters = torch.zeros(b, dtype=torch.long)
     conv = torch.zeros(b, dtype=torch.bool)
+    code = torch.full((b,), int(StopReason.FAILED), dtype=torch.long)
+    histories: list[list[float]] = []
     for i in range(b):
-        sub = take_problems(p64, torch.tensor([i], device=init.device))
+        sub = p64.select(torch.tensor([i], device=init.device))
 
         def fun(x: np.ndarray, sub: IKProblem = sub) -> tuple[float, np.ndarray]:
             t = torch.as_tensor(x, dtype=torch.float64, device=init.device)
             t = t.reshape(1, m, p).requires_grad_(True)
             with torch.enable_grad():
-                f = problem_loss(sub, t, squared=smooth).sum()
+                f = problem_loss(sub, t, squared=opt.smooth).sum()
                 (g,) = torch.autograd.grad(f, t)
             fv = float(f.detach())
             if not math.isfinite(fv):  # let SLSQP back off instead of raising
@@ -81,9 +91,13 @@ def solve_slsqp(problem: IKProblem, max_iter: int = 200, ftol: float = 1e-10,
             return fv, np.nan_to_num(g.detach().cpu().numpy().reshape(-1))
 
         x0 = init[i].detach().cpu().numpy().reshape(-1)
+        hist = [fun(x0)[0]] if opt.track_cost_history else []
+        histories.append(hist)
+        callback = (lambda xk, fun=fun, hist=hist: hist.append(fun(xk)[0])) \
+            if opt.track_cost_history else None
         try:
-            res = minimize(fun, x0, jac=True, method="SLSQP", bounds=bounds,
-                           options={"maxiter": max_iter, "ftol": ftol})
+            res = minimize(fun, x0, jac=True, method="SLSQP", bounds=bounds, callback=callback,
+                           options={"maxiter": opt.max_iter, "ftol": opt.ftol})
         except (ValueError, ArithmeticError, RuntimeError, np.linalg.LinAlgError):
             continue
         x = np.clip(res.x, np.tile(lo, m), np.tile(hi, m))
@@ -92,6 +106,9 @@ def solve_slsqp(problem: IKProblem, max_iter: int = 200, ftol: float = 1e-10,
         out[i] = torch.as_tensor(x, dtype=torch.float64, device=init.device).reshape(m, p)
         iters[i] = int(getattr(res, "nit", 0))
         conv[i] = bool(res.success)
+        code[i] = int(StopReason.CONVERGED if res.success else StopReason.MAX_ITER
+                      if int(getattr(res, "status", -1)) == _SLSQP_ITERATION_LIMIT
+                      else StopReason.LINE_SEARCH)
     with torch.no_grad():
         loss = problem_loss(p64, out)
         start = problem_loss(p64, init)
@@ -99,7 +116,14 @@ def solve_slsqp(problem: IKProblem, max_iter: int = 200, ftol: float = 1e-10,
         out = torch.where(worse[:, None, None], init, out)
         loss = torch.where(worse, start, loss)
         conv = conv.to(loss.device) & ~worse & torch.isfinite(loss)
+    code = torch.where((worse | ~torch.isfinite(loss)).cpu(), int(StopReason.FAILED), code)
     dt, dev = problem.init.dtype, problem.init.device
-    return SolverOutput(params=problem.skeleton.clamp_params(out.to(dev, dt)),
+    cost_history = None
+    if opt.track_cost_history:
+        n = max(len(h) for h in histories)
+        cost_history = torch.tensor([h + h[-1:] * (n - len(h)) for h in histories],
+                                    dtype=dt, device=dev)
+    return SolverResult(params=problem.skeleton.clamp_params(out.to(dev, dt)),
                         loss=loss.to(dev, dt), iterations=iters.to(dev),
-                        converged=conv.to(dev))
+                        converged=conv.to(dev), stop_code=code.to(dev),
+                        cost_history=cost_history)
