@@ -145,14 +145,14 @@ def test_adaptive_weights_denoise_better_than_uniform(sk, clip):
     """10 mm noise (one extended & bent sequence, 20 frames): with the weights and noise
     floors the fit beats the uniform term."""
     from kinepose_torch.eval.metrics import mpjas
-    from kinepose_torch.ik.fitter import REFERENCE_SPEED, _reshape
+    from kinepose_torch.ik.fitter import REFERENCE_SPEED
     from kinepose_torch.ik.initialization import analytic_init
 
     kp = clip.keypoints[1:, :20]
     noisy = kp + 0.01 * torch.randn(kp.shape, generator=torch.Generator().manual_seed(2),
                                     dtype=F64)
     u, w, prob, _ = _dirs(sk, noisy)
-    fp = _reshape(prob, 20)
+    fp = prob.as_frames()
     prob.init = analytic_init(sk, fp.target_local, fp.weight_local, fp.target_global,
                               fp.weight_global).reshape(1, 20, -1)
     pairs = torch.cat([sk.local_pairs, sk.global_pairs])

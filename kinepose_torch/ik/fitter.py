@@ -151,7 +151,7 @@ class KinePose(nn.Module):
         """
         given = dict(mode=mode, method=method, warm_start=warm_start, patch_size=patch_size,
                      temporal_weight=temporal_weight, preoptimize=preoptimize, init=init)
-        changes = {k: v for k, v in given.items() if v is not None}
+        changes: dict[str, Any] = {k: v for k, v in given.items() if v is not None}
         if num_threads is not _UNSET:
             changes["num_threads"] = num_threads
         base = options if options is not None else FitOptions()

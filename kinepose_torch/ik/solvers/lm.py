@@ -293,7 +293,7 @@ def _iterate(setup: LMSetup, max_iter: int, opt: LMOptions, x0: torch.Tensor | N
     it = torch.zeros_like(iters)
     keys = ("x", "root", "total", "G", "D", "U")
     track = opt.track_cost_history
-    cost = st["total"].clone() if track else None  # per original problem
+    cost = st["total"].clone()  # per original problem (for the history)
     history = [cost.clone()] if track else []
 
     def flush(sel: torch.Tensor) -> None:  # write working problems `sel` to the outputs
