@@ -110,8 +110,25 @@ def euler_twin(angles: torch.Tensor) -> torch.Tensor:
 
 
 def rotvec_to_rotmat(rotvec: torch.Tensor) -> torch.Tensor:
-    """Rotation vectors ``(..., 3)`` (axis * angle, radians) to matrices ``(..., 3, 3)``."""
-    return roma.rotvec_to_rotmat(rotvec)
+    """Rotation vectors ``(..., 3)`` (axis * angle, radians) to matrices ``(..., 3, 3)``.
+
+    Rodrigues ``R = I + a K + b K^2`` with ``K = [rotvec]_x``, ``a = sin(t) / t`` and ``b = (1 -
+    cos(t)) / t^2`` as functions of ``t^2``, switching to their Taylor series below ``t = 1e-2``
+    (double ``where``): smooth to every order, so first and second derivatives are exact and
+    finite at the identity (roma's first-order branch has a zero Hessian there, which the
+    differentiable layer's exact Hessian cannot use).
+    """
+    t2 = (rotvec * rotvec).sum(-1)
+    small = t2 < 1e-4
+    safe = torch.where(small, torch.ones_like(t2), t2)
+    t = safe.sqrt()
+    a = torch.where(small, 1 - t2 / 6 * (1 - t2 / 20), torch.sin(t) / t)
+    b = torch.where(small, 0.5 - t2 / 24 * (1 - t2 / 30), (1 - torch.cos(t)) / safe)
+    x, y, z = rotvec.unbind(-1)
+    o = torch.zeros_like(x)
+    k = torch.stack([o, -z, y, z, o, -x, -y, x, o], -1).reshape(rotvec.shape + (3,))
+    eye = torch.eye(3, dtype=rotvec.dtype, device=rotvec.device)
+    return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
 
 
 def rotmat_to_rotvec(rotmat: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,247 @@
+"""``KinePoseLayer``: the constrained fit as a differentiable layer (training use).
+
+``KinePose.fit`` is the inference use; the layer runs the same code path (``fit`` ->
+``build_problem`` -> ``solve_lm``) under ``no_grad`` on a smooth objective (see
+:mod:`kinepose_torch.ik.implicit`) to a tight tolerance, and attaches gradients to its
+answer theta* by one of:
+
+* ``backward="implicit"`` (default): the implicit function theorem at theta* — one
+  block-tridiagonal solve with the exact Hessian of the objective over the free parameters,
+  then one double backward for the mixed derivative (O(T), no iteration history kept);
+* ``backward="unroll"``: autograd through ``unroll_steps`` damped Gauss-Newton steps of the
+  LM taken from theta* (theseus' "truncated"; tends to the implicit gradient as the steps
+  grow, memory grows with them);
+* ``backward="none"``: theta* is a constant (no gradient to the inputs through the solve).
+"""
+
+from __future__ import annotations
+
+import time
+
+import torch
+from torch import nn
+from torch.autograd.function import once_differentiable
+
+from ..core.skeleton import Skeleton
+from ..keypoints.formats import KeypointFormat
+from .fitter import DEFAULT_TEMPORAL_WEIGHT, FitResult, KinePose
+from .implicit import (
+    HESSIANS,
+    SmoothObjective,
+    default_ridge,
+    free_mask,
+    implicit_solve,
+    newton_polish,
+    smooth_objective,
+)
+from .problem import frame_losses, problem_loss
+from .solvers.blocktri import lapack_threads
+
+__all__ = ["KinePoseLayer", "BACKWARDS", "LAYER_MODES"]
+
+BACKWARDS = ("implicit", "unroll", "none")
+LAYER_MODES = ("frame", "sequence")
+
+
+class _Spec:
+    """What the backward needs to rebuild the objective from (leaf copies of) the inputs."""
+
+    def __init__(self, layer: KinePoseLayer, theta: torch.Tensor, has_conf: bool, fmt,
+                 hess: tuple[torch.Tensor, torch.Tensor] | None):
+        self.layer, self.theta, self.has_conf, self.fmt = layer, theta, has_conf, fmt
+        self.hess = hess  # Hessian blocks of the forward's last Newton step (reused)
+
+    def objective(self, points: torch.Tensor, confidence: torch.Tensor | None
+                  ) -> SmoothObjective:
+        return self.layer._objective(points, confidence, self.theta, self.fmt)
+
+
+class _ImplicitSolution(torch.autograd.Function):
+    """theta* -> theta* with the implicit-function-theorem vector-Jacobian product."""
+
+    @staticmethod
+    def forward(ctx, theta, spec: _Spec, *inputs):  # type: ignore[override]
+        ctx.spec = spec
+        ctx.save_for_backward(theta, *inputs)
+        return theta.clone()
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad):  # type: ignore[override]
+        theta, *inputs = ctx.saved_tensors
+        spec: _Spec = ctx.spec
+        need = ctx.needs_input_grad[2:]
+        layer = spec.layer
+        n_data = 2 if spec.has_conf else 1
+        with torch.enable_grad(), lapack_threads(layer.num_threads or torch.get_num_threads()):
+            leaves = [x.detach().requires_grad_(bool(nd)) for x, nd in
+                      zip(inputs[:n_data], need[:n_data])]
+            params = list(inputs[n_data:])  # the skeleton's own Parameters (leaves)
+            obj = spec.objective(leaves[0], leaves[1] if spec.has_conf else None)
+            th = theta.detach().requires_grad_(True)
+            diag, upper = spec.hess if spec.hess is not None else obj.hessian(th, layer.hessian)
+            free = free_mask(obj.skeleton, theta).reshape(obj.nb, obj.mp, -1)
+            w = implicit_solve(diag, upper, grad.reshape(obj.nb, obj.mp, -1).to(diag), free,
+                               layer._ridge(theta.dtype))
+            g = torch.autograd.grad(obj.value(th).sum(), th, create_graph=True)[0]
+            wrt = [x for x, nd in zip(leaves + params, need) if nd]
+            s = (g.reshape(w.shape) * w).sum()
+            got = list(torch.autograd.grad(s, wrt, allow_unused=True)) if wrt else []
+        out = []
+        for x, nd in zip(leaves + params, need):
+            gx = got.pop(0) if nd else None
+            out.append(None if gx is None else -gx)
+        return (None, None, *out)
+
+
+class KinePoseLayer(nn.Module):
+    """The KinePose fit as a differentiable layer: keypoints in, constrained joint rotations out.
+
+    Args:
+        skeleton: The chain (a submodule: its learnable offsets, if any, are this layer's
+            parameters and get gradients through the fit).
+        keypoint_format: Layout of the input keypoints (default: the skeleton's).
+        mode: ``"sequence"`` (the whole clip as one temporal problem; default) or
+            ``"frame"`` (every frame alone, no temporal term).
+        backward: ``"implicit"``, ``"unroll"`` or ``"none"`` (module doc).
+        temporal_weight: lambda (sequence mode), motion-scaled as in ``fit``; default
+            :data:`~kinepose_torch.ik.fitter.DEFAULT_TEMPORAL_WEIGHT` (0.5).
+        hessian: ``"exact"`` (default) or ``"gauss-newton"`` for the implicit backward.
+        unroll_steps: Gauss-Newton steps kept in the graph for ``backward="unroll"``.
+        tol: LM stopping tolerance (relative predicted decrease); default ``1e-10``, far
+            tighter than ``fit``'s 1e-6 (then ``newton_steps`` finish the job).
+        max_iter: LM iteration cap (default 200).
+        ridge: relative ridge of the backward solve (default :func:`.implicit.default_ridge`).
+        newton_steps: Newton steps after the LM (default 2 in float64, 1 in float32;
+            :func:`.implicit.newton_polish`):
+            the LM stops where cost differences drown in rounding (gradient ~ sqrt(eps));
+            a Newton step reaches the stationary point the implicit gradient needs. Its
+            Hessian is reused by the implicit backward.
+        init: ``"analytic"`` (default) or ``"rest"``, as in ``fit``.
+        num_threads: torch intra-op threads during the forward and the implicit backward
+            (restored afterwards; default 1 as in ``fit``, ``None`` keeps torch's).
+    """
+
+    def __init__(self, skeleton: Skeleton, *, keypoint_format: str | KeypointFormat | None = None,
+                 mode: str = "sequence", backward: str = "implicit",
+                 temporal_weight: float | None = None, hessian: str = "exact",
+                 unroll_steps: int = 5, tol: float | None = None, max_iter: int = 200,
+                 ridge: float | None = None, newton_steps: int | None = None, init: str = "analytic",
+                 num_threads: int | None = 1):
+        super().__init__()
+        if mode not in LAYER_MODES:
+            raise ValueError(f"mode: one of {LAYER_MODES} for the layer, got {mode!r} (patch "
+                             "mode's stitched patches are a chain of problems; use 'sequence')")
+        if backward not in BACKWARDS:
+            raise ValueError(f"backward: one of {BACKWARDS}, got {backward!r}")
+        if hessian not in HESSIANS:
+            raise ValueError(f"hessian: one of {HESSIANS}, got {hessian!r}")
+        if not (isinstance(unroll_steps, int) and unroll_steps >= 1):
+            raise ValueError(f"unroll_steps: a positive int, got {unroll_steps!r}")
+        lam = DEFAULT_TEMPORAL_WEIGHT["sequence"] if temporal_weight is None else temporal_weight
+        if not (isinstance(lam, (int, float)) and lam >= 0):
+            raise ValueError(f"temporal_weight: a number >= 0, got {temporal_weight!r}")
+        if init not in ("analytic", "rest"):
+            raise ValueError(f"init: 'analytic' or 'rest', got {init!r}")
+        self.skeleton = skeleton
+        self.keypoint_format = keypoint_format or skeleton.config.keypoint_format or "h36m17"
+        self.mode, self.backward, self.hessian = mode, backward, hessian
+        self.temporal_weight = float(lam) if mode == "sequence" else 0.0
+        self.unroll_steps, self.tol, self.max_iter = unroll_steps, tol, max_iter
+        if not (newton_steps is None or (isinstance(newton_steps, int) and newton_steps >= 0)):
+            raise ValueError(f"newton_steps: an int >= 0, got {newton_steps!r}")
+        self.ridge, self.init, self.num_threads = ridge, init, num_threads
+        self.newton_steps = newton_steps
+
+    def _ridge(self, dtype: torch.dtype) -> float:
+        return default_ridge(dtype) if self.ridge is None else float(self.ridge)
+
+    def _fitter(self) -> KinePose:
+        return KinePose(self.skeleton, self.keypoint_format)
+
+    def _objective(self, points: torch.Tensor, confidence: torch.Tensor | None,
+                   theta: torch.Tensor, fmt) -> SmoothObjective:
+        """The smooth objective from ``(B, T, K, 3)`` points (differentiable in them)."""
+        kp, conf, names = self._fitter()._canonical(points, confidence, fmt)
+        targets = self.skeleton.target_indices(names).to(kp.device)
+        return smooth_objective(self.skeleton, kp, targets, conf, theta, self.temporal_weight)
+
+    def forward(self, points: torch.Tensor, confidence: torch.Tensor | None = None,
+                keypoint_format: str | KeypointFormat | list[str] | None = None) -> FitResult:
+        """Fit, keeping the autograd graph from the result to ``points`` / ``confidence``.
+
+        Args:
+            points: ``(T, K, 3)`` or ``(B, T, K, 3)`` keypoints (skeleton axes, any scale;
+                NaN = missing, with zero gradient).
+            confidence: optional ``(T, K)`` / ``(B, T, K)`` weights in [0, 1].
+            keypoint_format: overrides the layer's.
+        Returns:
+            :class:`~kinepose_torch.ik.fitter.FitResult` (``params``, ``angles``,
+            ``local_rotations``, ``global_rotations``, ``positions``, ``frame_loss``,
+            ``loss``) whose tensors are differentiable w.r.t. the inputs (and the skeleton's
+            learnable offsets), except with ``backward="none"``.
+        Raises:
+            ValueError: bad shapes or options (as ``KinePose.fit``).
+        """
+        if not torch.is_tensor(points):
+            raise ValueError(f"points: expected a torch.Tensor, got {type(points).__name__}")
+        if not (self.num_threads is None or (isinstance(self.num_threads, int)
+                                             and self.num_threads >= 1)):
+            raise ValueError(f"num_threads: a positive int or None, got {self.num_threads!r}")
+        with lapack_threads(self.num_threads or torch.get_num_threads()):
+            return self._forward(points, confidence, keypoint_format)
+
+    def _forward(self, points, confidence, keypoint_format) -> FitResult:
+        t0 = time.perf_counter()
+        fitter = self._fitter()
+        kp4, conf4, squeeze = fitter._check_points(points, confidence)
+        fmt = keypoint_format or self.keypoint_format
+        eps = torch.finfo(kp4.dtype).eps
+        tol = self.tol if self.tol is not None else 1e-10
+        steps = self.newton_steps if self.newton_steps is not None else (2 if eps < 1e-10 else 1)
+        with torch.no_grad():
+            res = fitter.fit(kp4.detach(), keypoint_format=fmt, mode=self.mode,
+                             temporal_weight=self.temporal_weight, method="lm", init=self.init,
+                             confidence=None if conf4 is None else conf4.detach(),
+                             max_iter=self.max_iter, num_threads=self.num_threads, robust=0,
+                             tol=tol, preoptimize=False)
+        theta_star = res.params.detach()
+        with torch.no_grad():
+            plain = self._objective(kp4.detach(), None if conf4 is None else conf4.detach(),
+                                    theta_star, fmt)
+            theta_star, hess = newton_polish(plain, theta_star, steps, self.hessian,
+                                             self._ridge(kp4.dtype))
+        obj = self._objective(kp4, conf4, theta_star, fmt)
+        params = [p for p in self.skeleton.parameters() if p.requires_grad]
+        needs = kp4.requires_grad or (conf4 is not None and conf4.requires_grad) or bool(params)
+        if self.backward == "none" or not (needs and torch.is_grad_enabled()):
+            theta = theta_star
+        elif self.backward == "implicit":
+            spec = _Spec(self, theta_star, conf4 is not None, fmt, hess)
+            inputs = [kp4] + ([conf4] if conf4 is not None else []) + params
+            theta = _ImplicitSolution.apply(theta_star, spec, *inputs)
+        else:
+            free = free_mask(self.skeleton, theta_star)
+            theta = theta_star
+            for _ in range(self.unroll_steps):
+                theta = obj.gauss_newton_step(theta, free, self._ridge(kp4.dtype))
+        sk = self.skeleton
+        out = sk(theta)
+        prob = obj.problem
+        fl = frame_losses(prob, theta, positions=out.positions)
+        result = FitResult(params=theta, angles=sk.params_to_angles(theta),
+                           local_rotations=out.local_rotations,
+                           global_rotations=out.global_rotations, positions=out.positions,
+                           frame_loss=fl, loss=problem_loss(prob, theta, frame_loss=fl),
+                           iterations=res.iterations, converged=res.converged,
+                           time_s=time.perf_counter() - t0, method="lm", mode=self.mode,
+                           joint_names=list(sk.joint_names), skeleton=sk)
+        if squeeze:
+            from .fitter import _squeeze
+
+            result = _squeeze(result)
+        return result
+
+    def extra_repr(self) -> str:
+        return (f"mode={self.mode!r}, backward={self.backward!r}, hessian={self.hessian!r}, "
+                f"temporal_weight={self.temporal_weight}")
