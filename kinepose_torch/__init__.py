@@ -11,12 +11,14 @@ from .core.config import JointConfig, SkeletonConfig, load_skeleton_config, pars
 from .core.skeleton import FKOutput, Skeleton, load_skeleton
 from .ik.fitter import KinePose
 from .ik.initialization import analytic_init
+from .ik.layer import KinePoseLayer
 from .ik.losses import KinePoseLoss, direction_loss, temporal_energy
 from .ik.options import MODES, FitOptions, LBFGSOptions, LMOptions, SLSQPOptions
 from .ik.problem import IKProblem, build_problem, problem_loss
 from .ik.result import FitResult, SolverOutput, SolverResult, StopReason
 from .ik.solvers import METHODS, get_solver
 from .ik.threads import torch_threads
+from .ik.training_losses import bone_length_loss, plausibility_loss, rom_violation_loss
 from .keypoints.formats import KeypointFormat, load_keypoint_format
 
 __version__ = "0.1.0"
@@ -45,6 +47,10 @@ __all__ = [
     "get_solver",
     "analytic_init",
     "KinePoseLoss",
+    "KinePoseLayer",
+    "plausibility_loss",
+    "rom_violation_loss",
+    "bone_length_loss",
     "direction_loss",
     "temporal_energy",
     "IKProblem",

@@ -57,6 +57,8 @@ class Skeleton(nn.Module):
     Args:
         config: A validated :class:`~kinepose_torch.core.config.SkeletonConfig`.
         dtype: Floating dtype of the buffers (default ``torch.get_default_dtype()``).
+        learnable_offsets: make :attr:`rest_offsets` an ``nn.Parameter`` (see
+            :meth:`set_learnable_offsets`).
     """
 
     # buffers (registered in ``__init__``; declared here for type checkers)
@@ -77,7 +79,8 @@ class Skeleton(nn.Module):
     _euler_inverse: torch.Tensor
     _euler_perm: torch.Tensor
 
-    def __init__(self, config: SkeletonConfig, dtype: torch.dtype | None = None):
+    def __init__(self, config: SkeletonConfig, dtype: torch.dtype | None = None,
+                 learnable_offsets: bool = False):
         super().__init__()
         dtype = dtype or torch.get_default_dtype()
         self.config = config
@@ -175,6 +178,25 @@ class Skeleton(nn.Module):
         perm = [0] * self._rotvec_root + [int(j) for _, idx in self._euler_groups for j in idx]
         self.register_buffer("_euler_inverse", torch.tensor(np.argsort(perm), dtype=torch.long))
         self.register_buffer("_euler_perm", torch.tensor(perm, dtype=torch.long))
+        if learnable_offsets:
+            self.set_learnable_offsets(True)
+
+    def set_learnable_offsets(self, learnable: bool = True) -> Skeleton:
+        """Make the rest offsets ``(J, 3)`` (each joint's offset in its parent's rest frame,
+        skeleton units: the link lengths and rest directions) an ``nn.Parameter`` — or a
+        buffer again with ``learnable=False``.
+
+        FK, the losses and :class:`~kinepose_torch.ik.layer.KinePoseLayer` (through its
+        implicit backward) then give them gradients, so subject scaling can be learned; the
+        solvers read them as constants. Returns ``self``.
+        """
+        value = self.rest_offsets.detach().clone()
+        del self.rest_offsets  # whichever it is (buffer or parameter)
+        if learnable:
+            self.rest_offsets = nn.Parameter(value)
+        else:
+            self.register_buffer("rest_offsets", value)
+        return self
 
     # ------------------------------------------------------------------ properties
     @property

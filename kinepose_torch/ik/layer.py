@@ -75,7 +75,7 @@ class _ImplicitSolution(torch.autograd.Function):
         n_data = 2 if spec.has_conf else 1
         with torch.enable_grad(), lapack_threads(layer.num_threads or torch.get_num_threads()):
             leaves = [x.detach().requires_grad_(bool(nd)) for x, nd in
-                      zip(inputs[:n_data], need[:n_data])]
+                      zip(inputs[:n_data], need[:n_data], strict=True)]
             params = list(inputs[n_data:])  # the skeleton's own Parameters (leaves)
             obj = spec.objective(leaves[0], leaves[1] if spec.has_conf else None)
             th = theta.detach().requires_grad_(True)
@@ -84,11 +84,11 @@ class _ImplicitSolution(torch.autograd.Function):
             w = implicit_solve(diag, upper, grad.reshape(obj.nb, obj.mp, -1).to(diag), free,
                                layer._ridge(theta.dtype))
             g = torch.autograd.grad(obj.value(th).sum(), th, create_graph=True)[0]
-            wrt = [x for x, nd in zip(leaves + params, need) if nd]
+            wrt = [x for x, nd in zip(leaves + params, need, strict=True) if nd]
             s = (g.reshape(w.shape) * w).sum()
             got = list(torch.autograd.grad(s, wrt, allow_unused=True)) if wrt else []
         out = []
-        for x, nd in zip(leaves + params, need):
+        for nd in need:
             gx = got.pop(0) if nd else None
             out.append(None if gx is None else -gx)
         return (None, None, *out)
@@ -126,8 +126,8 @@ class KinePoseLayer(nn.Module):
                  mode: str = "sequence", backward: str = "implicit",
                  temporal_weight: float | None = None, hessian: str = "exact",
                  unroll_steps: int = 5, tol: float | None = None, max_iter: int = 200,
-                 ridge: float | None = None, newton_steps: int | None = None, init: str = "analytic",
-                 num_threads: int | None = 1):
+                 ridge: float | None = None, newton_steps: int | None = None,
+                 init: str = "analytic", num_threads: int | None = 1):
         super().__init__()
         if mode not in LAYER_MODES:
             raise ValueError(f"mode: one of {LAYER_MODES} for the layer, got {mode!r} (patch "
@@ -241,6 +241,14 @@ class KinePoseLayer(nn.Module):
 
             result = _squeeze(result)
         return result
+
+    def plausibility_loss(self, points: torch.Tensor, confidence: torch.Tensor | None = None
+                          ) -> torch.Tensor:
+        """:func:`~kinepose_torch.ik.training_losses.plausibility_loss` with this layer:
+        ``(T,)`` / ``(B, T)`` radians, differentiable through the fit."""
+        from .training_losses import plausibility_loss
+
+        return plausibility_loss(points, self, confidence)
 
     def extra_repr(self) -> str:
         return (f"mode={self.mode!r}, backward={self.backward!r}, hessian={self.hessian!r}, "

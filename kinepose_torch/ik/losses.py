@@ -206,6 +206,36 @@ class KinePoseLoss(nn.Module):
         if (self.local_kp < 0).any() or (self.global_kp < 0).any():
             raise ValueError("targets: every loss-vector joint needs a keypoint")
         self.squared = squared
+        self.keypoint_format = None  # set by from_skeleton when keypoints need converting
+
+    @classmethod
+    def from_skeleton(cls, skeleton, keypoint_format=None, squared: bool = False
+                      ) -> KinePoseLoss:
+        """The loss of a skeleton's loss vectors against keypoints of a format.
+
+        Args:
+            skeleton: :class:`~kinepose_torch.core.skeleton.Skeleton`.
+            keypoint_format: Layout of the keypoints the loss is called with (name or
+                :class:`~kinepose_torch.keypoints.formats.KeypointFormat`; default the
+                skeleton's own, ``"h36m17"`` for kinepose19). A format that lacks the
+                skeleton's target names is mapped onto the canonical H36M-17 layout inside
+                :meth:`forward` (differentiably).
+            squared: squared angles.
+        Raises:
+            ValueError: the format cannot supply a keypoint the loss vectors need.
+        """
+        from ..keypoints.formats import CANONICAL_NAMES, as_format, missing_for
+
+        fmt = as_format(keypoint_format or skeleton.config.keypoint_format or "h36m17")
+        names = list(fmt.keypoints)
+        convert = not set(skeleton.config.targets.values()) <= set(names)
+        if convert:
+            missing_for(skeleton, fmt)  # raises, naming what the format lacks
+            names = list(CANONICAL_NAMES)
+        loss = cls(skeleton.local_pairs, skeleton.global_pairs,
+                   skeleton.target_indices(names), squared=squared)
+        loss.keypoint_format = fmt if convert else None
+        return loss
 
     def target_vectors(self, keypoints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Local ``(..., L, 3)`` and global ``(..., A, 3)`` keypoint vectors."""
@@ -222,6 +252,12 @@ class KinePoseLoss(nn.Module):
         Returns:
             ``(...)`` loss, radians.
         """
+        if self.keypoint_format is not None:
+            from ..keypoints.formats import canonical_confidence, to_canonical
+
+            keypoints = to_canonical(keypoints, self.keypoint_format)
+            if confidence is not None:
+                confidence = canonical_confidence(confidence, self.keypoint_format)
         kp = keypoints.to(positions.dtype)
         tl, tg, wl, wg = keypoint_directions(kp, self.local_kp, self.global_kp, confidence)
         return link_direction_loss(positions, self.local_pairs, self.global_pairs, tl, tg, wl,
