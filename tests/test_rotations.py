@@ -216,3 +216,22 @@ def test_gradcheck_float64():
     assert torch.autograd.gradcheck(geodesic_angle, (r1, r2))
     m = rotvec_to_rotmat(a.detach()).requires_grad_(True)
     assert torch.autograd.gradcheck(lambda x: rotmat_to_euler(x, "xyz"), (m,))
+
+
+def test_rotvec_to_rotmat_smooth_matches_scipy_and_second_derivatives_at_identity():
+    from kinepose_torch.core.rotations import rotvec_to_rotmat_smooth
+
+    g = torch.Generator().manual_seed(0)
+    for scale in (1e-9, 1e-3, 5e-3, 2e-2, 1.0, 3.0):
+        v = scale * torch.randn(50, 3, generator=g, dtype=torch.float64)
+        np.testing.assert_allclose(rotvec_to_rotmat_smooth(v).numpy(),
+                                   Rotation.from_rotvec(v.numpy()).as_matrix(), atol=1e-14)
+    # d2 R / dv_i dv_j at 0 = (K_i K_j + K_j K_i) / 2 (K_i = [e_i]x); roma's first-order
+    # branch gives 0 there
+    hess = torch.autograd.functional.hessian(lambda v: rotvec_to_rotmat_smooth(v)[0, 1],
+                                             torch.zeros(3, dtype=torch.float64))
+    eye = torch.eye(3, dtype=torch.float64)
+    k = torch.stack([torch.linalg.cross(eye[i].expand(3, 3), eye, dim=-1).T for i in range(3)])
+    want = torch.stack([torch.stack([(k[i] @ k[j] + k[j] @ k[i])[0, 1] / 2 for j in range(3)])
+                        for i in range(3)])
+    torch.testing.assert_close(hess, want)

@@ -18,6 +18,7 @@ __all__ = [
     "rotmat_to_euler",
     "euler_twin",
     "rotvec_to_rotmat",
+    "rotvec_to_rotmat_smooth",
     "rotmat_to_rotvec",
     "safe_norm",
     "angle_between",
@@ -110,13 +111,18 @@ def euler_twin(angles: torch.Tensor) -> torch.Tensor:
 
 
 def rotvec_to_rotmat(rotvec: torch.Tensor) -> torch.Tensor:
-    """Rotation vectors ``(..., 3)`` (axis * angle, radians) to matrices ``(..., 3, 3)``.
+    """Rotation vectors ``(..., 3)`` (axis * angle, radians) to matrices ``(..., 3, 3)``."""
+    return roma.rotvec_to_rotmat(rotvec)
+
+
+def rotvec_to_rotmat_smooth(rotvec: torch.Tensor) -> torch.Tensor:
+    """:func:`rotvec_to_rotmat` that is smooth to every order, also at the identity.
 
     Rodrigues ``R = I + a K + b K^2`` with ``K = [rotvec]_x``, ``a = sin(t) / t`` and ``b = (1 -
     cos(t)) / t^2`` as functions of ``t^2``, switching to their Taylor series below ``t = 1e-2``
-    (double ``where``): smooth to every order, so first and second derivatives are exact and
-    finite at the identity (roma's first-order branch has a zero Hessian there, which the
-    differentiable layer's exact Hessian cannot use).
+    (double ``where``): first and second derivatives are exact and finite at the identity,
+    where roma's first-order branch (below 1e-6) has a zero Hessian. Used where second
+    derivatives matter (the differentiable layer's exact Hessian).
     """
     t2 = (rotvec * rotvec).sum(-1)
     small = t2 < 1e-4

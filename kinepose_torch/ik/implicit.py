@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import torch
 
+from ..core.rotations import rotvec_to_rotmat_smooth
 from ..core.skeleton import Skeleton
 from .fitter import REFERENCE_SPEED
 from .losses import motion_scale
@@ -94,7 +95,12 @@ class SmoothObjective:
         """Weighted chordal residuals ``sw (u - t)``, ``(N, V, 3)``, at ``theta (N, P)``."""
         tl = self.setup.tl if tl is None else tl
         sw = self.setup.sw if sw is None else sw
-        pos = self.skeleton(theta).positions
+        sk = self.skeleton
+        rot = sk.params_to_local_rotations(theta)
+        if sk.joint_types[0] == "root":  # smooth at the identity to second order
+            root = rotvec_to_rotmat_smooth(theta[..., :3])
+            rot = torch.cat([root[..., None, :, :], rot[..., 1:, :, :]], -3)
+        pos = sk.forward_kinematics(rot)[1]
         d = pos.index_select(-2, self.pairs[:, 1]) - pos.index_select(-2, self.pairs[:, 0])
         dn = d.norm(dim=-1, keepdim=True).clamp_min(torch.finfo(theta.dtype).tiny ** 0.25)
         return sw[..., None] * (d / dn - tl)
