@@ -60,14 +60,14 @@ class _ImplicitSolution(torch.autograd.Function):
     """theta* -> theta* with the implicit-function-theorem vector-Jacobian product."""
 
     @staticmethod
-    def forward(ctx, theta, spec: _Spec, *inputs):  # type: ignore[override]
+    def forward(ctx, theta, spec: _Spec, *inputs):
         ctx.spec = spec
         ctx.save_for_backward(theta, *inputs)
         return theta.clone()
 
     @staticmethod
     @once_differentiable
-    def backward(ctx, grad):  # type: ignore[override]
+    def backward(ctx, grad):
         theta, *inputs = ctx.saved_tensors
         spec: _Spec = ctx.spec
         need = ctx.needs_input_grad[2:]

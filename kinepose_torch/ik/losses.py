@@ -8,10 +8,15 @@ NaN keypoint has weight 0.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 from torch import nn
 
 from ..core.rotations import angle_between, safe_norm
+
+if TYPE_CHECKING:
+    from ..keypoints.formats import KeypointFormat
 
 __all__ = [
     "link_vectors",
@@ -206,7 +211,8 @@ class KinePoseLoss(nn.Module):
         if (self.local_kp < 0).any() or (self.global_kp < 0).any():
             raise ValueError("targets: every loss-vector joint needs a keypoint")
         self.squared = squared
-        self.keypoint_format = None  # set by from_skeleton when keypoints need converting
+        # set by from_skeleton when keypoints need converting to the canonical layout
+        self.keypoint_format: KeypointFormat | None = None
 
     @classmethod
     def from_skeleton(cls, skeleton, keypoint_format=None, squared: bool = False
