@@ -17,7 +17,6 @@ refined keypoints, MPJAS vs ground truth (rad per joint), beside the unrefined i
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
@@ -29,9 +28,15 @@ from kinepose_torch.eval.metrics import mpjas
 from kinepose_torch.eval.synthetic import generate_sequences
 
 try:
-    from common import machine_line, md_table, write_json, write_text
+    from common import config_parser, machine_line, md_table, write_json, write_text
 except ImportError:  # run from the repository root
-    from experiments.common import machine_line, md_table, write_json, write_text
+    from experiments.common import (
+        config_parser,
+        machine_line,
+        md_table,
+        write_json,
+        write_text,
+    )
 
 OUT = Path(__file__).resolve().parent / "results"
 
@@ -93,7 +98,7 @@ def train(variant: str, sk, layer, clean, noisy, steps: int, beta: float, lr: fl
 
 
 def main(argv: list[str] | None = None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = config_parser("train_through_layer", __doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=40)
     ap.add_argument("--noise", type=float, default=0.03, help="keypoint noise std, m")
     ap.add_argument("--beta", type=float, default=0.05, help="weight of the plausibility loss")
