@@ -16,6 +16,7 @@ answer theta* by one of:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import torch
@@ -24,7 +25,7 @@ from torch.autograd.function import once_differentiable
 
 from ..core.skeleton import Skeleton
 from ..keypoints.formats import KeypointFormat
-from .fitter import DEFAULT_TEMPORAL_WEIGHT, FitResult, KinePose
+from .fitter import DEFAULT_TEMPORAL_WEIGHT, KinePose
 from .implicit import (
     HESSIANS,
     SmoothObjective,
@@ -35,7 +36,8 @@ from .implicit import (
     smooth_objective,
 )
 from .problem import frame_losses, problem_loss
-from .solvers.blocktri import lapack_threads
+from .result import FitResult
+from .threads import torch_threads
 
 __all__ = ["KinePoseLayer", "BACKWARDS", "LAYER_MODES"]
 
@@ -73,7 +75,7 @@ class _ImplicitSolution(torch.autograd.Function):
         need = ctx.needs_input_grad[2:]
         layer = spec.layer
         n_data = 2 if spec.has_conf else 1
-        with torch.enable_grad(), lapack_threads(layer.num_threads or torch.get_num_threads()):
+        with torch.enable_grad(), torch_threads(layer.num_threads):
             leaves = [x.detach().requires_grad_(bool(nd)) for x, nd in
                       zip(inputs[:n_data], need[:n_data], strict=True)]
             params = list(inputs[n_data:])  # the skeleton's own Parameters (leaves)
@@ -148,6 +150,9 @@ class KinePoseLayer(nn.Module):
         self.mode, self.backward, self.hessian = mode, backward, hessian
         self.temporal_weight = float(lam) if mode == "sequence" else 0.0
         self.unroll_steps, self.tol, self.max_iter = unroll_steps, tol, max_iter
+        if num_threads is not None and (isinstance(num_threads, bool)
+                                        or not isinstance(num_threads, int) or num_threads < 1):
+            raise ValueError(f"num_threads: a positive int or None, got {num_threads!r}")
         if not (newton_steps is None or (isinstance(newton_steps, int) and newton_steps >= 0)):
             raise ValueError(f"newton_steps: an int >= 0, got {newton_steps!r}")
         self.ridge, self.init, self.num_threads = ridge, init, num_threads
@@ -185,16 +190,13 @@ class KinePoseLayer(nn.Module):
         """
         if not torch.is_tensor(points):
             raise ValueError(f"points: expected a torch.Tensor, got {type(points).__name__}")
-        if not (self.num_threads is None or (isinstance(self.num_threads, int)
-                                             and self.num_threads >= 1)):
-            raise ValueError(f"num_threads: a positive int or None, got {self.num_threads!r}")
-        with lapack_threads(self.num_threads or torch.get_num_threads()):
+        with torch_threads(self.num_threads):
             return self._forward(points, confidence, keypoint_format)
 
     def _forward(self, points, confidence, keypoint_format) -> FitResult:
         t0 = time.perf_counter()
         fitter = self._fitter()
-        kp4, conf4, squeeze = fitter._check_points(points, confidence)
+        kp4, conf4, lead = fitter._check_points(points, confidence)
         fmt = keypoint_format or self.keypoint_format
         eps = torch.finfo(kp4.dtype).eps
         tol = self.tol if self.tol is not None else 1e-10
@@ -229,18 +231,17 @@ class KinePoseLayer(nn.Module):
         out = sk(theta)
         prob = obj.problem
         fl = frame_losses(prob, theta, positions=out.positions)
-        result = FitResult(params=theta, angles=sk.params_to_angles(theta),
-                           local_rotations=out.local_rotations,
-                           global_rotations=out.global_rotations, positions=out.positions,
-                           frame_loss=fl, loss=problem_loss(prob, theta, frame_loss=fl),
-                           iterations=res.iterations, converged=res.converged,
-                           time_s=time.perf_counter() - t0, method="lm", mode=self.mode,
-                           joint_names=list(sk.joint_names), skeleton=sk)
-        if squeeze:
-            from .fitter import _squeeze
+        loss = problem_loss(prob, theta, frame_loss=fl)
 
-            result = _squeeze(result)
-        return result
+        def shaped(x: torch.Tensor, tail: int) -> torch.Tensor:
+            return x.reshape(lead + tuple(x.shape[x.dim() - tail:]) if tail else lead)
+
+        return dataclasses.replace(
+            res, params=shaped(theta, 2), angles=shaped(sk.params_to_angles(theta), 3),
+            local_rotations=shaped(out.local_rotations, 4),
+            global_rotations=shaped(out.global_rotations, 4), positions=shaped(out.positions, 3),
+            frame_loss=shaped(fl, 1), loss=shaped(loss, 0), time_s=time.perf_counter() - t0,
+            skeleton=sk)
 
     def plausibility_loss(self, points: torch.Tensor, confidence: torch.Tensor | None = None
                           ) -> torch.Tensor:
