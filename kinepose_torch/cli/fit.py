@@ -36,8 +36,10 @@ def add_fit_parsers(sub) -> None:
     f.add_argument("--out", required=True, help="output file (.bvh/.mot/.npz/.csv) or folder")
     f.add_argument("--ext", default="bvh", choices=[e[1:] for e in OUT_TYPES],
                    help="output type in folder mode (default bvh)")
-    f.add_argument("--format", default="h36m17",
-                   help="keypoint format of the input (see `kinepose formats`; default h36m17)")
+    f.add_argument("--format", default=None,
+                   help="keypoint format of the input: a name (see `kinepose formats`) or a "
+                        "format YAML (e.g. a marker-to-keypoint mapping for .trc/.c3d); "
+                        "default h36m17, for .bvh chosen from its joint names")
     f.add_argument("--skeleton", default="kinepose19",
                    help="built-in skeleton name or skeleton YAML path (default kinepose19)")
     f.add_argument("--mode", choices=MODES, default=None,
@@ -185,12 +187,13 @@ def fit_path(path: Path, args: argparse.Namespace) -> FittedClip:
 
     from .. import KinePose, load_skeleton
     from ..eval.metrics import link_direction_error
+    from ..io.bvh_keypoints import default_format
     from ..io.placement import root_trajectory
     from ..io.readers import read_keypoints
     from ..keypoints.formats import CANONICAL_NAMES, as_format, joint_points, to_canonical
     from ..keypoints.reference_frames import to_skeleton_frame
 
-    fmt = as_format(args.format)
+    fmt = as_format(args.format or default_format(path))
     points, meta = read_keypoints(path, fmt, key=args.key)
     units = args.units or meta.get("units")
     pts = to_skeleton_frame(points, up_axis=args.up_axis, forward_axis=args.forward_axis,

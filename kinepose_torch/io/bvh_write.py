@@ -81,9 +81,9 @@ def write_bvh(path: str | os.PathLike, skeleton, *, fps: float, local_rotations=
 
     Joint positions are ``C`` times our FK either way. Every joint gets three rotation
     channels in ``channel_order`` (intrinsic, stated in the file), Euler angles unwrapped
-    across frames; the root also gets ``X/Y/Zposition`` (its translation, :mod:`.bvh`) and the
-    rest root position as its OFFSET. Leaf joints end in an End Site
-    (:func:`end_site_offsets`).
+    across frames; the root also gets ``X/Y/Zposition`` (its translation, :mod:`.bvh`) and as
+    its OFFSET the rest root position raised so that the bind pose stands on the floor. Leaf
+    joints end in an End Site (:func:`end_site_offsets`).
 
     Args:
         path: Output ``.bvh``.
@@ -132,7 +132,9 @@ def write_bvh(path: str | os.PathLike, skeleton, *, fps: float, local_rotations=
         par = torch.tensor([max(p, 0) for p in skeleton.parents])
         offsets = (pos0 - pos0[par]) @ c.T
         ends = ends @ c.T
-    offsets[0] = c @ pos0[0]
+    # the root's OFFSET (its channels replace it) places the bind pose: standing on the floor
+    offsets[0] = c @ (pos0[0] - torch.tensor([0.0, 0.0, float(pos0[:, 2].min())],
+                                             dtype=torch.float64))
     eul = unwrap_euler(rotmat_to_euler(chan_rot, channel_order), channel_order)
     deg = torch.rad2deg(eul)
     if root_positions is None:

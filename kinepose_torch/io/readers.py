@@ -22,6 +22,9 @@ the units when the file does, for
   (no detection) becomes NaN.
 - ``.trc`` (OpenSim markers): header ``DataRate ... Units``, marker names, ``Frame# Time``
   then ``3 N`` values per row; empty fields are NaN. ``meta["fps"]``, ``meta["time"]``.
+- ``.bvh``: every joint's and End Site's world position
+  (:func:`~kinepose_torch.io.bvh_keypoints.read_bvh_points`), named as in the file (namespace
+  prefixes dropped); ``meta["detected_format"]`` names the built-in format of its joints.
 - ``.c3d`` through the ``c3d`` package (``pip install c3d``); points with a negative
   residual are NaN, the residual is in ``meta["residual"]``.
 
@@ -44,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from ..keypoints.formats import KeypointFormat, as_format
+from .bvh_keypoints import read_bvh_points
 from .text_readers import CONF_KEYS, read_csv_keypoints, read_text_keypoints, read_trc_keypoints
 
 __all__ = ["read_keypoints", "READERS"]
@@ -188,7 +192,7 @@ def _read_c3d(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ..
 
 READERS = {".npy": _read_npy, ".npz": _read_npz, ".txt": read_text_keypoints,
            ".csv": read_csv_keypoints, ".json": _read_json, ".trc": read_trc_keypoints,
-           ".c3d": _read_c3d}
+           ".c3d": _read_c3d, ".bvh": read_bvh_points}
 """Suffix -> reader; each returns (points, confidence | None, names | None, meta)."""
 
 
