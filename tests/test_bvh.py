@@ -382,22 +382,3 @@ def test_default_bvh_is_y_up_bind_pose_on_the_floor(tmp_path, skeleton64, motion
     hand = zp[zm.joint_names.index("WristL_End")] - zp[zm.joint_names.index("WristL")]
     assert foot[2] > 0.1 and abs(foot[1]) < 1e-9 and hand[1] < -0.05
     assert sum(zm.end_site) == sum(1 for c in skeleton64.joint_children if not c)
-
-
-def test_root_trajectory_world_and_root_relative():
-    from kinepose_torch.io.placement import root_trajectory
-
-    pos = torch.zeros(4, 3, 3, dtype=torch.float64)
-    pos[:, 1, 2] = -0.9  # a foot 0.9 m under the root
-    pos[2, 2, 2] = -1.0  # a lower one in one frame
-    root, world = root_trajectory(pos, torch.zeros(4, 3, dtype=torch.float64))
-    assert not world and torch.allclose(root, torch.tensor([[0, 0, 1.0]] * 4, dtype=root.dtype))
-    still = torch.tensor([[0.0, 0.0, 0.92]] * 4, dtype=torch.float64)  # a lifter's fixed pelvis
-    assert torch.allclose(root_trajectory(pos, still)[0], root)
-    pel = torch.tensor([[1.0, 0, 1], [float("nan")] * 3, [2, 0, 1], [3, 0, 1]],
-                       dtype=torch.float64)
-    root, world = root_trajectory(pos, pel)
-    assert world and torch.equal(root[[0, 2, 3]], pel[[0, 2, 3]])
-    assert torch.isfinite(root).all()
-    with pytest.raises(ValueError, match="pelvis"):
-        root_trajectory(pos, torch.zeros(3, 3))

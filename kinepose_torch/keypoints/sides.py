@@ -6,7 +6,8 @@ lengths). Recognised markers, first match wins:
 
 * the word ``left`` / ``right`` anywhere (any case: ``LeftUpLeg``, ``left_hip``, ``RIGHT_ARM``);
 * a leading ``L`` / ``R`` followed by an upper-case letter (``LHip``, ``RShoulder``);
-* a trailing ``L`` / ``R`` after a lower-case letter (``KneeL``), or ``_l`` / ``_r`` (``hip_l``).
+* a trailing ``L`` / ``R`` after a lower-case letter (``KneeL``), or ``_l`` / ``_r`` (``hip_l``,
+  ``UpperArm_L``).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ def _side_marker(name: str) -> tuple[str, int, int] | None:
         return name[0], 0, 1
     if len(name) > 1 and name[-1] in "LR" and name[-2].islower():
         return name[-1], len(name) - 1, len(name)
-    if len(name) > 2 and name[-2] == "_" and name[-1] in "lr":
+    if len(name) > 2 and name[-2] == "_" and name[-1] in "lrLR":
         return name[-1].upper(), len(name) - 1, len(name)
     return None
 
