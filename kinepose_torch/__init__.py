@@ -9,6 +9,8 @@ any 3D pose estimator (KinePose, IMVIP 2022), in PyTorch.
 
 from .core.config import JointConfig, SkeletonConfig, load_skeleton_config, parse_skeleton_config
 from .core.skeleton import FKOutput, Skeleton, load_skeleton
+from .eval.metrics import mpjas
+from .eval.synthetic import generate_sequences, paper_sequences
 from .ik.fitter import KinePose
 from .ik.initialization import analytic_init
 from .ik.layer import KinePoseLayer
@@ -19,7 +21,25 @@ from .ik.result import FitResult, SolverOutput, SolverResult, StopReason
 from .ik.solvers import METHODS, get_solver
 from .ik.threads import torch_threads
 from .ik.training_losses import bone_length_loss, plausibility_loss, rom_violation_loss
+from .io import (
+    BvhMotion,
+    read_bvh,
+    read_csv,
+    read_keypoints,
+    read_mot,
+    read_npz,
+    skeleton_from_bvh,
+    skeleton_from_urdf,
+    skeleton_to_urdf,
+    write_bvh,
+    write_csv,
+    write_mot,
+    write_motion_csv,
+    write_npz,
+)
 from .keypoints.formats import KeypointFormat, load_keypoint_format
+from .keypoints.reference_frames import to_skeleton_frame
+from .keypoints.scaling import scale_skeleton, write_skeleton_yaml
 
 __version__ = "0.1.0"
 
@@ -57,4 +77,24 @@ __all__ = [
     "SolverOutput",
     "build_problem",
     "problem_loss",
+    "to_skeleton_frame",
+    "scale_skeleton",
+    "write_skeleton_yaml",
+    "mpjas",
+    "paper_sequences",
+    "generate_sequences",
+    "BvhMotion",
+    "read_keypoints",
+    "read_bvh",
+    "write_bvh",
+    "skeleton_from_bvh",
+    "read_mot",
+    "write_mot",
+    "read_npz",
+    "write_npz",
+    "read_csv",
+    "write_csv",
+    "write_motion_csv",
+    "skeleton_from_urdf",
+    "skeleton_to_urdf",
 ]

@@ -1,7 +1,7 @@
 """File formats: keypoint readers and result writers (BVH, OpenSim .mot/.osim, CSV, NPZ, URDF).
 
-Not imported by ``import kinepose_torch``; ``import kinepose_torch.io`` loads the writers
-(numpy/torch only; URDF import needs pytorch-kinematics, c3d reading the ``c3d`` package).
+Re-exported by ``import kinepose_torch`` (numpy/torch only: URDF import loads
+pytorch-kinematics and c3d reading the ``c3d`` package when called).
 """
 
 from .bvh import BvhMotion, read_bvh, skeleton_from_bvh, write_bvh

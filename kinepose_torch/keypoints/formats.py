@@ -12,9 +12,9 @@ A format YAML has these keys (unknown keys raise a ``ValueError`` naming them)::
     targets:                          # H36M-17 name -> own keypoint or derived name
       Hip: mid_hip                    #   (canonical names absent here are NaN)
     anterior: [[mid_ear, nose]]       # optional [from, to] pairs pointing forward,
-                                      #   for the handedness check (frames.py)
+                                      #   for the handedness check (reference_frames.py)
     default_up_axis: -y               # x, y, z, -x, -y, -z
-    default_forward_axis: -z          # or null (completed by frames.default_forward)
+    default_forward_axis: -z          # or null (completed by reference_frames.default_forward)
     default_units: m                  # m, cm, mm or normalized
 
 The canonical layout is Human3.6M-17 (VideoPose3D / MotionBERT order), see
