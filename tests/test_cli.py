@@ -97,5 +97,10 @@ def test_plot_from_npz(clip, tmp_path, capsys):
     npz = tmp_path / "m.npz"
     assert main(["fit", str(clip), "--out", str(npz), "--mode", "frame"]) == 0
     assert main(["plot", str(npz), "--out", str(tmp_path / "plots")]) == 0
+    printed = capsys.readouterr().out.split()
     pngs = sorted(p.name for p in (tmp_path / "plots").glob("*.png"))
-    assert len(pngs) >= 3
+    assert pngs == ["angles.png", "loss.png", "pose3d.png"]  # frame_loss is in the npz
+    for name in pngs:
+        path = tmp_path / "plots" / name
+        assert str(path) in printed
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -9,7 +9,7 @@ import torch
 import kinepose_torch as kp
 from kinepose_torch.eval.metrics import mpjas
 from kinepose_torch.eval.synthetic import paper_sequences
-from kinepose_torch.keypoints.formats import CANONICAL_NAMES, load_keypoint_format
+from kinepose_torch.keypoints.formats import CANONICAL_NAMES, load_keypoint_format, to_canonical
 
 MODES = [("frame", {}), ("frame", {"warm_start": True}), ("patch", {"patch_size": 3}),
          ("sequence", {})]
@@ -59,8 +59,10 @@ def test_dtype_follows_input(data):
     res = model.fit(ds.keypoints[0, :3].float(), mode="frame")
     assert res.params.dtype == torch.float32 and res.global_rotations.dtype == torch.float32
     assert sk.lower.dtype == torch.float64  # the model's skeleton is untouched
-    res = model.fit(ds.keypoints[0, :3].numpy(), mode="frame")  # numpy in, model dtype out
-    assert res.params.dtype == torch.float64
+    res64 = model.fit(ds.keypoints[0, :3].numpy(), mode="frame")  # numpy in, model dtype out
+    assert res64.params.dtype == torch.float64
+    torch.testing.assert_close(res.global_rotations.double(), res64.global_rotations,
+                               rtol=0, atol=1e-4)
 
 
 def test_scale_free_and_other_formats(data):
@@ -69,9 +71,22 @@ def test_scale_free_and_other_formats(data):
     a = model.fit(ds.keypoints[0, :4], mode="frame")
     b = model.fit(ds.keypoints[0, :4] * 1000.0 + 3.0, mode="frame")
     torch.testing.assert_close(a.global_rotations, b.global_rotations, atol=1e-6, rtol=0)
-    # the same points as COCO-17 (face points and mid-hip / mid-shoulder derivations)
+    # the same points as COCO-17 (face points = the nose; mid-hip / mid-shoulder derived)
     coco = load_keypoint_format("coco17")
-    assert coco.num_keypoints == 17
+    h36m = {"nose": "Nose", "left_eye": "Nose", "right_eye": "Nose", "left_ear": "Nose",
+            "right_ear": "Nose"}
+    for side, s in (("left", "L"), ("right", "R")):
+        for part in ("shoulder", "elbow", "wrist", "hip", "knee", "ankle"):
+            h36m[f"{side}_{part}"] = s + part.capitalize()
+    pts = ds.keypoints[0, :4]
+    pts_coco = torch.stack([pts[..., CANONICAL_NAMES.index(h36m[n]), :] for n in coco.keypoints],
+                           -2)
+    c = model.fit(pts_coco, keypoint_format="coco17", mode="frame")
+    torch.testing.assert_close(c.params, model.fit(to_canonical(pts_coco, coco), mode="frame")
+                               .params, rtol=0, atol=0)
+    # the limbs' keypoints are the same, so the knees bend as in the H36M fit
+    knees = [sk.param_names.index(n) for n in ("KneeR.y", "KneeL.y")]
+    torch.testing.assert_close(c.params[:, knees], a.params[:, knees], rtol=0, atol=1e-6)
 
 
 def test_confidence_and_missing_keypoints(data):
@@ -80,8 +95,16 @@ def test_confidence_and_missing_keypoints(data):
     pts[1, CANONICAL_NAMES.index("LWrist")] = float("nan")
     conf = torch.ones(4, 17, dtype=torch.float64)
     conf[2, CANONICAL_NAMES.index("RWrist")] = 0.0
-    res = kp.KinePose(sk).fit(pts, mode="frame", confidence=conf)
-    assert torch.isfinite(res.params).all() and torch.isfinite(res.frame_loss).all()
+    model = kp.KinePose(sk)
+    res = model.fit(pts, mode="frame", confidence=conf)
+    clean = model.fit(ds.keypoints[0, :4], mode="frame")
+    # frame mode: the frames without a missing keypoint are untouched
+    torch.testing.assert_close(res.params[[0, 3]], clean.params[[0, 3]], rtol=0, atol=0)
+    assert float(res.frame_loss[[0, 3]].max()) < 1e-9
+    # confidence 0 is the same as a missing (NaN) keypoint
+    nan = pts.clone()
+    nan[2, CANONICAL_NAMES.index("RWrist")] = float("nan")
+    torch.testing.assert_close(model.fit(nan, mode="frame").params, res.params, rtol=0, atol=0)
 
 
 @pytest.mark.parametrize(("points", "match"), [
@@ -120,9 +143,13 @@ def test_nan_frame_raises_with_its_index(data):
 def test_rest_init_and_previous(data):
     sk, ds = data
     model = kp.KinePose(sk)
-    for init in ("rest", "previous"):
-        res = model.fit(ds.keypoints[0, :3], mode="frame", init=init)
-        assert torch.isfinite(res.params).all()
+    pts, gt = ds.keypoints[0, :3], ds.gt_global_rotations[0, :3]
+    for init in ("rest", "previous"):  # a bent clip: both starts reach the ground truth
+        res = model.fit(pts, mode="frame", init=init)
+        assert float(mpjas(res.global_rotations, gt, skeleton=sk)) < 1e-6, init
+    torch.testing.assert_close(model.fit(pts, mode="frame", init="previous").params,
+                               model.fit(pts, mode="frame", warm_start=True).params,
+                               rtol=0, atol=0)
 
 
 def test_constrained_root_chain(data):

@@ -81,15 +81,24 @@ def test_smpl_has_no_nose_and_maps_spine2():
 
 def test_to_canonical_torch_batch_shapes_and_nan():
     fmt = load_keypoint_format("mediapipe33")
+    gen = torch.Generator().manual_seed(0)
+    one = torch.randn(33, 3, generator=gen, dtype=torch.float64)
+    ref = to_canonical(one.numpy(), fmt)
     for shape in [(), (1,), (4,), (2, 3)]:
-        x = torch.randn(shape + (33, 3), dtype=torch.float64)
+        x = one.expand(shape + (33, 3))
         y = to_canonical(x, fmt)
         assert torch.is_tensor(y) and y.shape == shape + (17, 3) and y.dtype == torch.float64
-    x = torch.randn(2, 33, 3)
+        np.testing.assert_allclose(y.reshape(-1, 17, 3).numpy(),
+                                   np.broadcast_to(ref, (y.numel() // 51, 17, 3)), atol=1e-15)
+    x = torch.randn(2, 33, 3, generator=gen)
     x[0, fmt.keypoints.index("left_hip")] = float("nan")
     y = to_canonical(x, fmt)
     hip = CANONICAL_NAMES.index("Hip")
-    assert torch.isnan(y[0, hip]).all() and torch.isfinite(y[1, hip]).all()
+    assert torch.isnan(y[0, hip]).all()
+    mid = 0.5 * (x[1, fmt.keypoints.index("left_hip")] + x[1, fmt.keypoints.index("right_hip")])
+    torch.testing.assert_close(y[1, hip], mid)
+    wrist = CANONICAL_NAMES.index("LWrist")
+    torch.testing.assert_close(y[:, wrist], x[:, fmt.keypoints.index(fmt.targets["LWrist"])])
 
 
 def test_canonical_confidence_min_of_parts():

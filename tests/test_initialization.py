@@ -55,17 +55,45 @@ def test_inside_rom_and_batch_shapes(skeleton, make_keypoints, gen):
     torch.testing.assert_close(flat.reshape(2, 3, -1), init)
 
 
-def test_missing_keypoints_give_finite_init(skeleton, make_keypoints, gen):
-    gt = _bent(skeleton, (8,), gen)
-    kp = make_keypoints(skeleton, gt)
-    kp[:4, 13] = float("nan")  # left wrist missing
-    kp[4:, 2] = float("nan")  # right knee missing
+def _init(skeleton, kp):
     t = skeleton.target_indices(list(__import__("kinepose_torch").load_keypoint_format(
         "h36m17").keypoints))
     prob = build_problem(skeleton, kp[:, None], t)
-    init = analytic_init(skeleton, prob.target_local, prob.weight_local, prob.target_global,
-                         prob.weight_global)
-    assert torch.isfinite(init).all()
+    return analytic_init(skeleton, prob.target_local, prob.weight_local, prob.target_global,
+                         prob.weight_global)[:, 0]
+
+
+def test_missing_keypoints_only_change_their_chain(skeleton, make_keypoints, gen):
+    """A missing keypoint changes only the joints whose loss vectors use it; a joint left
+    without any vector starts at rest, every other joint's start is unchanged."""
+    gt = _bent(skeleton, (8,), gen)
+    kp = make_keypoints(skeleton, gt)
+    full = _init(skeleton, kp)
+    kp[:4, 13] = float("nan")  # left wrist missing
+    kp[4:, 2] = float("nan")  # right knee missing
+    init = _init(skeleton, kp)
+    names = skeleton.param_names
+
+    def cols(*joints):
+        return [i for i, n in enumerate(names) if n.split(".")[0] in joints]
+
+    left_arm, right_leg = cols("ShoulderL", "ElbowL"), cols("HipR", "KneeR")
+    rest = skeleton.rest_params()
+    keep = [i for i in range(len(names)) if i not in left_arm]
+    torch.testing.assert_close(init[:4, keep], full[:4, keep], rtol=0, atol=0)
+    keep = [i for i in range(len(names)) if i not in right_leg]
+    torch.testing.assert_close(init[4:, keep], full[4:, keep], rtol=0, atol=0)
+    elbow = cols("ElbowL")
+    torch.testing.assert_close(init[:4, elbow], rest[elbow].expand(4, -1), rtol=0, atol=0)
+    torch.testing.assert_close(init[4:, right_leg], rest[right_leg].expand(4, -1), rtol=0,
+                               atol=0)
+    # the left shoulder still has its upper-arm vector: its swing follows the data
+    up = skeleton.index("ElbowL")
+    fk_init, fk_gt = skeleton(init[:4]).positions, skeleton(gt[:4]).positions
+    sh = skeleton.parents[up]
+    d_init = torch.nn.functional.normalize(fk_init[:, up] - fk_init[:, sh], dim=-1)
+    d_gt = torch.nn.functional.normalize(fk_gt[:, up] - fk_gt[:, sh], dim=-1)
+    assert float((d_init * d_gt).sum(-1).min()) > 0.99
 
 
 def test_float32(skeleton, make_keypoints, gen):
@@ -74,4 +102,6 @@ def test_float32(skeleton, make_keypoints, gen):
     prob = _problem(sk32, gt.float(), make_keypoints)
     init = analytic_init(sk32, prob.target_local, prob.weight_local, prob.target_global,
                          prob.weight_global)
-    assert init.dtype == torch.float32 and torch.isfinite(init).all()
+    ref = _init(skeleton, make_keypoints(skeleton, gt))
+    assert init.dtype == torch.float32
+    torch.testing.assert_close(init[:, 0].double(), ref, rtol=0, atol=1e-4)

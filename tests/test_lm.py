@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from kinepose_torch import load_skeleton, parse_skeleton_config
-from kinepose_torch.core.rotations import geodesic_angle, rotvec_to_rotmat
+from kinepose_torch.core.rotations import geodesic_angle
 from kinepose_torch.core.skeleton import Skeleton
 from kinepose_torch.ik.problem import build_problem, problem_loss
 from kinepose_torch.ik.solvers.blocktri import blocktri_to_dense
@@ -232,7 +232,9 @@ def test_converged_problems_stay_put_and_options(sk64):
     pr2 = _problem(sk64, gt, rotated)  # root rotvec of norm 3.46 > pi: output canonical
     out2 = solve_lm(pr2, max_iter=3, robust=0)
     assert (out2.params[..., :3].norm(dim=-1) <= math.pi + 1e-9).all()
-    torch.testing.assert_close(rotvec_to_rotmat(out2.params[..., :3]).shape, (3, 1, 3, 3))
+    # the canonical vector is the same rotation: the reported loss is that of the output
+    torch.testing.assert_close(out2.loss, problem_loss(pr2, out2.params), rtol=1e-9, atol=0)
+    assert (out2.loss < problem_loss(pr2, pr2.init)).all()
 
 
 def test_robust_rounds_recover_gt_and_respect_caps(sk64):

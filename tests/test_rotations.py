@@ -124,8 +124,18 @@ def test_geodesic_angle_gradient_finite(angle):
     r2 = (r1 @ rotvec_to_rotmat(torch.tensor([0.0, angle, 0.0], dtype=torch.float64))
           ).requires_grad_(True)
     r1.requires_grad_(True)
-    g = torch.autograd.grad(geodesic_angle(r1, r2), (r1, r2))
+    ang = geodesic_angle(r1, r2)
+    torch.testing.assert_close(ang.detach(), torch.tensor(angle, dtype=torch.float64),
+                               rtol=0, atol=1e-7)
+    g = torch.autograd.grad(ang, (r1, r2))
     assert all(torch.isfinite(x).all() for x in g)
+    if 1e-3 < angle < np.pi - 1e-4:  # smooth there: d(angle)/d(turn about the axis) = 1
+        t = torch.zeros((), dtype=torch.float64, requires_grad=True)
+        turn = torch.stack([t * 0, angle + t, t * 0])
+        (dt,) = torch.autograd.grad(geodesic_angle(r1.detach(), r1.detach() @ rotvec_to_rotmat(
+            turn)), t)
+        torch.testing.assert_close(dt, torch.tensor(1.0, dtype=torch.float64), rtol=0,
+                                   atol=1e-6)
 
 
 VECTOR_CASES = {
