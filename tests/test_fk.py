@@ -377,3 +377,36 @@ def test_fk_vs_scipy_hypothesis(skeleton):
         np.testing.assert_allclose(out.global_rotations.numpy(), rot, atol=1e-12)
 
     check()
+
+
+# --------------------------------------------------------------------------- torch.func / compile
+def test_fk_vmap_matches_batched_call(skeleton, make_params, gen):
+    """``torch.func.vmap`` over frames (and nested over sequences) gives the batched FK."""
+    params = make_params(skeleton, (3, 4), gen)
+    ref = skeleton(params)
+    per_frame = torch.func.vmap(lambda p: skeleton(p).positions)
+    torch.testing.assert_close(torch.func.vmap(per_frame)(params), ref.positions, rtol=0,
+                               atol=1e-14)
+    rot = torch.func.vmap(lambda p: skeleton(p).global_rotations)(params.reshape(12, -1))
+    torch.testing.assert_close(rot, ref.global_rotations.reshape(12, -1, 3, 3), rtol=0,
+                               atol=1e-14)
+    # vmap of a per-frame gradient equals the batched backward pass
+    grad = torch.func.vmap(torch.func.grad(lambda p: skeleton(p).positions[..., 2].sum()))(
+        params.reshape(12, -1))
+    p = params.reshape(12, -1).clone().requires_grad_(True)
+    skeleton(p).positions[..., 2].sum().backward()
+    torch.testing.assert_close(grad, p.grad, rtol=0, atol=1e-12)
+
+
+def test_fk_torch_compile_matches_eager(skeleton, make_params, gen):
+    """``torch.compile`` (aot_eager: traced forward and backward graphs, no code generation,
+    so it stays fast) gives the eager FK and its gradient."""
+    torch.compiler.reset()
+    params = make_params(skeleton, (2, 5), gen).requires_grad_(True)
+    ref = skeleton(params)
+    (g_ref,) = torch.autograd.grad(ref.positions.square().sum(), params)
+    fk = torch.compile(lambda p: skeleton(p).positions, backend="aot_eager")
+    pos = fk(params)
+    torch.testing.assert_close(pos, ref.positions, rtol=0, atol=1e-14)
+    (g,) = torch.autograd.grad(pos.square().sum(), params)
+    torch.testing.assert_close(g, g_ref, rtol=0, atol=1e-12)

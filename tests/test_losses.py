@@ -308,3 +308,46 @@ def test_kinepose_loss_module_moves(loss_fn):
     m = loss_fn.to(torch.float32)
     assert m.local_kp.dtype == torch.long
     assert "local_kp" in m.state_dict()
+
+
+# --------------------------------------------------------------------------- torch.func / compile
+def test_losses_vmap_match_batched_call(loss_fn, skeleton, make_params, make_keypoints, gen):
+    """``torch.func.vmap`` of the losses (and of their gradient) equals the batched call."""
+    params = make_params(skeleton, (6,), gen)
+    kp = make_keypoints(skeleton, make_params(skeleton, (6,), gen))
+    pos = skeleton(params).positions
+    torch.testing.assert_close(torch.func.vmap(loss_fn)(pos, kp), loss_fn(pos, kp), rtol=0,
+                               atol=1e-14)
+    pred, target = link_vectors(pos, skeleton.local_pairs), link_vectors(kp, loss_fn.local_kp)
+    torch.testing.assert_close(torch.func.vmap(direction_loss)(pred, target),
+                               direction_loss(pred, target), rtol=0, atol=1e-14)
+    angles = skeleton.params_to_angles(params).reshape(2, 3, -1, 3)
+    torch.testing.assert_close(torch.func.vmap(temporal_energy)(angles), temporal_energy(angles),
+                               rtol=0, atol=1e-14)
+
+    def frame_loss(p, k):
+        return loss_fn(skeleton(p).positions, k)
+
+    grad = torch.func.vmap(torch.func.grad(frame_loss))(params, kp)
+    p = params.clone().requires_grad_(True)
+    frame_loss(p, kp).sum().backward()
+    torch.testing.assert_close(grad, p.grad, rtol=0, atol=1e-12)
+
+
+def test_losses_torch_compile_match_eager(loss_fn, skeleton, make_params, make_keypoints, gen):
+    """``torch.compile`` (aot_eager) of the frame loss and the temporal energy: same values
+    and gradients as eager."""
+    torch.compiler.reset()
+    params = make_params(skeleton, (2, 4), gen).requires_grad_(True)
+    kp = make_keypoints(skeleton, make_params(skeleton, (2, 4), gen))
+
+    def total(p, k):
+        return loss_fn(skeleton(p).positions, k).sum() + temporal_energy(
+            skeleton.params_to_angles(p)).sum()
+
+    ref = total(params, kp)
+    (g_ref,) = torch.autograd.grad(ref, params)
+    got = torch.compile(total, backend="aot_eager")(params, kp)
+    torch.testing.assert_close(got, ref, rtol=0, atol=1e-13)
+    (g,) = torch.autograd.grad(got, params)
+    torch.testing.assert_close(g, g_ref, rtol=0, atol=1e-12)
