@@ -36,6 +36,8 @@ from .io import (
     write_mot,
     write_motion_csv,
     write_npz,
+    write_opensim,
+    write_osim,
 )
 from .keypoints.formats import KeypointFormat, load_keypoint_format
 from .keypoints.reference_frames import to_skeleton_frame
@@ -90,6 +92,8 @@ __all__ = [
     "skeleton_from_bvh",
     "read_mot",
     "write_mot",
+    "write_opensim",
+    "write_osim",
     "read_npz",
     "write_npz",
     "read_csv",
