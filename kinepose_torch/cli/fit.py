@@ -25,7 +25,7 @@ DEFAULT_FPS = 50.0  # when neither --fps nor the file gives a frame rate
 ON_BOUND_TOL = 1e-4  # rad: a parameter this close to a ROM bound counts as on it
 
 
-def add_fit_parsers(sub) -> None:
+def add_fit_parsers(sub: Any) -> None:
     """Add the ``fit``, ``formats`` and ``plot`` sub-commands."""
     f = sub.add_parser(
         "fit", help="fit a keypoint file (or every file in a folder) and export the motion",

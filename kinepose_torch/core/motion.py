@@ -10,10 +10,14 @@ from __future__ import annotations
 
 import math
 import numbers
+from typing import TYPE_CHECKING
 
 import torch
 
 from .rotations import euler_twin, rotmat_to_euler, rotmat_to_rotvec
+
+if TYPE_CHECKING:  # annotations only: no import cycle whatever skeleton.py imports
+    from .skeleton import Skeleton
 
 __all__ = [
     "check_fps",
@@ -95,7 +99,7 @@ def linear_velocity(positions: torch.Tensor, fps: float) -> torch.Tensor:
     return torch.gradient(positions, spacing=dt, dim=-3, edge_order=1)[0]
 
 
-def global_to_local_rotations(skeleton, global_rotations: torch.Tensor) -> torch.Tensor:
+def global_to_local_rotations(skeleton: Skeleton, global_rotations: torch.Tensor) -> torch.Tensor:
     """Invert FK for rotations: ``R_j = (G_parent L_j)^T G_j`` (root: ``L_0^T G_0``).
 
     Args:
@@ -114,7 +118,7 @@ def global_to_local_rotations(skeleton, global_rotations: torch.Tensor) -> torch
     return base.transpose(-1, -2) @ g
 
 
-def local_rotations_to_angles(skeleton, local_rotations: torch.Tensor) -> torch.Tensor:
+def local_rotations_to_angles(skeleton: Skeleton, local_rotations: torch.Tensor) -> torch.Tensor:
     """Per-joint angles ``(..., J, 3)`` from reorientations (inverse of
     ``Skeleton.angles_to_local_rotations``): root row = rotation vector (for a ``root``-type
     root), other rows = Cardan
@@ -145,7 +149,7 @@ def local_rotations_to_angles(skeleton, local_rotations: torch.Tensor) -> torch.
     return out
 
 
-def _axis_bounds(skeleton, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def _axis_bounds(skeleton: Skeleton, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Per joint and axis ``(J, 3)`` bounds: the ROM for DOFs, the fixed value otherwise."""
     pad = like.new_zeros(1)
     lower = torch.cat([skeleton.lower.to(like), pad])[skeleton.param_index.to(like.device)]
@@ -155,7 +159,7 @@ def _axis_bounds(skeleton, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tens
     return torch.where(mask, lower, fixed), torch.where(mask, upper, fixed)
 
 
-def complete_motion(skeleton, *, params: torch.Tensor | None = None,
+def complete_motion(skeleton: Skeleton, *, params: torch.Tensor | None = None,
                     angles: torch.Tensor | None = None,
                     local_rotations: torch.Tensor | None = None,
                     global_rotations: torch.Tensor | None = None,

@@ -133,7 +133,8 @@ class SyntheticSet:
             out[f.name] = v
         return SyntheticSet(**out)
 
-    def to(self, device=None, dtype: torch.dtype | None = None) -> SyntheticSet:
+    def to(self, device: torch.device | str | None = None, dtype: torch.dtype | None = None
+           ) -> SyntheticSet:
         """A copy with floating tensors on ``device`` / in ``dtype``."""
         out = {}
         for f in fields(self):
@@ -145,7 +146,7 @@ class SyntheticSet:
 
 
 def extended_phase_mask(frames: int, phases: tuple[int, ...] = EXTENDED_PHASES,
-                        device=None) -> torch.Tensor:
+                        device: torch.device | str | None = None) -> torch.Tensor:
     """``(frames,)`` bool, True in the extended phases (even-numbered phases, from 0).
 
     Phase lengths are given for 30 frames and scaled (rounded) to ``frames``.
@@ -350,7 +351,7 @@ def _child(generator: torch.Generator | None, seed: int, stream: int) -> torch.G
 
 def paper_sequences(skeleton: Skeleton, generator: torch.Generator | None = None,
                     frames: int = 30, seed: int = 0, dtype: torch.dtype = torch.float64,
-                    device: torch.device | str | None = None, **options) -> SyntheticSet:
+                    device: torch.device | str | None = None, **options: Any) -> SyntheticSet:
     """The 24 assessment sequences: 3 speeds x {bent, extended & bent} x 4.
 
     Args:
@@ -369,7 +370,8 @@ def paper_sequences(skeleton: Skeleton, generator: torch.Generator | None = None
 
 def ablation_sequences(skeleton: Skeleton, generator: torch.Generator | None = None,
                        frames: int = 30, seed: int = 0, dtype: torch.dtype = torch.float64,
-                       device: torch.device | str | None = None, **options) -> SyntheticSet:
+                       device: torch.device | str | None = None, **options: Any
+                       ) -> SyntheticSet:
     """The 12 lambda-ablation sequences: per speed 2 bent + their 2 extended & bent twins.
 
     Drawn from a different child stream than :func:`paper_sequences` (same arguments).

@@ -27,8 +27,10 @@ if TYPE_CHECKING:
 __all__ = ["skeleton_from_bvh"]
 
 
-def skeleton_from_bvh(source: str | os.PathLike | BvhMotion, rom=None, units: str | None = None,
-                      name: str | None = None, loss_vectors: bool = True) -> SkeletonConfig:
+def skeleton_from_bvh(source: str | os.PathLike | BvhMotion,
+                      rom: tuple[float, float] | Mapping[str, Mapping[str, tuple[float, float]]]
+                      | None = None, units: str | None = None, name: str | None = None,
+                      loss_vectors: bool = True) -> SkeletonConfig:
     """A skeleton config from a BVH hierarchy, so a character's own chain can be fitted.
 
     Rest positions are the summed OFFSETs (BVH rest pose, axes = identity); each joint with
@@ -69,7 +71,8 @@ def skeleton_from_bvh(source: str | os.PathLike | BvhMotion, rom=None, units: st
         pos[j] = offsets[j] + (pos[p] if p >= 0 else 0.0)
     orders = mot.rotation_orders
     if rom is not None and not isinstance(rom, Mapping):
-        rom = {n: {a: tuple(rom) for a in "xyz"} for n in mot.joint_names}
+        pair: Any = tuple(rom)  # checked with the rest of the config
+        rom = {n: {a: pair for a in "xyz"} for n in mot.joint_names}
     rom = dict(rom or {})
     unknown = set(rom) - set(mot.joint_names)
     if unknown:

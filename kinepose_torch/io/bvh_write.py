@@ -18,6 +18,7 @@ import torch
 
 from ..core.motion import check_fps, unwrap_euler
 from ..core.rotations import rotmat_to_euler
+from ..core.skeleton import Skeleton
 from ..core.units import unit_scale
 from .atomic import atomic_write, check_writable
 from .placement import UP_CHOICES, root_trajectory, world_rotation
@@ -35,7 +36,7 @@ def _dfs(children: list[list[int]]) -> list[int]:
     return order
 
 
-def end_site_offsets(skeleton) -> torch.Tensor:
+def end_site_offsets(skeleton: Skeleton) -> torch.Tensor:
     """``(J, 3)`` End Site vectors of the leaf joints in our global rest frame (0 elsewhere).
 
     A leaf continues its parent link by a quarter of its length (a hand, the top of the head)
@@ -62,8 +63,12 @@ def end_site_offsets(skeleton) -> torch.Tensor:
     return out
 
 
-def write_bvh(path: str | os.PathLike, skeleton, *, fps: float, local_rotations=None,
-              global_rotations=None, params=None, angles=None, root_positions=None,
+def write_bvh(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
+              local_rotations: torch.Tensor | np.ndarray | None = None,
+              global_rotations: torch.Tensor | np.ndarray | None = None,
+              params: torch.Tensor | np.ndarray | None = None,
+              angles: torch.Tensor | np.ndarray | None = None,
+              root_positions: torch.Tensor | np.ndarray | None = None,
               units: str | None = None, channel_order: str = "ZYX", up: str = "y",
               rest_frames: str = "world", decimals: int = 6, overwrite: bool = False) -> None:
     """Write a motion of ``skeleton`` as BVH, atomically.

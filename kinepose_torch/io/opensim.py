@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from ..core.motion import check_fps
+from ..core.skeleton import Skeleton
 from ..core.units import unit_scale
 from .atomic import atomic_write, check_writable
 from .opensim_coords import coordinate_values, opensim_coordinates
@@ -38,18 +39,22 @@ from .tables import motion_arrays
 __all__ = ["write_mot", "read_mot", "mot_column_names", "write_opensim"]
 
 
-def mot_column_names(skeleton) -> list[str]:
+def mot_column_names(skeleton: Skeleton) -> list[str]:
     """Coordinate column names of :func:`write_mot` (without ``time``), see the module doc."""
     return [c.name for c in opensim_coordinates(skeleton)]
 
 
-def _metres(skeleton) -> float:
+def _metres(skeleton: Skeleton) -> float:
     units = skeleton.config.units
     return 1.0 if units in ("unknown", "normalized") else unit_scale(units, "m")
 
 
-def write_mot(path: str | os.PathLike, skeleton, *, fps: float, params=None, angles=None,
-              local_rotations=None, global_rotations=None, root_positions=None,
+def write_mot(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
+              params: torch.Tensor | np.ndarray | None = None,
+              angles: torch.Tensor | np.ndarray | None = None,
+              local_rotations: torch.Tensor | np.ndarray | None = None,
+              global_rotations: torch.Tensor | np.ndarray | None = None,
+              root_positions: torch.Tensor | np.ndarray | None = None,
               column_names: Sequence[str] | None = None, name: str | None = None,
               overwrite: bool = False) -> None:
     """Write joint angles as an OpenSim ``.mot`` table (layout in the module doc), atomically.
@@ -103,8 +108,12 @@ def write_mot(path: str | os.PathLike, skeleton, *, fps: float, params=None, ang
         np.savetxt(fh, data, fmt="%.8f", delimiter="\t")
 
 
-def write_opensim(path: str | os.PathLike, skeleton, *, fps: float, params=None, angles=None,
-                  local_rotations=None, global_rotations=None, root_positions=None,
+def write_opensim(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
+                  params: torch.Tensor | np.ndarray | None = None,
+                  angles: torch.Tensor | np.ndarray | None = None,
+                  local_rotations: torch.Tensor | np.ndarray | None = None,
+                  global_rotations: torch.Tensor | np.ndarray | None = None,
+                  root_positions: torch.Tensor | np.ndarray | None = None,
                   markers: dict[str, str] | None = None, overwrite: bool = False) -> Path:
     """Write the ``.mot`` at ``path`` and the matching model ``<stem>.osim`` beside it.
 

@@ -39,9 +39,10 @@ import torch
 
 from ..core.motion import unwrap_euler
 from ..core.rotations import rotmat_to_euler
+from ..core.skeleton import Skeleton
 from .placement import world_rotation
 
-__all__ = ["Coordinate", "opensim_coordinates", "coordinate_values", "GAIT_NAMES"]
+__all__ = ["Coordinate", "opensim_coordinates", "coordinate_values", "GAIT_NAMES", "ROOT_AXES"]
 
 GAIT_NAMES: dict[tuple[str, str], tuple[str, int]] = {
     ("HipR", "x"): ("hip_flexion_r", -1), ("HipR", "z"): ("hip_adduction_r", 1),
@@ -58,7 +59,8 @@ GAIT_NAMES: dict[tuple[str, str], tuple[str, int]] = {
 """(joint, axis) -> (gait-model coordinate name, sign of the column relative to our angle)."""
 
 _ROOT_ROT = ("tilt", "list", "rotation")
-_ROOT_AXES = ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # Z, X, Y of the ground
+ROOT_AXES = ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+"""Axes (in OpenSim's ground frame) of the root's tilt, list and rotation: Z, X, Y."""
 
 
 @dataclass(frozen=True)
@@ -102,7 +104,7 @@ def rotation_sequence(order: str) -> list[int]:
     return ["xyz".index(ch) for ch in seq.lower()]
 
 
-def opensim_coordinates(skeleton) -> list[Coordinate]:
+def opensim_coordinates(skeleton: Skeleton) -> list[Coordinate]:
     """The coordinates of ``skeleton``'s OpenSim model in the model's order (joint by joint,
     the root first; see the module doc).
 
@@ -153,7 +155,7 @@ def opensim_coordinates(skeleton) -> list[Coordinate]:
     return out
 
 
-def coordinate_values(skeleton, local_rotations: torch.Tensor, params: torch.Tensor,
+def coordinate_values(skeleton: Skeleton, local_rotations: torch.Tensor, params: torch.Tensor,
                       root_positions: torch.Tensor, coords: list[Coordinate] | None = None,
                       metres_per_unit: float = 1.0) -> torch.Tensor:
     """Coordinate values per frame, ``(T, N)``: radians for rotations, metres for the root.

@@ -31,9 +31,10 @@ from pathlib import Path
 import torch
 
 from ..core.rotations import rotmat_to_euler
+from ..core.skeleton import Skeleton
 from ..core.units import unit_scale
 from .atomic import atomic_write, check_writable
-from .opensim_coords import _ROOT_AXES, Coordinate, opensim_coordinates, rotation_sequence
+from .opensim_coords import ROOT_AXES, Coordinate, opensim_coordinates, rotation_sequence
 from .placement import world_rotation
 
 __all__ = ["write_osim", "osim_joint_names"]
@@ -52,7 +53,7 @@ def _sub(parent: ET.Element, tag: str, text: str | None = None, **attrib: str) -
     return el
 
 
-def osim_joint_names(skeleton) -> list[str]:
+def osim_joint_names(skeleton: Skeleton) -> list[str]:
     """OpenSim joint name per chain joint: ``ground_<root>``, then ``<parent>_<child>``."""
     names = skeleton.joint_names
     return [f"ground_{names[0]}" if p < 0 else f"{names[p]}_{names[j]}"
@@ -93,8 +94,9 @@ def _xyz_body_fixed(rot: torch.Tensor) -> list[float]:
     return rotmat_to_euler(rot, "XYZ").tolist()
 
 
-def write_osim(path: str | os.PathLike, skeleton, *, markers: dict[str, str] | None = None,
-               name: str | None = None, overwrite: bool = False) -> None:
+def write_osim(path: str | os.PathLike, skeleton: Skeleton, *,
+               markers: dict[str, str] | None = None, name: str | None = None,
+               overwrite: bool = False) -> None:
     """Write ``skeleton`` as an OpenSim model (layout in the module doc), atomically.
 
     Args:
@@ -164,7 +166,7 @@ def write_osim(path: str | os.PathLike, skeleton, *, markers: dict[str, str] | N
             rot = [c for c in own if c.kind == "root_rotation"]
             tr = [c for c in own if c.kind == "root_translation"]
             for k, c in enumerate(rot):
-                _axis_element(st, f"rotation{k + 1}", _ROOT_AXES[k], c.name)
+                _axis_element(st, f"rotation{k + 1}", ROOT_AXES[k], c.name)
             for k, c in enumerate(tr):
                 _axis_element(st, f"translation{k + 1}", _AXES[k], c.name)
             continue

@@ -91,8 +91,12 @@ def motion_arrays(skeleton: Skeleton, params: Any, angles: Any, local_rotations:
     return arrays
 
 
-def write_npz(path: str | os.PathLike, skeleton, *, fps: float, params=None, angles=None,
-              local_rotations=None, global_rotations=None, root_positions=None,
+def write_npz(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
+              params: torch.Tensor | np.ndarray | None = None,
+              angles: torch.Tensor | np.ndarray | None = None,
+              local_rotations: torch.Tensor | np.ndarray | None = None,
+              global_rotations: torch.Tensor | np.ndarray | None = None,
+              root_positions: torch.Tensor | np.ndarray | None = None,
               extra: Mapping[str, Any] | None = None, metadata: Mapping[str, Any] | None = None,
               overwrite: bool = False) -> None:
     """Write a motion to ``.npz`` (keys in the module doc), atomically.
@@ -255,9 +259,14 @@ def read_csv(path: str | os.PathLike) -> tuple[list[str], np.ndarray, dict[str, 
     return joints, np.array([times[f] for f in range(n)]), out
 
 
-def write_motion_csv(path: str | os.PathLike, skeleton, *, fps: float, params=None, angles=None,
-                     local_rotations=None, global_rotations=None, root_positions=None,
-                     frame_loss=None, overwrite: bool = False) -> None:
+def write_motion_csv(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
+                     params: torch.Tensor | np.ndarray | None = None,
+                     angles: torch.Tensor | np.ndarray | None = None,
+                     local_rotations: torch.Tensor | np.ndarray | None = None,
+                     global_rotations: torch.Tensor | np.ndarray | None = None,
+                     root_positions: torch.Tensor | np.ndarray | None = None,
+                     frame_loss: torch.Tensor | np.ndarray | None = None,
+                     overwrite: bool = False) -> None:
     """Tidy CSV of a motion: positions, angles, global rotation vectors, angular velocity.
 
     Inputs as in :func:`write_npz`; ``frame_loss`` ``(T,)`` is added as a per-frame scalar.

@@ -30,6 +30,7 @@ import torch
 
 from ..core.config import SkeletonConfig, parse_skeleton_config
 from ..core.rotations import rotmat_to_euler
+from ..core.skeleton import Skeleton
 
 __all__ = ["skeleton_to_urdf", "skeleton_from_urdf", "urdf_joint_values"]
 
@@ -50,7 +51,7 @@ def _rpy(rot: np.ndarray) -> np.ndarray:
     return rotmat_to_euler(torch.as_tensor(rot, dtype=torch.float64), "xyz").numpy()
 
 
-def skeleton_to_urdf(skeleton, name: str | None = None, root: str = "euler",
+def skeleton_to_urdf(skeleton: Skeleton, name: str | None = None, root: str = "euler",
                      effort: float = 100.0, velocity: float = 10.0) -> str:
     """URDF text of a skeleton (layout in the module doc).
 
@@ -98,8 +99,8 @@ def skeleton_to_urdf(skeleton, name: str | None = None, root: str = "euler",
             ai = _LETTERS.index(a)
             if kind == "continuous":
                 lim = None
-            elif rom[j][ai] is not None and rom[j][ai][0] != rom[j][ai][1]:
-                lim = rom[j][ai]
+            elif (r := rom[j][ai]) is not None and r[0] != r[1]:
+                lim = r
             else:
                 lim = (fixed[j, ai], fixed[j, ai])
             first = k == 0
@@ -135,7 +136,7 @@ def skeleton_to_urdf(skeleton, name: str | None = None, root: str = "euler",
     return "\n".join(out) + "\n"
 
 
-def urdf_joint_values(skeleton, angles: torch.Tensor) -> dict[str, torch.Tensor]:
+def urdf_joint_values(skeleton: Skeleton, angles: torch.Tensor) -> dict[str, torch.Tensor]:
     """Joint values of :func:`skeleton_to_urdf`'s URDF (``root="euler"``) for given angles.
 
     Args:

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from ..core.skeleton import Skeleton
 from .plot3d import align_keypoints, animate, plot_pose_3d
@@ -105,8 +106,10 @@ def _time_axis(T: int, fps: float | None) -> tuple[np.ndarray, str]:
 
 
 # ---------------------------------------------------------------------------- joint angles
-def plot_joint_angles(path: str | os.PathLike, skeleton: Skeleton, params, fps: float | None = None,
-                      joints: Sequence[str | int] | None = None, gt_params=None,
+def plot_joint_angles(path: str | os.PathLike, skeleton: Skeleton,
+                      params: torch.Tensor | np.ndarray, fps: float | None = None,
+                      joints: Sequence[str | int] | None = None,
+                      gt_params: torch.Tensor | np.ndarray | None = None,
                       overwrite: bool = False, ncols: int = 4, dpi: int = 110,
                       title: str | None = None) -> Path:
     """One panel per DOF parameter: its curve over time in degrees, the ROM band shaded.
@@ -195,8 +198,9 @@ def plot_joint_angles(path: str | os.PathLike, skeleton: Skeleton, params, fps: 
 
 
 # ---------------------------------------------------------------------------- loss
-def plot_frame_loss(path: str | os.PathLike, frame_loss, fps: float | None = None,
-                    overwrite: bool = False, logy: bool = False, dpi: int = 110,
+def plot_frame_loss(path: str | os.PathLike, frame_loss: torch.Tensor | np.ndarray,
+                    fps: float | None = None, overwrite: bool = False, logy: bool = False,
+                    dpi: int = 110,
                     title: str | None = None, label: str = "fit") -> Path:
     """Loss per frame (``L_frame``, Eq. 9) in degrees, with its mean.
 
@@ -230,7 +234,9 @@ def plot_frame_loss(path: str | os.PathLike, frame_loss, fps: float | None = Non
 
 
 # ---------------------------------------------------------------------------- all at once
-def plot_all(folder: str | os.PathLike, result: Any, keypoints=None, targets=None,
+def plot_all(folder: str | os.PathLike, result: Any,
+             keypoints: torch.Tensor | np.ndarray | None = None,
+             targets: torch.Tensor | np.ndarray | None = None,
              fps: float | None = None, frames: Sequence[int] | None = None,
              animation: str | None = "gif", index: int | tuple[int, ...] | None = None,
              joints: Sequence[str | int] | None = None, max_frames: int = 300,

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from ..core.skeleton import Skeleton
 from ..io.atomic import atomic_path
@@ -65,7 +66,9 @@ def _default_targets(skeleton: Skeleton, K: int) -> np.ndarray | None:
     return np.arange(K) if K == skeleton.num_joints else None
 
 
-def align_keypoints(skeleton: Skeleton, positions, keypoints, targets=None) -> np.ndarray:
+def align_keypoints(skeleton: Skeleton, positions: torch.Tensor | np.ndarray,
+                    keypoints: torch.Tensor | np.ndarray,
+                    targets: torch.Tensor | np.ndarray | None = None) -> np.ndarray:
     """Scale and translate keypoints onto the fitted skeleton (see the module doc).
 
     Args:
@@ -171,8 +174,10 @@ def _pose_inputs(skeleton, positions, keypoints, targets):
     return pos, kp, tg, _links(skeleton, tg)
 
 
-def plot_pose_3d(path: str | os.PathLike, skeleton: Skeleton, positions, keypoints=None,
-                 frames: Sequence[int] | None = None, targets=None, fps: float | None = None,
+def plot_pose_3d(path: str | os.PathLike, skeleton: Skeleton, positions: torch.Tensor | np.ndarray,
+                 keypoints: torch.Tensor | np.ndarray | None = None,
+                 frames: Sequence[int] | None = None,
+                 targets: torch.Tensor | np.ndarray | None = None, fps: float | None = None,
                  overwrite: bool = False, elev: float = 12.0, azim: float = -60.0,
                  ncols: int = 4, dpi: int = 110, title: str | None = None) -> Path:
     """3D views of the fitted skeleton (bones by ``skeleton.parents``; left blue, right red)
@@ -219,8 +224,10 @@ def plot_pose_3d(path: str | os.PathLike, skeleton: Skeleton, positions, keypoin
 
 
 # ---------------------------------------------------------------------------- animation
-def animate(path: str | os.PathLike, skeleton: Skeleton, positions, keypoints=None,
-            fps: float = 25.0, targets=None, step: int = 1, overwrite: bool = False,
+def animate(path: str | os.PathLike, skeleton: Skeleton, positions: torch.Tensor | np.ndarray,
+            keypoints: torch.Tensor | np.ndarray | None = None, fps: float = 25.0,
+            targets: torch.Tensor | np.ndarray | None = None, step: int = 1,
+            overwrite: bool = False,
             elev: float = 12.0, azim: float = -60.0, size: float = 4.0, dpi: int = 80) -> Path:
     """Animate the fitted skeleton over the keypoints: GIF (Pillow) or MP4 (ffmpeg).
 
