@@ -22,7 +22,7 @@ from ..core.skeleton import Skeleton
 from ..core.units import unit_scale
 from .atomic import atomic_write, check_writable
 from .placement import UP_CHOICES, root_trajectory, world_rotation
-from .tables import motion_arrays
+from .tables import MotionArray, motion_arrays
 
 __all__ = ["write_bvh", "end_site_offsets"]
 
@@ -64,13 +64,11 @@ def end_site_offsets(skeleton: Skeleton) -> torch.Tensor:
 
 
 def write_bvh(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
-              local_rotations: torch.Tensor | np.ndarray | None = None,
-              global_rotations: torch.Tensor | np.ndarray | None = None,
-              params: torch.Tensor | np.ndarray | None = None,
-              angles: torch.Tensor | np.ndarray | None = None,
-              root_positions: torch.Tensor | np.ndarray | None = None,
-              units: str | None = None, channel_order: str = "ZYX", up: str = "y",
-              rest_frames: str = "world", decimals: int = 6, overwrite: bool = False) -> None:
+              local_rotations: MotionArray = None, global_rotations: MotionArray = None,
+              params: MotionArray = None, angles: MotionArray = None,
+              root_positions: MotionArray = None, units: str | None = None,
+              channel_order: str = "ZYX", up: str = "y", rest_frames: str = "world",
+              decimals: int = 6, overwrite: bool = False) -> None:
     """Write a motion of ``skeleton`` as BVH, atomically.
 
     Give one of ``local_rotations`` / ``global_rotations`` ``(T, J, 3, 3)``, ``params (T, P)``

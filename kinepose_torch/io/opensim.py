@@ -34,7 +34,7 @@ from ..core.units import unit_scale
 from .atomic import atomic_write, check_writable
 from .opensim_coords import coordinate_values, opensim_coordinates
 from .placement import root_trajectory
-from .tables import motion_arrays
+from .tables import MotionArray, motion_arrays
 
 __all__ = ["write_mot", "read_mot", "mot_column_names", "write_opensim"]
 
@@ -50,13 +50,10 @@ def _metres(skeleton: Skeleton) -> float:
 
 
 def write_mot(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
-              params: torch.Tensor | np.ndarray | None = None,
-              angles: torch.Tensor | np.ndarray | None = None,
-              local_rotations: torch.Tensor | np.ndarray | None = None,
-              global_rotations: torch.Tensor | np.ndarray | None = None,
-              root_positions: torch.Tensor | np.ndarray | None = None,
-              column_names: Sequence[str] | None = None, name: str | None = None,
-              overwrite: bool = False) -> None:
+              params: MotionArray = None, angles: MotionArray = None,
+              local_rotations: MotionArray = None, global_rotations: MotionArray = None,
+              root_positions: MotionArray = None, column_names: Sequence[str] | None = None,
+              name: str | None = None, overwrite: bool = False) -> None:
     """Write joint angles as an OpenSim ``.mot`` table (layout in the module doc), atomically.
 
     Give one of ``params (T, P)``, ``angles (T, J, 3)``, ``local_rotations`` /
@@ -109,12 +106,10 @@ def write_mot(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
 
 
 def write_opensim(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
-                  params: torch.Tensor | np.ndarray | None = None,
-                  angles: torch.Tensor | np.ndarray | None = None,
-                  local_rotations: torch.Tensor | np.ndarray | None = None,
-                  global_rotations: torch.Tensor | np.ndarray | None = None,
-                  root_positions: torch.Tensor | np.ndarray | None = None,
-                  markers: dict[str, str] | None = None, overwrite: bool = False) -> Path:
+                  params: MotionArray = None, angles: MotionArray = None,
+                  local_rotations: MotionArray = None, global_rotations: MotionArray = None,
+                  root_positions: MotionArray = None, markers: dict[str, str] | None = None,
+                  overwrite: bool = False) -> Path:
     """Write the ``.mot`` at ``path`` and the matching model ``<stem>.osim`` beside it.
 
     Arguments as :func:`write_mot`; ``markers`` as

@@ -46,7 +46,10 @@ from ..core.skeleton import Skeleton
 from .atomic import atomic_write, check_writable
 
 __all__ = ["write_npz", "read_npz", "write_csv", "read_csv", "write_motion_csv", "motion_arrays",
-           "float64_skeleton"]
+           "float64_skeleton", "MotionArray"]
+
+MotionArray = torch.Tensor | np.ndarray | None
+"""A motion input of the writers: a tensor or array (converted to float64), or None."""
 
 _CSV_HEADER = ["frame", "time", "joint", "quantity", "x", "y", "z", "value"]
 
@@ -69,8 +72,9 @@ def float64_skeleton(skeleton: Skeleton) -> Skeleton:
     return copy.deepcopy(skeleton).to(device="cpu", dtype=torch.float64)
 
 
-def motion_arrays(skeleton: Skeleton, params: Any, angles: Any, local_rotations: Any,
-                  global_rotations: Any, root_positions: Any) -> dict[str, torch.Tensor]:
+def motion_arrays(skeleton: Skeleton, params: MotionArray, angles: MotionArray,
+                  local_rotations: MotionArray, global_rotations: MotionArray,
+                  root_positions: MotionArray) -> dict[str, torch.Tensor]:
     """The writers' common input step: float64 CPU motion arrays from whichever is given.
 
     :func:`~kinepose_torch.core.motion.complete_motion` on a float64 CPU copy of ``skeleton``,
@@ -92,13 +96,10 @@ def motion_arrays(skeleton: Skeleton, params: Any, angles: Any, local_rotations:
 
 
 def write_npz(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
-              params: torch.Tensor | np.ndarray | None = None,
-              angles: torch.Tensor | np.ndarray | None = None,
-              local_rotations: torch.Tensor | np.ndarray | None = None,
-              global_rotations: torch.Tensor | np.ndarray | None = None,
-              root_positions: torch.Tensor | np.ndarray | None = None,
-              extra: Mapping[str, Any] | None = None, metadata: Mapping[str, Any] | None = None,
-              overwrite: bool = False) -> None:
+              params: MotionArray = None, angles: MotionArray = None,
+              local_rotations: MotionArray = None, global_rotations: MotionArray = None,
+              root_positions: MotionArray = None, extra: Mapping[str, Any] | None = None,
+              metadata: Mapping[str, Any] | None = None, overwrite: bool = False) -> None:
     """Write a motion to ``.npz`` (keys in the module doc), atomically.
 
     Give one of ``params (T, P)``, ``angles (T, J, 3)``, ``local_rotations`` or
@@ -260,12 +261,9 @@ def read_csv(path: str | os.PathLike) -> tuple[list[str], np.ndarray, dict[str, 
 
 
 def write_motion_csv(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
-                     params: torch.Tensor | np.ndarray | None = None,
-                     angles: torch.Tensor | np.ndarray | None = None,
-                     local_rotations: torch.Tensor | np.ndarray | None = None,
-                     global_rotations: torch.Tensor | np.ndarray | None = None,
-                     root_positions: torch.Tensor | np.ndarray | None = None,
-                     frame_loss: torch.Tensor | np.ndarray | None = None,
+                     params: MotionArray = None, angles: MotionArray = None,
+                     local_rotations: MotionArray = None, global_rotations: MotionArray = None,
+                     root_positions: MotionArray = None, frame_loss: MotionArray = None,
                      overwrite: bool = False) -> None:
     """Tidy CSV of a motion: positions, angles, global rotation vectors, angular velocity.
 
