@@ -152,7 +152,8 @@ def main(argv: list[str] | None = None) -> dict:
         text += "\n\n" + md_table(["backward", "max relative error vs FD"],
                                   [[a["mode"], f"{a['max_rel_error']:.1e}"] for a in acc])
     print(text)
-    out = {"machine": info, "args": vars(args), "timing": timing, "accuracy": acc}
+    opts = {k: v for k, v in vars(args).items() if k != "config"}
+    out = {"machine": info, "args": opts, "timing": timing, "accuracy": acc}
     write_json(OUT / "bench_layer.json", out)
     write_text(OUT / "bench_layer.md", text + "\n")
     return out

@@ -1,22 +1,21 @@
 """Train a small keypoint refiner through the differentiable KinePose layer.
 
 A temporal 1-D convolution refines noisy synthetic H36M-17 keypoints (the paper's protocol,
-Gaussian keypoint noise). Each variant trains for the same steps from the same init:
-
-* ``supervised``: data term only, ``|refined - clean|^2`` (MSE to the noise-free keypoints);
-* ``supervised + plausibility``: plus ``beta * plausibility_loss(refined)`` through a
-  frame-mode :class:`~kinepose_torch.KinePoseLayer` (implicit backward);
-* ``self-supervised``: no clean keypoints: ``|refined - noisy|^2`` + the plausibility loss
-  (without it the refiner has nothing to learn but the identity).
+Gaussian keypoint noise). It is first trained with the data term alone (``|refined -
+clean|^2``, cheap, ``--pretrain`` steps); then two copies are fine-tuned for ``--steps``
+steps from there, with the data term alone and with the data term plus ``beta *
+plausibility_loss(refined)`` through a frame-mode :class:`~kinepose_torch.KinePoseLayer`
+(implicit backward).
 
 Downstream accuracy: ``KinePose.fit`` (sequence mode, inference defaults) on held-out clips'
 refined keypoints, MPJAS vs ground truth (rad per joint), beside the unrefined input.
 
-    python experiments/train_through_layer.py [--steps 40] [--noise 0.03] [--beta 0.05]
+    python experiments/train_through_layer.py [--steps 15] [--pretrain 300] [--beta 0.05]
 """
 
 from __future__ import annotations
 
+import copy
 import time
 from pathlib import Path
 
@@ -72,34 +71,33 @@ def downstream(sk, clean, pts: torch.Tensor) -> float:
     return float(mpjas(res.global_rotations, clean.gt_global_rotations, skeleton=sk))
 
 
-def train(variant: str, sk, layer, clean, noisy, steps: int, beta: float, lr: float,
-          batch: int, seed: int):
-    torch.manual_seed(seed)
-    model = Refiner()
+def train(model: Refiner, layer, clean, noisy, steps: int, beta: float, lr: float,
+          batch: int, seed: int) -> tuple[Refiner, list, float]:
+    """``steps`` Adam steps of ``|refined - clean|^2 (+ beta * plausibility)`` on a copy."""
+    model = copy.deepcopy(model)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     g = torch.Generator().manual_seed(seed)
-    target = clean.keypoints if variant.startswith("supervised") else noisy
-    use_layer = "plausibility" in variant or variant == "self-supervised"
     log = []
+    t0 = time.perf_counter()
     for _ in range(steps):
         idx = torch.randperm(noisy.shape[0], generator=g)[:batch]
         out = model(noisy[idx])
-        data = ((out - target[idx]) ** 2).sum(-1).mean()
-        loss = data
-        plaus = torch.zeros(())
-        if use_layer:
+        data = ((out - clean.keypoints[idx]) ** 2).sum(-1).mean()
+        loss, plaus = data, torch.zeros(())
+        if beta > 0:
             plaus = layer.plausibility_loss(out).mean()
             loss = data + beta * plaus
         opt.zero_grad()
         loss.backward()
         opt.step()
-        log.append((float(data), float(plaus)))
-    return model, log
+        log.append((float(data.detach()), float(plaus.detach())))
+    return model, log, time.perf_counter() - t0
 
 
 def main(argv: list[str] | None = None) -> dict:
     ap = config_parser("train_through_layer", __doc__.split("\n")[0])
-    ap.add_argument("--steps", type=int, default=40)
+    ap.add_argument("--pretrain", type=int, default=300)
+    ap.add_argument("--steps", type=int, default=15)
     ap.add_argument("--noise", type=float, default=0.03, help="keypoint noise std, m")
     ap.add_argument("--beta", type=float, default=0.05, help="weight of the plausibility loss")
     ap.add_argument("--lr", type=float, default=3e-3)
@@ -107,29 +105,39 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
+    opts = {k: v for k, v in vars(args).items() if k != "config"}
     torch.set_num_threads(args.threads)
     sk = kp.load_skeleton("kinepose19", dtype=torch.float32)
     train_clean, train_noisy = make_data(sk, args.noise, args.seed, per_speed=4)   # 24 clips
     test_clean, test_noisy = make_data(sk, args.noise, args.seed + 1, per_speed=2)  # 12 clips
     layer = kp.KinePoseLayer(sk, mode="frame", max_iter=50)
-    rows, out = [], {"machine": machine_line(), "args": vars(args), "variants": {}}
-    base = downstream(sk, test_clean, test_noisy)
-    rows.append(["unrefined noisy input", "-", "-", f"{base:.4f}", "1.00"])
-    out["variants"]["unrefined"] = {"mpjas": base}
-    for variant in ("supervised", "supervised + plausibility", "self-supervised"):
-        t0 = time.perf_counter()
-        model, log = train(variant, sk, layer, train_clean, train_noisy, args.steps,
-                           args.beta, args.lr, args.batch, args.seed)
-        secs = time.perf_counter() - t0
+
+    def evaluate(model: Refiner | None) -> tuple[float, float]:
         with torch.no_grad():
-            refined = model(test_noisy)
-            plaus = float(kp.KinePoseLayer(sk, mode="frame", max_iter=50)
-                          .plausibility_loss(refined).mean())
-        err = downstream(sk, test_clean, refined)
-        rows.append([variant, f"{secs:.1f}", f"{plaus:.4f}", f"{err:.4f}", f"{err / base:.2f}"])
-        out["variants"][variant] = {"mpjas": err, "train_s": secs, "test_plausibility": plaus,
-                                    "log": log}
-        print(f"{variant}: {secs:.1f} s, test plausibility {plaus:.4f}, MPJAS {err:.4f}",
+            pts = test_noisy if model is None else model(test_noisy)
+            return (float(layer.plausibility_loss(pts).mean()),
+                    downstream(sk, test_clean, pts))
+
+    torch.manual_seed(args.seed)
+    pre, _, pre_s = train(Refiner(), layer, train_clean, train_noisy, args.pretrain, 0.0,
+                          args.lr, args.batch, args.seed)
+    rows, out = [], {"machine": machine_line(), "args": opts, "variants": {}}
+    plaus0, base = evaluate(None)
+    rows.append(["unrefined noisy input", "-", f"{plaus0:.4f}", f"{base:.4f}", "1.00"])
+    plaus1, err1 = evaluate(pre)
+    rows.append([f"data term, {args.pretrain} steps", f"{pre_s:.1f}", f"{plaus1:.4f}",
+                 f"{err1:.4f}", f"{err1 / base:.2f}"])
+    out["variants"]["unrefined"] = {"mpjas": base, "plausibility": plaus0}
+    out["variants"]["pretrained"] = {"mpjas": err1, "plausibility": plaus1, "train_s": pre_s}
+    for name, beta in (("+ data term", 0.0), ("+ data term + plausibility", args.beta)):
+        model, log, secs = train(pre, layer, train_clean, train_noisy, args.steps, beta,
+                                 args.lr, args.batch, args.seed + 1)
+        plaus, err = evaluate(model)
+        label = f"{name}, {args.steps} more steps"
+        rows.append([label, f"{secs:.1f}", f"{plaus:.4f}", f"{err:.4f}", f"{err / base:.2f}"])
+        out["variants"][label] = {"mpjas": err, "plausibility": plaus, "train_s": secs,
+                                  "log": log}
+        print(f"{label}: {secs:.1f} s, test plausibility {plaus:.4f}, MPJAS {err:.4f}",
               flush=True)
     table = md_table(["variant", "train s", "test plausibility (rad)", "MPJAS (rad)",
                       "vs unrefined"], rows)

@@ -226,3 +226,18 @@ def test_bad_options_and_inputs(chain):
         layer(small_points(chain, 2, 0).numpy())
     with pytest.raises(ValueError, match="confidence"):
         layer(small_points(chain, 2, 0), torch.ones(3, 5, dtype=F64))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+def test_cuda_matches_cpu(chain):
+    dev = torch.device("cuda")
+    pts = small_points(chain, 4, seed=12)
+    grads = []
+    for d in (torch.device("cpu"), dev):
+        sk = small_chain().to(d)
+        x = pts.to(d).requires_grad_()
+        res = KinePoseLayer(sk, keypoint_format=NAMES)(x)
+        assert res.params.device.type == d.type
+        res.params.sum().backward()
+        grads.append(x.grad.cpu())
+    torch.testing.assert_close(grads[1], grads[0], atol=1e-6, rtol=1e-5)

@@ -89,7 +89,7 @@ class KinePose(nn.Module):
             self._cast[key] = copy.deepcopy(sk).to(device=device, dtype=dtype)
         return self._cast[key]
 
-    def _canonical(self, kp: torch.Tensor, conf: torch.Tensor | None, fmt) -> tuple:
+    def canonical_keypoints(self, kp: torch.Tensor, conf: torch.Tensor | None, fmt) -> tuple:
         """Keypoints in a layout whose names the skeleton's targets use.
 
         A format other than the skeleton's own is mapped onto the canonical H36M-17 layout
@@ -172,8 +172,8 @@ class KinePose(nn.Module):
     def _fit(self, points, keypoint_format, confidence, opts: FitOptions,
              solver_opts: _Options) -> FitResult:
         t0 = time.perf_counter()
-        kp, conf, lead = self._check_points(points, confidence)
-        kp, conf, names = self._canonical(kp, conf, keypoint_format)
+        kp, conf, lead = self.check_points(points, confidence)
+        kp, conf, names = self.canonical_keypoints(kp, conf, keypoint_format)
         sk = self._skeleton_for(kp.dtype, kp.device)
         targets = sk.target_indices(names)
         solve = get_solver(opts.method)
@@ -260,9 +260,10 @@ class KinePose(nn.Module):
         return torch.cat(sols, dim=1)
 
     # ------------------------------------------------------------------ input checks
-    def _check_points(self, points, confidence):
+    def check_points(self, points, confidence):
         """Keypoints ``(B, T, K, 3)``, confidence ``(B, T, K)`` or None, and the leading
-        dims of the input (``()`` for ``(T, K, 3)``)."""
+        dims of the input (``()`` for ``(T, K, 3)``); ``ValueError`` on bad input. Shared
+        with :class:`~kinepose_torch.ik.layer.KinePoseLayer` (graphs are kept)."""
         dtype = self.skeleton.lower.dtype
         if isinstance(points, np.ndarray):
             if not np.issubdtype(points.dtype, np.number):

@@ -45,7 +45,7 @@ from .losses import motion_scale
 from .problem import IKProblem, build_problem
 from .solvers.blocktri import blocktri_solve
 from .solvers.lm import LMSetup
-from .solvers.lm_jacobian import _root_jinv
+from .solvers.lm_jacobian import root_jinv
 
 __all__ = ["SmoothObjective", "smooth_objective", "free_mask", "implicit_solve",
            "newton_polish", "default_ridge", "HESSIANS"]
@@ -186,7 +186,7 @@ class SmoothObjective:
         d = d + torch.diag_embed(lam * fr + (1 - fr))
         step = -blocktri_solve(d, u, st["G"] * fr).reshape(-1, p_n)
         x = theta.reshape(-1, p_n)
-        jr = _root_jinv(x[:, :3])
+        jr = root_jinv(x[:, :3])
         if not self.setup.lay.root_identity:
             jr = jr @ self.setup.lay.root_rest.mT
         root = x[:, :3] + (jr @ step[:, :3, None])[..., 0]

@@ -167,7 +167,7 @@ class KinePoseLayer(nn.Module):
     def _objective(self, points: torch.Tensor, confidence: torch.Tensor | None,
                    theta: torch.Tensor, fmt) -> SmoothObjective:
         """The smooth objective from ``(B, T, K, 3)`` points (differentiable in them)."""
-        kp, conf, names = self._fitter()._canonical(points, confidence, fmt)
+        kp, conf, names = self._fitter().canonical_keypoints(points, confidence, fmt)
         targets = self.skeleton.target_indices(names).to(kp.device)
         return smooth_objective(self.skeleton, kp, targets, conf, theta, self.temporal_weight)
 
@@ -196,7 +196,7 @@ class KinePoseLayer(nn.Module):
     def _forward(self, points, confidence, keypoint_format) -> FitResult:
         t0 = time.perf_counter()
         fitter = self._fitter()
-        kp4, conf4, lead = fitter._check_points(points, confidence)
+        kp4, conf4, lead = fitter.check_points(points, confidence)
         fmt = keypoint_format or self.keypoint_format
         eps = torch.finfo(kp4.dtype).eps
         tol = self.tol if self.tol is not None else 1e-10

@@ -15,7 +15,7 @@ import torch
 from ...core.rotations import euler_axis_frames, rotvec_to_rotmat
 from ..problem import IKProblem
 
-__all__ = ["LMLayout", "lm_state"]
+__all__ = ["LMLayout", "lm_state", "root_jinv"]
 
 
 class LMLayout:
@@ -105,7 +105,7 @@ class LMLayout:
         self.euler_inverse = sk._euler_inverse.to(dev)
 
 
-def _root_jinv(phi: torch.Tensor) -> torch.Tensor:
+def root_jinv(phi: torch.Tensor) -> torch.Tensor:
     """Inverse left Jacobian of SO(3) at rotation vectors ``phi (..., 3)``: ``(..., 3, 3)``."""
     th2 = (phi * phi).sum(-1)
     th = th2.clamp_min(1e-12).sqrt()
@@ -204,6 +204,6 @@ def lm_state(problem: IKProblem, lay: LMLayout, x: torch.Tensor, tl: torch.Tenso
                root=rot[:, 0], r=r, jac=jac)
     if temporal:
         out["angles"] = angles.reshape(n, -1)
-        jr = _root_jinv(x[:, :3])
+        jr = root_jinv(x[:, :3])
         out["jr"] = jr if lay.root_identity else jr @ lay.root_rest.mT
     return out
