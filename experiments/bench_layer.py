@@ -152,7 +152,8 @@ def main(argv: list[str] | None = None) -> dict:
         text += "\n\n" + md_table(["backward", "max relative error vs FD"],
                                   [[a["mode"], f"{a['max_rel_error']:.1e}"] for a in acc])
     print(text)
-    opts = {k: v for k, v in vars(args).items() if k != "config"}
+    opts = {k: v if isinstance(v, (int, float, str, bool, type(None))) else str(v)
+            for k, v in vars(args).items()}
     out = {"machine": info, "args": opts, "timing": timing, "accuracy": acc}
     write_json(OUT / "bench_layer.json", out)
     write_text(OUT / "bench_layer.md", text + "\n")

@@ -105,7 +105,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
-    opts = {k: v for k, v in vars(args).items() if k != "config"}
+    opts = {k: v if isinstance(v, (int, float, str, bool, type(None))) else str(v)
+            for k, v in vars(args).items()}
     torch.set_num_threads(args.threads)
     sk = kp.load_skeleton("kinepose19", dtype=torch.float32)
     train_clean, train_noisy = make_data(sk, args.noise, args.seed, per_speed=4)   # 24 clips
