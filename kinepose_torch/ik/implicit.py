@@ -122,9 +122,9 @@ class SmoothObjective:
         ``kind="exact"``: the frames are independent, so the Hessian of the data term summed
         over all frames is block diagonal and ``P`` Hessian-vector products with the tangent
         ``e_p`` in every frame give column ``p`` of every block: one double backward through
-        the batched FK, vmapped over the ``P`` tangents (``is_grads_batched``; measured
-        1.6x faster than ``torch.func.vmap`` over frames of ``torch.func.hessian``, same
-        values to 1e-8). ``"gauss-newton"``: ``2 J^T J`` (``torch.func.jacrev``), which
+        the batched FK, vmapped over the ``P`` tangents (``is_grads_batched``: ``P`` batched
+        products instead of one ``torch.func.hessian`` per frame, same values to 1e-8).
+        ``"gauss-newton"``: ``2 J^T J`` (``torch.func.jacrev``), which
         drops ``sum r Hess(r)`` and is exact only where the residual is zero.
         """
         tl, sw = self.setup.tl.detach(), self.setup.sw.detach()
