@@ -1,11 +1,11 @@
 """Train a small keypoint refiner through the differentiable KinePose layer.
 
 A temporal 1-D convolution refines noisy synthetic H36M-17 keypoints (the paper's protocol,
-Gaussian keypoint noise). It is first trained with the data term alone (``|refined -
-clean|^2``, cheap, ``--pretrain`` steps); then two copies are fine-tuned for ``--steps``
-steps from there, with the data term alone and with the data term plus ``beta *
-plausibility_loss(refined)`` through a frame-mode :class:`~kinepose_torch.KinePoseLayer`
-(implicit backward).
+Gaussian keypoint noise; 96 training and 12 held-out 30-frame clips). It is first trained
+with the data term alone (``|refined - clean|^2``, cheap, ``--pretrain`` steps); then two
+copies are fine-tuned for ``--steps`` steps from there, with the data term alone and with
+the data term plus ``beta * plausibility_loss(refined)`` through a frame-mode
+:class:`~kinepose_torch.KinePoseLayer` (implicit backward).
 
 Downstream accuracy: ``KinePose.fit`` (sequence mode, inference defaults) on held-out clips'
 refined keypoints, MPJAS vs ground truth (rad per joint), beside the unrefined input.
@@ -104,12 +104,14 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--batch", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--train-per-speed", type=int, default=16,
+                    help="bent clips per speed of the training set (x 3 speeds x 2 twins)")
     args = ap.parse_args(argv)
     opts = {k: v if isinstance(v, (int, float, str, bool, type(None))) else str(v)
             for k, v in vars(args).items()}
     torch.set_num_threads(args.threads)
     sk = kp.load_skeleton("kinepose19", dtype=torch.float32)
-    train_clean, train_noisy = make_data(sk, args.noise, args.seed, per_speed=4)   # 24 clips
+    train_clean, train_noisy = make_data(sk, args.noise, args.seed, args.train_per_speed)
     test_clean, test_noisy = make_data(sk, args.noise, args.seed + 1, per_speed=2)  # 12 clips
     layer = kp.KinePoseLayer(sk, mode="frame", max_iter=50)
 

@@ -8,3 +8,4 @@ lr: 0.003
 batch: 4
 seed: 0
 threads: 1
+train_per_speed: 16  # bent clips per speed of the training set (x 3 speeds x 2 twins)
