@@ -241,3 +241,4 @@ def test_cuda_matches_cpu(chain):
         res.params.sum().backward()
         grads.append(x.grad.cpu())
     torch.testing.assert_close(grads[1], grads[0], atol=1e-6, rtol=1e-5)
+

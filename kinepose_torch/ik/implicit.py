@@ -27,11 +27,11 @@ once) and the temporal term is exactly quadratic in the parameters (``angles`` i
 them), so H is block-tridiagonal over frames and one :func:`~.solvers.blocktri.blocktri_solve`
 gives ``w`` in O(T). The mixed derivative is one double backward through f.
 
-A straight limb's twist leaves every loss vector unchanged: a zero eigenvalue of H (in frame
-mode always; in sequence mode when the limb is straight in every frame). A ridge ``ridge *
-mean(diag H)`` (like the LM's damping floor) keeps the solve defined: along such a direction
-the mixed derivative vanishes too, so the gradient there is 0, not the (undefined) derivative
-of whichever twist the solver's initialisation picked.
+A straight limb's twist leaves every loss vector unchanged: a (near) zero eigenvalue of H
+(in frame mode; in sequence mode only when the limb is straight in every frame). A ridge
+``ridge * mean(diag H)`` (like the LM's damping floor) keeps the solve defined and bounds the
+gradient along such a direction; it is not zero there (rounding, or a limb only almost
+straight, leaves a small mixed derivative that the solve amplifies), see the README.
 """
 
 from __future__ import annotations
