@@ -15,6 +15,8 @@ MPJAS against the synthetic ground truth where there is one):
    fraction of parameter-frames on a ROM bound.
 3. Linear scaling: mode="sequence", one sequence of 30, 300, 900, 9000 frames; time per
    frame should stay flat if the temporal solve is linear in T.
+4. Large batches (``--sections large``, for a GPU: ``--device cuda``): ``lm`` in frame and
+   sequence mode on ``B x T`` frames, ``--large-frames`` up to 10^6.
 
 Usage::
 
@@ -157,6 +159,26 @@ def scaling(models, methods, frames_list, seed, log) -> list:
     return rows
 
 
+def large_batches(models, sizes, seed, log) -> list:
+    """Throughput of ``lm`` for ``B x T`` frames up to 10^6 (the GPU target: >= 10^5 frames/s
+    on one H100): frame mode as ``(N / 30, 30)`` clips, sequence mode as ``(N / 300, 300)``
+    sequences of one repeated synthetic clip (a smaller ``N`` fits one clip)."""
+    rows = []
+    sk64 = load_skeleton("kinepose19", dtype=torch.float64)
+    base = generate_sequences(sk64, ("b",), 1, 300, extended=False,
+                              generator=torch.Generator().manual_seed(seed)).keypoints[0]
+    for (dev, dt), model in models.items():
+        for n in sizes:
+            for mode, t in (("frame", 30), ("sequence", 300)):
+                t = min(t, n)
+                b = max(n // t, 1)
+                kp = base[:t].to(device=dev, dtype=dt).expand(b, t, -1, -1).contiguous()
+                r, _ = run_fit(model, kp, "lm", mode, dev)
+                rows.append(r)
+                log(_fmt(r))
+    return rows
+
+
 def _fmt(r: dict) -> str:
     s = (f"{r['method']:6s} {r['mode']:8s} {r['device']:5s} {r['dtype']:7s} "
          f"B={r['batch']:<3d} T={r['frames']:<5d} {r['time_s']:8.2f} s  {r['fps']:10.1f} fps  "
@@ -187,6 +209,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--dtypes", default="float32,float64")
     ap.add_argument("--devices", default="auto", help="auto = cpu, plus cuda when available")
+    ap.add_argument("--device", default=None, help="one device (e.g. cuda): overrides --devices")
+    ap.add_argument("--large-frames", default="1000,10000,100000,1000000",
+                    help="section 'large': total frames B x T per row (frame and sequence mode)")
     ap.add_argument("--slsqp-frames", type=int, default=10)
     ap.add_argument("--max-iter", type=int, default=None, help="solver cap (smoke runs)")
     ap.add_argument("--sections", default="throughput,real,scaling")
@@ -199,6 +224,8 @@ def main(argv: list[str] | None = None) -> dict:
     dtypes = [getattr(torch, d) for d in args.dtypes.split(",") if d]
     devices = (["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
                if args.devices == "auto" else args.devices.split(","))
+    if args.device:
+        devices = [args.device]
     sections = args.sections.split(",")
     frames_list, groups, scale_frames = [30, 900], 8, [30, 300, 900, 9000]
     slsqp_frames = args.slsqp_frames
@@ -243,6 +270,12 @@ def main(argv: list[str] | None = None) -> dict:
             [[r["method"], r["device"], r["dtype"], r["frames"], f"{r['time_s']:.2f}",
               f"{r['ms_per_frame']:.3f}", f"{r.get('mpjas', float('nan')):.2e}"]
              for r in rows])]
+    if "large" in sections:
+        log("== large batches: frame mode (B x 30) and sequence mode (B x 300) ==")
+        sizes = [int(n) for n in args.large_frames.split(",") if n]
+        rows = large_batches(models, sizes, args.seed, log)
+        report["large"] = rows
+        md += ["## Large batches (B x T frames)\n", _table(rows)]
     out = Path(args.out)
     write_json(out / ("benchmark_quick.json" if args.quick else "benchmark.json"), report)
     text = "\n".join(md)

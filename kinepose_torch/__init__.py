@@ -19,6 +19,7 @@ from .ik.options import MODES, FitOptions, LBFGSOptions, LMOptions, SLSQPOptions
 from .ik.problem import IKProblem, build_problem, problem_loss
 from .ik.result import FitResult, SolverOutput, SolverResult, StopReason
 from .ik.solvers import METHODS, get_solver
+from .ik.stream import KinePoseStream, StreamResult
 from .ik.threads import torch_threads
 from .ik.training_losses import bone_length_loss, plausibility_loss, rom_violation_loss
 from .io import (
@@ -57,6 +58,8 @@ __all__ = [
     "load_keypoint_format",
     "KinePose",
     "FitResult",
+    "KinePoseStream",
+    "StreamResult",
     "FitOptions",
     "LMOptions",
     "LBFGSOptions",

@@ -71,6 +71,9 @@ def add_fit_parsers(sub: Any) -> None:
     f.add_argument("--save-skeleton", default=None,
                    help="also write the subject-scaled skeleton YAML here")
     f.add_argument("--key", default=None, help=".npz input: the array name")
+    f.add_argument("--online", action="store_true", help="fit causally frame by frame with "
+                   "KinePoseStream (as a live stream would; --lag frames of delay)")
+    f.add_argument("--lag", type=int, default=0, help="--online: frames of delay (default 0)")
     f.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     f.add_argument("--float64", action="store_true", help="fit in float64 (default float32)")
     f.add_argument("--force", action="store_true", help="overwrite existing outputs")
@@ -216,9 +219,18 @@ def fit_path(path: Path, args: argparse.Namespace) -> FittedClip:
     mode, patch = _mode(args)
     conf = meta.get("confidence")
     kpt = torch.as_tensor(pts, dtype=dtype, device=args.device)
-    res = KinePose(sk).fit(kpt, keypoint_format=fmt, mode=mode, warm_start=args.warm_start,
-                           patch_size=patch, temporal_weight=args.lam, method=args.method,
-                           confidence=None if conf is None else torch.as_tensor(conf))
+    conf_t = None if conf is None else torch.as_tensor(conf)
+    if getattr(args, "online", False):
+        from ..ik.stream import KinePoseStream
+
+        res = KinePoseStream(sk, lag=args.lag, keypoint_format=fmt,
+                             **({} if args.lam is None else {"temporal_weight": args.lam})
+                             ).run(kpt, conf_t)
+        mode = "online"
+    else:
+        res = KinePose(sk).fit(kpt, keypoint_format=fmt, mode=mode, warm_start=args.warm_start,
+                               patch_size=patch, temporal_weight=args.lam, method=args.method,
+                               confidence=conf_t)
     # world-space input keeps its pelvis; root-relative input stands on the floor
     root, _ = root_trajectory(res.positions.detach(), joint_points(sk, kpt, fmt)[:, 0])
     canon = to_canonical(kpt, fmt)

@@ -52,6 +52,7 @@ from .options import solver_options as make_solver_options
 from .problem import IKProblem, build_problem, frame_losses, problem_loss
 from .result import FitResult, SolverResult
 from .solvers import get_solver
+from .solvers.lm_fused import fused_supported
 from .threads import torch_threads
 
 __all__ = ["KinePose", "FitResult", "FitOptions", "MODES", "REFERENCE_SPEED",
@@ -188,9 +189,9 @@ class KinePose(nn.Module):
             return analytic_init(sk, prob.target_local, prob.weight_local, prob.target_global,
                                  prob.weight_global)
 
-        def run(prob: IKProblem) -> torch.Tensor:
+        def run(prob: IKProblem, **extra) -> torch.Tensor:
             """Solve; keep the solver's result for the per-sequence tallies."""
-            out = solve(prob, solver_opts)
+            out = solve(prob, solver_opts, **extra)
             solves.append(out)
             return out.params
 
@@ -198,7 +199,10 @@ class KinePose(nn.Module):
             prob = full.as_frames()
             params = run(dataclasses.replace(prob, init=start(prob))).reshape(B, T, -1)
         elif opts.mode == "frame":
-            params = self._warm_frames(full, start, run, T)
+            chain = (opts.method == "lm" and getattr(solver_opts, "backend", "") != "torch"
+                     and not getattr(solver_opts, "track_cost_history", True)
+                     and fused_supported(full))
+            params = self._warm_frames(full, start, run, T, chain)
         else:
             frame_prob = full.as_frames()
             frame_prob = dataclasses.replace(frame_prob, init=start(frame_prob))
@@ -234,11 +238,19 @@ class KinePose(nn.Module):
                          solver_options=solver_opts, solves=tuple(solves))
 
     # ------------------------------------------------------------------ algorithms
-    def _warm_frames(self, full: IKProblem, start: Callable, run: Callable, T: int
-                     ) -> torch.Tensor:
-        """Paper 1b: frames in order, each from its predecessor's solution (batched over B)."""
-        sols: list[torch.Tensor] = []
+    def _warm_frames(self, full: IKProblem, start: Callable, run: Callable, T: int,
+                     chain: bool = False) -> torch.Tensor:
+        """Paper 1b: frames in order, each from its predecessor's solution (batched over B);
+        ``chain``: in one call of the fused LM (``warm_chain``), the same answer."""
         no_temporal = torch.zeros_like(full.temporal_weight)
+        if chain:
+            prob = full.as_frames()
+            init = prob.init.reshape(full.batch, T, -1).clone()
+            first = dataclasses.replace(full.window(0, 1), temporal_weight=no_temporal)
+            init[:, 0] = start(first)[:, 0]
+            prob = dataclasses.replace(prob, init=init.reshape(prob.init.shape))
+            return run(prob, warm_chain=T).reshape(full.batch, T, -1)
+        sols: list[torch.Tensor] = []
         for t in range(T):
             prob = dataclasses.replace(full.window(t, t + 1), temporal_weight=no_temporal)
             init = start(prob) if t == 0 else sols[-1].unsqueeze(1)

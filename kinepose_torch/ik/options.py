@@ -243,7 +243,10 @@ class LMOptions(_Options):
         robust_iter: Iteration cap of each robust round (>= 1), which starts from the
             previous answer; ``None`` uses ``max_iter``.
         track_cost_history: Record every problem's cost after each iteration in
-            :attr:`~kinepose_torch.ik.result.SolverResult.cost_history`.
+            :attr:`~kinepose_torch.ik.result.SolverResult.cost_history` (torch backend).
+        backend: ``"auto"`` (the fused numba kernels on CPU when numba is installed and no
+            cost history is tracked, else torch), ``"torch"`` (the reference implementation,
+            CPU and CUDA) or ``"fused"`` (:mod:`~kinepose_torch.ik.solvers.lm_fused`).
     """
 
     max_iter: int = 20
@@ -260,6 +263,7 @@ class LMOptions(_Options):
     huber: float = 3.0
     robust_iter: int | None = 8
     track_cost_history: bool = False
+    backend: str = "auto"
 
     _spec: ClassVar[dict[str, tuple]] = {
         "max_iter": _num("int", 0),
@@ -276,6 +280,7 @@ class LMOptions(_Options):
         "huber": _num("float", 0),
         "robust_iter": _num("int", 1, optional=True),
         "track_cost_history": ("bool",),
+        "backend": ("choice", ("auto", "torch", "fused")),
     }
 
 

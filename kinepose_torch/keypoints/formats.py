@@ -172,11 +172,19 @@ def load_keypoint_format(name_or_path: str | Path) -> KeypointFormat:
         ValueError: unknown format name, invalid YAML or schema (key named).
     """
     path = resolve_config(name_or_path, "keypoints")
+    key = (str(path.resolve()), path.stat().st_mtime_ns)
+    if key in _FORMAT_CACHE:  # parsing the YAML was ~2 ms of every fit call
+        return _FORMAT_CACHE[key]
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as e:
         raise ValueError(f"{path}: not valid YAML: {e}") from e
-    return parse_keypoint_format(data, source=str(path), default_name=path.stem)
+    fmt = parse_keypoint_format(data, source=str(path), default_name=path.stem)
+    _FORMAT_CACHE[key] = fmt
+    return fmt
+
+
+_FORMAT_CACHE: dict[tuple[str, int], KeypointFormat] = {}  # (path, mtime) -> parsed format
 
 
 def list_formats() -> list[str]:

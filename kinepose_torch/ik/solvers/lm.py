@@ -38,6 +38,7 @@ from ..problem import IKProblem, problem_loss
 from ..result import SolverResult, StopReason
 from ..threads import torch_threads
 from .blocktri import blocktri_solve
+from .lm_fused import fused_supported, solve_lm_fused
 from .lm_jacobian import LMLayout, lm_state
 
 __all__ = ["solve_lm", "LMLayout", "LMSetup", "lm_state", "LMOptions"]
@@ -222,7 +223,12 @@ def solve_lm(problem: IKProblem, options: LMOptions | None = None, **kwargs) -> 
         problem: ``B`` problems of ``M`` frames (:class:`~kinepose_torch.ik.problem.IKProblem`).
         options: :class:`~kinepose_torch.ik.options.LMOptions` (default: its defaults).
         **kwargs: Fields of :class:`~kinepose_torch.ik.options.LMOptions` overriding
-            ``options`` (e.g. ``solve_lm(problem, robust=0, max_iter=50)``).
+            ``options`` (e.g. ``solve_lm(problem, robust=0, max_iter=50)``); and
+            ``warm_chain=T`` (fused backend, frame problems): frame ``t`` of each run of
+            ``T`` consecutive problems starts from frame ``t - 1``'s answer (paper 1b).
+            ``backend`` (``"auto"``: the fused numba kernels of :mod:`.lm_fused` for CPU
+            problems when numba is installed and no cost history is tracked, else this torch
+            implementation, the reference).
     Returns:
         :class:`~kinepose_torch.ik.result.SolverResult`: ``params (B, M, P)`` inside the ROM
         box (root rotation vectors of norm <= pi), ``loss`` = :func:`problem_loss` (the
@@ -235,7 +241,13 @@ def solve_lm(problem: IKProblem, options: LMOptions | None = None, **kwargs) -> 
     Raises:
         ValueError: unknown option (listing the valid ones) or invalid value.
     """
+    warm_chain = int(kwargs.pop("warm_chain", 0))
     opt = LMOptions.from_kwargs(options, where="solve_lm", **kwargs)
+    if opt.backend == "fused" or (opt.backend == "auto" and fused_supported(problem)
+                                  and not opt.track_cost_history):
+        return solve_lm_fused(problem, opt, warm_chain=warm_chain)
+    if warm_chain:
+        raise ValueError("solve_lm: warm_chain needs the fused backend (numba, CPU)")
     max_iter = opt.max_iter
     with torch_threads(opt.num_threads), torch.no_grad():
         setup = LMSetup(problem)

@@ -1,0 +1,199 @@
+"""The fused CPU hot path of the LM solver: :func:`solve_lm_fused`.
+
+The same solver as :func:`.lm.solve_lm` (same residuals, Jacobian, damping rule, active set,
+stopping test and IRLS schedule; tested against it to ~1e-10 in float64), compiled with
+numba into one loop per problem (:mod:`.lm_kernels`, :mod:`.lm_kernels_loop`): a structure
+of arrays per frame, the ~200 nonzero Jacobian 3-vectors accumulated straight into ``J^T J``,
+and the block-tridiagonal temporal system solved by block Thomas in one pass over time. It
+computes in float64 whatever the input dtype (returned in the input's dtype) and runs on one
+CPU thread; CUDA tensors, and autograd, stay with the torch reference (the solvers run
+under ``no_grad`` anyway).
+
+numba is optional (``pip install "kinepose_torch[fast]"``): :func:`fused_available` says
+whether it imports; :func:`.lm.solve_lm` falls back to the torch path without it. The first
+call compiles the kernels (cached on disk by numba, ~1 s to load afterwards).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import torch
+
+from ..options import LMOptions
+from ..problem import IKProblem, problem_loss
+from ..result import SolverResult, StopReason
+from .lm_jacobian import LMLayout
+
+__all__ = ["fused_available", "fused_supported", "solve_lm_fused", "FusedLayout",
+           "cached_lm_layout"]
+
+_AVAILABLE: bool | None = None
+
+
+def fused_available() -> bool:
+    """Whether numba imports (the fused path can run)."""
+    global _AVAILABLE
+    if _AVAILABLE is None:
+        _AVAILABLE = importlib.util.find_spec("numba") is not None
+        if _AVAILABLE:
+            try:
+                from . import lm_kernels_loop  # noqa: F401
+            except Exception:  # a broken numba install: keep the torch path
+                _AVAILABLE = False
+    return _AVAILABLE
+
+
+def fused_supported(problem: IKProblem) -> bool:
+    """Whether :func:`solve_lm_fused` can take ``problem``: numba present, a CPU problem,
+    and a root of type ``"root"``."""
+    return (fused_available() and problem.init.device.type == "cpu"
+            and problem.skeleton.joint_types[0] == "root")
+
+
+def cached_lm_layout(problem: IKProblem) -> LMLayout:
+    """:class:`LMLayout` of ``problem``, cached on its skeleton (a pure function of the
+    chain, its loss vectors and the dtype / device)."""
+    sk = problem.skeleton
+    key = (problem.init.dtype, str(problem.init.device),
+           tuple(problem.local_pairs.reshape(-1).tolist()),
+           tuple(problem.global_pairs.reshape(-1).tolist()))
+    cache = sk.__dict__.setdefault("_lm_layout_cache", {})
+    if key not in cache:
+        cache[key] = LMLayout(problem)
+    return cache[key]
+
+
+class FusedLayout:
+    """The kernels' constant tables for one chain and set of loss vectors (numpy).
+
+    Args:
+        problem: Any problem of the chain (skeleton and pairs used).
+        lay: Its :class:`LMLayout`.
+    """
+
+    def __init__(self, problem: IKProblem, lay: LMLayout):
+        sk = problem.skeleton
+        f64 = dict(dtype=np.float64)
+
+        def arr(t: torch.Tensor, **kw) -> np.ndarray:
+            return np.ascontiguousarray(t.detach().cpu().numpy(), **kw)
+
+        j_n, p_n = sk.num_joints, sk.num_params
+        parents = np.array(sk.parents, dtype=np.int64)
+        if any(p >= j for j, p in enumerate(sk.parents)):
+            raise ValueError("solve_lm_fused: joints must be listed parents first")
+        rest = arr(sk.rest_local_rotations.double(), **f64)
+        pidx = arr(sk.param_index, dtype=np.int64)
+        eax = np.zeros((j_n, 3), dtype=np.int64)
+        intr = np.zeros(j_n, dtype=np.bool_)
+        for j, order in enumerate(sk.euler_orders):
+            eax[j] = ["xyz".index(c) for c in order.lower()]
+            intr[j] = order.isupper()
+        kv = arr(lay.kv, dtype=np.int64)
+        if np.any(np.diff(kv) < 0):
+            raise ValueError("solve_lm_fused: Jacobian pairs must be grouped by loss vector")
+        vs = np.searchsorted(kv, np.arange(lay.n_vec + 1)).astype(np.int64)
+        kcol = arr(lay.kcol, dtype=np.int64)
+        kj, ka = kcol // 3, kcol % 3
+        kpar = np.where(kj == 0, ka, pidx[kj, ka]).astype(np.int64)
+        apar = pidx.reshape(-1).copy()
+        apar[:3] = p_n
+        kind = np.zeros(j_n, dtype=np.int64)
+        for j in range(j_n):
+            kind[j] = int(sk.euler_orders[j] == "xyz") + 2 * int(np.array_equal(rest[j],
+                                                                                 np.eye(3)))
+        dn_floor = float(torch.finfo(problem.init.dtype).tiny ** 0.25)
+        self.tables = (parents, rest, arr(sk.rest_offsets.double(), **f64), pidx,
+                       arr(sk.fixed_values.double(), **f64), eax, intr,
+                       arr(lay.pairs, dtype=np.int64), vs, kcol, kpar,
+                       arr(lay.ia, dtype=np.int64), arr(lay.ib, dtype=np.int64),
+                       np.ascontiguousarray(rest[0]), bool(lay.root_identity), dn_floor,
+                       kind)
+        self.apar = apar
+        self.max_pairs_per_vector = int(np.diff(vs).max(initial=0))
+
+    @staticmethod
+    def of(problem: IKProblem) -> FusedLayout:
+        """Cached on the skeleton beside the :class:`LMLayout`."""
+        lay = cached_lm_layout(problem)
+        cache = lay.__dict__.setdefault("_fused", {})
+        if "layout" not in cache:
+            cache["layout"] = FusedLayout(problem, lay)
+        return cache["layout"]
+
+
+def _np(t: torch.Tensor | None, shape: tuple) -> np.ndarray:
+    if t is None:
+        return np.zeros(shape)
+    return np.ascontiguousarray(t.detach().to("cpu", torch.float64).numpy().reshape(shape))
+
+
+def solve_lm_fused(problem: IKProblem, options: LMOptions | None = None, *,
+                   warm_chain: int = 0, **kwargs) -> SolverResult:
+    """:func:`.lm.solve_lm` through the fused numba kernels (same options and result;
+    ``num_threads`` and ``compact`` have no effect here: one thread, one problem at a time;
+    no ``cost_history``).
+
+    Args:
+        problem: The problems (CPU).
+        options: :class:`~kinepose_torch.ik.options.LMOptions`; ``**kwargs`` override fields.
+        warm_chain: ``T > 0`` (frame problems only): frame ``t`` of each run of ``T``
+            consecutive problems starts from frame ``t - 1``'s answer, inside the kernel (the
+            paper's 1b in one call; ``problem.init`` is used for each run's first frame).
+    Raises:
+        ValueError: unknown option or invalid value, a CUDA problem, numba missing,
+            ``track_cost_history`` requested.
+    """
+    from .lm import LMSetup, _robust_floor
+
+    opt = LMOptions.from_kwargs(options, where="solve_lm", **kwargs)
+    if not fused_supported(problem):
+        raise ValueError("solve_lm_fused: needs numba (pip install 'kinepose_torch[fast]'), a "
+                         "CPU problem and a root joint of type 'root'")
+    if opt.track_cost_history:
+        raise ValueError("solve_lm_fused: track_cost_history needs backend='torch'")
+    from .lm_kernels_loop import solve_all
+
+    max_iter = opt.max_iter
+    with torch.no_grad():
+        setup = LMSetup(problem, cached_lm_layout(problem))
+        fl = FusedLayout.of(problem)
+        b, m, p_n = problem.init.shape
+        nb, mp = setup.nb, setup.mp
+        dt = problem.init.dtype
+        eps, tiny = torch.finfo(dt).eps, torch.finfo(dt).tiny
+        v_n = setup.tl.shape[1]
+        a_n = 3 * problem.skeleton.num_joints
+        x = _np(problem.skeleton.clamp_params(problem.init), (nb, mp, p_n)).copy()
+        lower, upper = _np(setup.lower, (p_n,)), _np(setup.upper, (p_n,))
+        tl, sw = _np(setup.tl, (nb, mp, v_n, 3)), _np(setup.sw, (nb, mp, v_n))
+        temporal = bool(setup.temporal)
+        c2 = _np(setup.c2, (nb,)) if temporal else np.zeros(nb)
+        c2p = _np(setup.c2p, (nb,)) if temporal else np.zeros(nb)
+        prev = _np(setup.prev, (nb, a_n))
+        hasp = (c2p > 0) if setup.prev is not None else np.zeros(nb, dtype=np.bool_)
+        mt = max(mp - 1, 1)
+        tw0 = (_np(setup.tw0, (nb, mt, a_n)) if temporal and setup.tw0 is not None and mp > 1
+               else np.ones((nb, mt, a_n)))
+        floor = _robust_floor(problem, float(opt.robust_eps), setup.sw)
+        reps = _np(floor.expand(setup.sw.shape), (nb, mp, v_n))
+        atol = opt.atol if opt.atol is not None else 3 * setup.n_res * eps * eps
+        cap = int(opt.robust_iter or max_iter)
+        o = (int(max_iter), float(opt.tol), float(opt.damping), float(atol),
+             float(opt.diag_floor), float(opt.max_damping), float(opt.min_accept), float(eps),
+             float(tiny))
+        iters = np.zeros(nb, dtype=np.int64)
+        codes = np.ones(nb, dtype=np.int64)
+        solve_all(x, tl, sw, temporal, c2, c2p, prev, hasp, tw0, fl.apar, fl.tables,
+                  (lower, upper), o, int(opt.robust), reps, float(opt.huber or 0.0), cap,
+                  int(warm_chain) if not temporal else 0, iters, codes)
+        dev = problem.init.device
+        params = torch.from_numpy(x).to(device=dev, dtype=dt).reshape(b, m, p_n)
+        it = torch.from_numpy(iters).to(dev)
+        code = torch.from_numpy(codes).to(dev)
+        if not temporal:
+            it, code = it.reshape(b, m).amax(-1), code.reshape(b, m).amax(-1)
+        return SolverResult(params=params, loss=problem_loss(problem, params), iterations=it,
+                            converged=code == int(StopReason.CONVERGED), stop_code=code)

@@ -1,0 +1,250 @@
+"""Numba kernels of the fused LM (:mod:`.lm_fused`): one frame's FK, residuals, sparse
+Jacobian and normal equations, the temporal blocks, a block-Thomas solve over time and the
+whole LM schedule (least squares, then IRLS rounds) per problem, all in float64.
+
+Same mathematics, step for step, as the torch reference :func:`.lm.solve_lm` (see its module
+docstring); the differences are of implementation only: structure of arrays per frame, the
+Jacobian kept as its ~200 nonzero (loss vector, column) 3-vectors and accumulated straight
+into the upper triangle of ``J^T J``, the temporal off-diagonal blocks stored as a diagonal
+plus the 3 x 3 root block, and the block-tridiagonal system solved by block Thomas (block
+Cholesky forward, back substitution) in one pass over the frames. Importing this module
+needs ``numba`` (the ``fast`` extra); :mod:`.lm_fused` checks for it.
+
+Layout arrays (built by :class:`.lm_fused.FusedLayout`): ``parents (J,)``, ``rest_local
+(J, 3, 3)``, ``offsets (J, 3)``, ``pidx (J, 3)`` (param of each joint angle, ``P`` = none),
+``fixed (J, 3)``, ``eax (J, 3)`` (axis of each Euler letter), ``intr (J,)`` (intrinsic order),
+``pairs (V, 2)``, ``vs (V + 1,)`` (each vector's Jacobian pairs ``vs[v]:vs[v+1]``), ``kcol
+(K,)`` (``3 * joint + axis``), ``kpar (K,)`` (parameter), ``ia, ib (K,)`` (the joints whose
+position difference the column turns), ``root_rest (3, 3)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+# reassociation lets the small dot products vectorise; no nnan/ninf: NaN tests must work
+_jit = njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "nsz", "arcp"},
+            error_model="numpy")
+
+
+@_jit
+def _rotvec_to_rotmat(v, out):
+    """Rodrigues (first order below 1e-6, as roma)."""
+    th = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if th < 1e-6:
+        out[0, 0], out[0, 1], out[0, 2] = 1.0, -v[2], v[1]
+        out[1, 0], out[1, 1], out[1, 2] = v[2], 1.0, -v[0]
+        out[2, 0], out[2, 1], out[2, 2] = -v[1], v[0], 1.0
+        return
+    kx, ky, kz = v[0] / th, v[1] / th, v[2] / th
+    s, c = math.sin(th), math.cos(th)
+    t = 1.0 - c
+    out[0, 0], out[0, 1], out[0, 2] = 1 - (ky * ky + kz * kz) * t, kx * ky * t - kz * s, \
+        kx * kz * t + ky * s
+    out[1, 0], out[1, 1], out[1, 2] = kx * ky * t + kz * s, 1 - (kx * kx + kz * kz) * t, \
+        ky * kz * t - kx * s
+    out[2, 0], out[2, 1], out[2, 2] = kx * kz * t - ky * s, ky * kz * t + kx * s, \
+        1 - (kx * kx + ky * ky) * t
+
+
+@_jit
+def _rotmat_to_rotvec(r, out):
+    """Markley's quaternion, then the shortest-arc rotation vector (as roma)."""
+    a11, a12, a13 = r[0, 0], r[1, 0], r[2, 0]  # A = R^T
+    a21, a22, a23 = r[0, 1], r[1, 1], r[2, 1]
+    a31, a32, a33 = r[0, 2], r[1, 2], r[2, 2]
+    d = (1 + a11 - a22 - a33, 1 + a22 - a33 - a11, 1 + a33 - a11 - a22, 1 + a11 + a22 + a33)
+    i = 0
+    for k in range(1, 4):
+        if d[k] > d[i]:
+            i = k
+    if i == 0:
+        q = (d[0], a12 + a21, a13 + a31, a23 - a32)
+    elif i == 1:
+        q = (a21 + a12, d[1], a23 + a32, a31 - a13)
+    elif i == 2:
+        q = (a31 + a13, a32 + a23, d[2], a12 - a21)
+    else:
+        q = (a23 - a32, a31 - a13, a12 - a21, d[3])
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sg = (1.0 if q[3] / n > 0 else -1.0) / n
+    x, y, z, w = q[0] * sg, q[1] * sg, q[2] * sg, q[3] * sg
+    half = math.atan2(math.sqrt(x * x + y * y + z * z), w)
+    scale = 2.0 * (1 + half * half / 6 + 7 * half ** 4 / 360 if abs(half) < 1e-4
+                   else half / math.sin(half))
+    out[0], out[1], out[2] = scale * x, scale * y, scale * z
+
+
+@_jit
+def _elementary(axis, ang, out):
+    c, s = _cs(ang)
+    out[:, :] = 0.0
+    if axis == 0:
+        out[0, 0], out[1, 1], out[1, 2], out[2, 1], out[2, 2] = 1.0, c, -s, s, c
+    elif axis == 1:
+        out[0, 0], out[0, 2], out[1, 1], out[2, 0], out[2, 2] = c, s, 1.0, -s, c
+    else:
+        out[0, 0], out[0, 1], out[1, 0], out[1, 1], out[2, 2] = c, -s, s, c, 1.0
+
+
+@_jit
+def _mm(a, b, out):
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
+
+
+@_jit
+def _euler(ang, eax, intr, rot, axes, e1, e2, e3, tmp):
+    """Local rotation ``rot`` and axis rows ``axes[c]`` (storage axis c) of one joint."""
+    _elementary(eax[0], ang[eax[0]], e1)
+    _elementary(eax[1], ang[eax[1]], e2)
+    _elementary(eax[2], ang[eax[2]], e3)
+    if intr:  # R = R1 R2 R3; w0 = e0, w1 = R1 e1, w2 = R1 R2 e2
+        _mm(e1, e2, tmp)
+        _mm(tmp, e3, rot)
+        for c in range(3):
+            axes[eax[0], c] = 1.0 if c == eax[0] else 0.0
+            axes[eax[1], c] = e1[c, eax[1]]
+            axes[eax[2], c] = tmp[c, eax[2]]
+    else:  # R = R3 R2 R1; w0 = R3 R2 e0, w1 = R3 e1, w2 = e2
+        _mm(e3, e2, tmp)
+        _mm(tmp, e1, rot)
+        for c in range(3):
+            axes[eax[0], c] = tmp[c, eax[0]]
+            axes[eax[1], c] = e3[c, eax[1]]
+            axes[eax[2], c] = 1.0 if c == eax[2] else 0.0
+
+
+@_jit
+def _cs(a):
+    """``(cos a, sin a)``, exact and without the calls for a zero angle (non-DOF axes)."""
+    if a == 0.0:
+        return 1.0, 0.0
+    return math.cos(a), math.sin(a)
+
+
+@_jit
+def _euler_xyz(ang, rot, axes):
+    """Closed form of :func:`_euler` for extrinsic ``"xyz"`` (``R = Rz Ry Rx``)."""
+    cx, sx = _cs(ang[0])
+    cy, sy = _cs(ang[1])
+    cz, sz = _cs(ang[2])
+    czsy, szsy = cz * sy, sz * sy
+    rot[0, 0], rot[0, 1], rot[0, 2] = cy * cz, czsy * sx - sz * cx, czsy * cx + sz * sx
+    rot[1, 0], rot[1, 1], rot[1, 2] = cy * sz, szsy * sx + cz * cx, szsy * cx - cz * sx
+    rot[2, 0], rot[2, 1], rot[2, 2] = -sy, cy * sx, cy * cx
+    axes[0, 0], axes[0, 1], axes[0, 2] = cy * cz, cy * sz, -sy
+    axes[1, 0], axes[1, 1], axes[1, 2] = -sz, cz, 0.0
+    axes[2, 0], axes[2, 1], axes[2, 2] = 0.0, 0.0, 1.0
+
+
+@_jit
+def _jinv(phi, rr, identity, out, tmp, k):
+    """Inverse left Jacobian of SO(3) at ``phi``, times ``rr^T`` unless ``identity``."""
+    th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
+    th = math.sqrt(max(th2, 1e-12))
+    if th < 0.3:
+        beta = 1.0 / 12 + th2 / 720 + th2 * th2 / 30240
+    else:
+        beta = 1.0 / (th * th) - 0.5 / (th * math.tan(0.5 * th))
+    k[:, :] = 0.0
+    k[0, 1], k[0, 2], k[1, 0], k[1, 2], k[2, 0], k[2, 1] = -phi[2], phi[1], phi[2], -phi[0], \
+        -phi[1], phi[0]
+    _mm(k, k, tmp)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = (1.0 if i == j else 0.0) - 0.5 * k[i, j] + beta * tmp[i, j]
+    if not identity:
+        tmp[:, :] = out
+        for i in range(3):
+            for j in range(3):
+                out[i, j] = tmp[i, 0] * rr[j, 0] + tmp[i, 1] * rr[j, 1] + tmp[i, 2] * rr[j, 2]
+
+
+@_jit
+def frame_eval(x, tl, sw, lay, g, h, ang, jr, root, r_out, ws):
+    """Cost of one frame; writes ``g (P,)`` = J^T r, ``h (P, P)`` = J^T J (zeroed first),
+    ``ang (3J,)`` angles, ``jr (3, 3)``, ``root (3, 3)`` local root rotation, ``r_out (V, 3)``.
+    """
+    (parents, rest_local, offsets, pidx, fixed, eax, intr, pairs, vs, kcol, kpar, ia, ib,
+     root_rest, root_identity, dn_floor, kind) = lay
+    gl, pos, omega, rot, axes, e1, e2, e3, tmp, du = ws
+    j_n, p_n = parents.shape[0], x.shape[0]
+    for j in range(j_n):
+        for c in range(3):
+            p = pidx[j, c]
+            ang[3 * j + c] = (x[p] if p < p_n else 0.0) + fixed[j, c]
+    for j in range(j_n):
+        if j == 0:
+            _rotvec_to_rotmat(ang[0:3], rot)
+            root[:, :] = rot
+            for c in range(3):
+                for i in range(3):
+                    axes[c, i] = root_rest[c, i]
+            frame = rest_local[0]
+            _mm(frame, rot, gl[0])
+            for i in range(3):
+                pos[0, i] = offsets[0, i]
+        else:
+            if kind[j] & 1:
+                _euler_xyz(ang[3 * j:3 * j + 3], rot, axes)
+            else:
+                _euler(ang[3 * j:3 * j + 3], eax[j], intr[j], rot, axes, e1, e2, e3, tmp)
+            par = parents[j]
+            if kind[j] & 2:  # identity rest rotation
+                e1[:, :] = gl[par]
+            else:
+                _mm(gl[par], rest_local[j], e1)  # the frame the joint's axes live in
+            frame = e1
+            _mm(frame, rot, gl[j])
+            for i in range(3):
+                pos[j, i] = pos[par, i] + gl[par, i, 0] * offsets[j, 0] + \
+                    gl[par, i, 1] * offsets[j, 1] + gl[par, i, 2] * offsets[j, 2]
+        for c in range(3):
+            for i in range(3):
+                omega[3 * j + c, i] = frame[i, 0] * axes[c, 0] + frame[i, 1] * axes[c, 1] + \
+                    frame[i, 2] * axes[c, 2]
+    g[:] = 0.0
+    h[:, :] = 0.0
+    cost = 0.0
+    for v in range(pairs.shape[0]):
+        a, b = pairs[v, 0], pairs[v, 1]
+        d0, d1, d2 = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
+        dn = max(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), dn_floor)
+        u0, u1, u2 = d0 / dn, d1 / dn, d2 / dn
+        s = sw[v]
+        r0, r1, r2 = s * (u0 - tl[v, 0]), s * (u1 - tl[v, 1]), s * (u2 - tl[v, 2])
+        r_out[v, 0], r_out[v, 1], r_out[v, 2] = r0, r1, r2
+        cost += r0 * r0 + r1 * r1 + r2 * r2
+        if s == 0.0:
+            continue
+        coef = s / dn
+        k0, k1 = vs[v], vs[v + 1]
+        for k in range(k0, k1):
+            kc, kb, ka = kcol[k], ib[k], ia[k]
+            w0, w1, w2 = omega[kc, 0], omega[kc, 1], omega[kc, 2]
+            q0 = pos[kb, 0] - pos[ka, 0]
+            q1 = pos[kb, 1] - pos[ka, 1]
+            q2 = pos[kb, 2] - pos[ka, 2]
+            c0, c1, c2 = w1 * q2 - w2 * q1, w2 * q0 - w0 * q2, w0 * q1 - w1 * q0
+            ud = u0 * c0 + u1 * c1 + u2 * c2
+            i = k - k0
+            du[i, 0], du[i, 1], du[i, 2] = (c0 - u0 * ud) * coef, (c1 - u1 * ud) * coef, \
+                (c2 - u2 * ud) * coef
+            g[kpar[k]] += du[i, 0] * r0 + du[i, 1] * r1 + du[i, 2] * r2
+        for i in range(k1 - k0):  # kpar is non-decreasing within a vector: upper triangle
+            pi = kpar[k0 + i]
+            for m in range(i, k1 - k0):
+                pm = kpar[k0 + m]
+                val = du[i, 0] * du[m, 0] + du[i, 1] * du[m, 1] + du[i, 2] * du[m, 2]
+                if pm == pi and m != i:  # two owners of one shared param: both orders
+                    val *= 2.0
+                h[pi, pm] += val
+    for i in range(p_n):
+        for m in range(i + 1, p_n):
+            h[m, i] = h[i, m]
+    _jinv(x[0:3], root_rest, root_identity, jr, tmp, e2)
+    return cost

@@ -1,0 +1,327 @@
+"""Online (streaming) IK: :class:`KinePoseStream`, one frame in, one frame out.
+
+Each :meth:`KinePoseStream.step` appends the newest frame to a sliding window of the last
+``window`` frames and solves that window as one temporal LM problem (the offline
+``mode="sequence"`` objective restricted to the window), stitched to the frozen answer of
+the frame just before it (the paper's patch stitching, Fig. 5). The temporal term is
+causal: only past frames and the newest one enter, so the twist of a straight limb is
+carried from the past. With ``lag = L > 0`` the frame returned is ``t - L``, refined by the
+``L`` frames after it (a fixed-lag smoother). New frames start from the previous frame's
+answer (warm start; the analytic initialisation for the first frame and after a reset), the
+window's other frames from their last estimates, so few iterations suffice.
+
+``temporal_weight`` is scaled as in :meth:`~kinepose_torch.ik.fitter.KinePose.fit`, by the
+motion scale of the recent past (:func:`~kinepose_torch.ik.losses.motion_scale` over the
+last ``history`` frames). Missing keypoints (NaN) get weight 0 as offline; a frame without
+any finite keypoint (a dropped detection) is carried by the temporal term alone (it holds
+the previous answer; the rest pose if nothing came before).
+
+Webcam loop (any lifter producing ``(17, 3)`` H36M-17 points per frame)::
+
+    stream = kp.KinePoseStream(kp.load_skeleton(), lag=2)
+    while True:
+        points = lifter(camera.read())          # (17, 3), NaN where not detected
+        out = stream.step(points)               # None for the first `lag` frames
+        if out is not None:
+            render(out.frame, out.global_rotations)   # the frame t - lag
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..core.skeleton import Skeleton
+from ..keypoints.formats import KeypointFormat
+from .fitter import REFERENCE_SPEED, KinePose
+from .initialization import analytic_init
+from .losses import motion_scale
+from .options import LMOptions
+from .problem import IKProblem, build_problem, frame_losses
+from .result import FitResult, StopReason
+from .solvers.lm import solve_lm
+
+__all__ = ["KinePoseStream", "StreamResult"]
+
+
+@dataclass
+class StreamResult:
+    """One frame's answer. Leading dims ``...``: ``()`` for one stream, ``(B,)`` for a batch.
+
+    Attributes:
+        frame: index of the frame (0-based, counted since the last reset).
+        params: ``(..., P)`` solver parameters (radians).
+        angles: ``(..., J, 3)`` per-joint angles (radians).
+        local_rotations, global_rotations: ``(..., J, 3, 3)``.
+        positions: ``(..., J, 3)`` joint positions (skeleton units, root at rest position).
+        frame_loss: ``(...)`` ``L_frame`` (Eq. 9) of the frame, radians.
+    """
+
+    frame: int
+    params: torch.Tensor
+    angles: torch.Tensor
+    local_rotations: torch.Tensor
+    global_rotations: torch.Tensor
+    positions: torch.Tensor
+    frame_loss: torch.Tensor
+
+
+class KinePoseStream:
+    """Causal, fixed-lag IK of keypoint streams, one frame per :meth:`step`.
+
+    Args:
+        skeleton: The chain (its dtype and device are used for every frame).
+        lag: Frames of delay ``L >= 0``: :meth:`step` at frame ``t`` returns frame ``t - L``.
+        window: Frames solved jointly at each step (default ``max(4, lag + 2)``; at least
+            ``lag + 1``). Larger is smoother and slower (cost ~ window x iterations).
+        keypoint_format: Layout of the points (default: the skeleton's, ``"h36m17"``).
+        temporal_weight: lambda of Eq. 10, motion-scaled as offline (default 0.5, the
+            sequence mode's).
+        max_iter: LM iterations of the least-squares pass of each step (default 10).
+        robust: IRLS rounds of each step (default 2), ``robust_iter`` their cap (default 4).
+        history: Past frames of the motion-scale estimate (default 120).
+        num_threads: torch threads while stepping (default 1; ``None`` keeps torch's).
+    Raises:
+        ValueError: ``lag < 0``, ``window < lag + 1`` or a bad option.
+    """
+
+    def __init__(self, skeleton: Skeleton, *, lag: int = 0, window: int | None = None,
+                 keypoint_format: str | KeypointFormat | None = None,
+                 temporal_weight: float = 0.5, max_iter: int = 10, robust: int = 2,
+                 robust_iter: int = 4, history: int = 120, num_threads: int | None = 1):
+        if not isinstance(lag, int) or lag < 0:
+            raise ValueError(f"lag: an int >= 0, got {lag!r}")
+        window = max(4, lag + 2) if window is None else window
+        if not isinstance(window, int) or window < lag + 1:
+            raise ValueError(f"window: an int >= lag + 1 = {lag + 1}, got {window!r}")
+        if not temporal_weight >= 0:
+            raise ValueError(f"temporal_weight: a number >= 0, got {temporal_weight!r}")
+        for name, v, lo in (("max_iter", max_iter, 0), ("robust", robust, 0),
+                            ("robust_iter", robust_iter, 0), ("history", history, 2)):
+            if not isinstance(v, int) or v < lo:
+                raise ValueError(f"{name}: an int >= {lo}, got {v!r}")
+        self.model = KinePose(skeleton, keypoint_format)
+        self.skeleton = skeleton
+        self.lag, self.window, self.history = lag, window, history
+        self.temporal_weight = float(temporal_weight)
+        self.solver_options = LMOptions(max_iter=max_iter, robust=robust, robust_iter=robust_iter)
+        self.num_threads = num_threads
+        self.switch = 0.02  # rad of L_frame: analytic start instead of the warm one
+        self._targets: torch.Tensor | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every frame (the next step is frame 0, any batch size)."""
+        self._t = 0
+        self._batch: int | None = None
+        self._data: deque = deque()  # per window frame: (tl, tg, wl, wg), each (B, 1, ...)
+        self._x: torch.Tensor | None = None  # (B, n, P) estimates of the window frames
+        self._anchor: torch.Tensor | None = None  # (B, P) frozen frame before the window
+        self._anchor_link: torch.Tensor | None = None  # (B,) temporal link anchor -> window
+        self._link = torch.zeros(0, 0, dtype=torch.bool)  # (B, n-1) links inside the window
+        self._dirs: deque = deque(maxlen=self.history)  # (B, L, 3) target directions
+        self._fl_prev: torch.Tensor | float = 0.0  # (B,) L_frame of the last newest frame
+
+    @property
+    def frames_seen(self) -> int:
+        """Frames stepped since the last reset."""
+        return self._t
+
+    def step(self, points, confidence=None) -> StreamResult | None:
+        """Add one frame; return frame ``t - lag`` (``None`` while ``t < lag``).
+
+        Args:
+            points: ``(K, 3)`` one stream's keypoints or ``(B, K, 3)`` for ``B`` streams
+                (tensor or array; NaN = missing). ``B`` is fixed until :meth:`reset`.
+            confidence: optional ``(K,)`` / ``(B, K)`` weights in [0, 1].
+        Returns:
+            :class:`StreamResult` of frame ``t - lag`` (leading dim ``B`` for a batch).
+        Raises:
+            ValueError: bad shape, or a batch size other than the stream's.
+        """
+        threads = torch.get_num_threads()
+        if self.num_threads is not None:
+            torch.set_num_threads(self.num_threads)
+        try:
+            return self._step(points, confidence)
+        finally:
+            torch.set_num_threads(threads)
+
+    def flush(self) -> list[StreamResult]:
+        """The last ``lag`` frames (not yet returned), as refined as they get; the stream
+        then holds no pending frame (step on to continue)."""
+        if self._x is None:
+            return []
+        n = self._x.shape[1]
+        first = max(self._t - self.lag, 0)
+        out = [self._result(first + i, n - (self._t - first) + i)
+               for i in range(self._t - first)]
+        return out
+
+    def run(self, points, confidence=None) -> FitResult:
+        """Stream a whole clip ``(T, K, 3)`` (or ``(B, T, K, 3)``) through :meth:`step` and
+        :meth:`flush` from a reset, as an offline :class:`~kinepose_torch.ik.fitter.FitResult`
+        (``mode="online"``; for files and parity tests). Resets the stream first and leaves
+        it holding the clip's end."""
+        t0 = time.perf_counter()
+        kp = torch.as_tensor(np.asarray(points, dtype=np.float64) if isinstance(
+            points, np.ndarray) else points)
+        if kp.dim() not in (3, 4) or kp.shape[-1] != 3:
+            raise ValueError(f"points: expected (T, K, 3) or (B, T, K, 3), got "
+                             f"{tuple(kp.shape)}")
+        conf = None if confidence is None else torch.as_tensor(confidence)
+        self.reset()
+        outs = []
+        for t in range(kp.shape[-3]):
+            r = self.step(kp[..., t, :, :], None if conf is None else conf[..., t, :])
+            if r is not None:
+                outs.append(r)
+        outs += self.flush()
+        dim = kp.dim() - 3  # time axis of the stacked outputs
+
+        def cat(name: str) -> torch.Tensor:
+            return torch.stack([getattr(o, name) for o in outs], dim)
+
+        fl = cat("frame_loss")
+        sk = self.skeleton
+        lead = fl.shape[:-1]
+        return FitResult(params=cat("params"), angles=cat("angles"),
+                         local_rotations=cat("local_rotations"),
+                         global_rotations=cat("global_rotations"), positions=cat("positions"),
+                         frame_loss=fl, loss=fl.mean(-1),
+                         iterations=torch.zeros(lead, dtype=torch.long),
+                         converged=torch.ones(lead, dtype=torch.bool),
+                         stop_code=torch.full(lead, int(StopReason.CONVERGED), dtype=torch.long),
+                         time_s=time.perf_counter() - t0, method="lm", mode="online",
+                         joint_names=list(sk.joint_names), skeleton=sk)
+
+    # ------------------------------------------------------------------ internals
+    def _step(self, points, confidence) -> StreamResult | None:  # noqa: C901
+        sk = self.skeleton
+        dt, dev = sk.lower.dtype, sk.lower.device
+        kp = torch.as_tensor(np.asarray(points, dtype=np.float64) if isinstance(
+            points, np.ndarray) else points).to(device=dev, dtype=dt)
+        single = kp.dim() == 2
+        if kp.dim() not in (2, 3) or kp.shape[-1] != 3:
+            raise ValueError(f"points: expected (K, 3) or (B, K, 3), got {tuple(kp.shape)}")
+        kp = kp[None] if single else kp
+        b = kp.shape[0]
+        if self._batch is None:
+            self._batch, self._single = b, single
+        elif b != self._batch:
+            raise ValueError(f"points: the stream has batch {self._batch}, got {b} "
+                             "(call reset() to change it)")
+        conf = None
+        if confidence is not None:
+            conf = torch.as_tensor(confidence).to(kp)
+            conf = conf[None] if single else conf
+            if conf.shape != kp.shape[:-1]:
+                raise ValueError(f"confidence: expected {tuple(kp.shape[:-1])}, got "
+                                 f"{tuple(conf.shape)}")
+        kp, conf, names = self.model.canonical_keypoints(kp, conf, None)
+        if self._targets is None:
+            self._targets = sk.target_indices(names)
+        prob = build_problem(sk, kp[:, None], self._targets,
+                             None if conf is None else conf[:, None])
+        self._data.append((prob.target_local, prob.target_global, prob.weight_local,
+                           prob.weight_global))
+        self._dirs.append(prob.target_local[:, 0])
+        has_data = (prob.weight_local.sum((1, 2)) + prob.weight_global.sum((1, 2))) > 0
+
+        def analytic() -> torch.Tensor:
+            return analytic_init(sk, prob.target_local, prob.weight_local, prob.target_global,
+                                 prob.weight_global)[:, 0]
+
+        if self._x is None:
+            new = torch.where(has_data[:, None], analytic(), sk.rest_params((b,), dt, dev))
+            self._x = new[:, None]
+            self._link = torch.zeros(b, 0, dtype=torch.bool, device=dev)
+        else:  # warm start
+            self._x = torch.cat([self._x, self._x[:, -1:]], 1)
+            self._link = torch.cat([self._link, torch.ones(b, 1, dtype=torch.bool, device=dev)], 1)
+        if self._x.shape[1] > self.window:  # the oldest frame leaves: it becomes the anchor
+            self._anchor = self._x[:, 0]
+            self._anchor_link = self._link[:, 0]
+            self._x, self._link = self._x[:, 1:], self._link[:, 1:]
+            self._data.popleft()
+        x = self._solve(self._x)
+        if self._x.shape[1] > 1:
+            # the past in another basin (a straight limb's twist, now bent: the warm-started
+            # answer fits clearly worse than the analytic start): restart the newest frame
+            # from the analytic start without its temporal link
+            prob.init = x[:, -1:]
+            fl_new = frame_losses(prob, prob.init)[:, 0]
+            # a jump of the fit error (real data: its noise level, not 0) is suspect
+            suspect = (fl_new > self._fl_prev + 0.5 * self.switch) & has_data
+            self._fl_prev = fl_new
+            switch = suspect
+            if bool(suspect.any()):  # only then the (costlier) analytic start
+                new = analytic()
+                prob.init = torch.stack([x[:, -1], new], 1)
+                fl = frame_losses(_expand(prob, 2), prob.init)
+                switch = (fl[:, 0] > fl[:, 1] + self.switch) & has_data
+            if bool(switch.any()):
+                self._x = x.clone()
+                self._x[:, -1] = torch.where(switch[:, None], new, x[:, -1])
+                self._link[:, -1] &= ~switch
+                x = self._solve(self._x)
+        self._x = x
+        t = self._t
+        self._t += 1
+        if t < self.lag:
+            return None
+        return self._result(t - self.lag, self._x.shape[1] - 1 - self.lag)
+
+    def _solve(self, x: torch.Tensor) -> torch.Tensor:
+        """Solve the window from ``x (B, n, P)``; the window's answer ``(B, n, P)``."""
+        sk = self.skeleton
+        tl, tg, wl, wg = [torch.cat(list(parts), 1) for parts in zip(*self._data, strict=True)]
+        b, n = x.shape[:2]
+        dirs = torch.stack(list(self._dirs), 1)  # (B, H, L, 3)
+        lam = self.temporal_weight * REFERENCE_SPEED / motion_scale(dirs)
+        if n == 1 and self._anchor is None:
+            lam = torch.zeros_like(lam)
+        tw = None
+        if n > 1 and not bool(self._link.all()):
+            tw = self._link.to(tl.dtype)[..., None].expand(b, n - 1, sk.num_joints)
+        prob = IKProblem(skeleton=sk, local_pairs=sk.local_pairs, global_pairs=sk.global_pairs,
+                         target_local=tl, target_global=tg, weight_local=wl, weight_global=wg,
+                         init=x, temporal_weight=lam, previous=self._anchor,
+                         previous_mask=self._anchor_link, temporal_weights=tw)
+        return solve_lm(prob, self.solver_options).params
+
+    def _result(self, frame: int, pos: int) -> StreamResult:
+        sk = self.skeleton
+        if self._x is None:
+            raise RuntimeError("KinePoseStream: no frame stepped yet")
+        x = self._x[:, pos]
+        out = sk(x)
+        tl, tg, wl, wg = self._data[pos]
+        prob = IKProblem(skeleton=sk, local_pairs=sk.local_pairs, global_pairs=sk.global_pairs,
+                         target_local=tl[:, 0], target_global=tg[:, 0], weight_local=wl[:, 0],
+                         weight_global=wg[:, 0], init=x, temporal_weight=x.new_zeros(x.shape[0]))
+        fl = frame_losses(prob, x, positions=out.positions)
+        res = StreamResult(frame=frame, params=x, angles=sk.params_to_angles(x),
+                           local_rotations=out.local_rotations,
+                           global_rotations=out.global_rotations, positions=out.positions,
+                           frame_loss=fl)
+        if self._single:
+            for k in ("params", "angles", "local_rotations", "global_rotations", "positions",
+                      "frame_loss"):
+                setattr(res, k, getattr(res, k)[0])
+        return res
+
+
+def _expand(p: IKProblem, n: int) -> IKProblem:
+    """A one-frame problem's targets repeated over ``n`` candidate frames."""
+    def r(x: torch.Tensor) -> torch.Tensor:
+        return x.expand((x.shape[0], n) + x.shape[2:])
+
+    return IKProblem(skeleton=p.skeleton, local_pairs=p.local_pairs, global_pairs=p.global_pairs,
+                     target_local=r(p.target_local), target_global=r(p.target_global),
+                     weight_local=r(p.weight_local), weight_global=r(p.weight_global),
+                     init=r(p.init), temporal_weight=p.temporal_weight)

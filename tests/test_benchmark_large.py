@@ -1,0 +1,31 @@
+"""experiments/benchmark.py's large-batch section (the GPU benchmark path), run tiny on CPU."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("jsonargparse")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_large_section_runs_on_cpu(tmp_path):
+    sys.path.insert(0, str(ROOT / "experiments"))
+    try:
+        spec = importlib.util.spec_from_file_location("_exp_benchmark_large",
+                                                      ROOT / "experiments" / "benchmark.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        report = mod.main(["--sections", "large", "--device", "cpu", "--large-frames", "60",
+                           "--dtypes", "float32", "--methods", "lm", "--threads", "1",
+                           "--out", str(tmp_path)])
+    finally:
+        sys.path.remove(str(ROOT / "experiments"))
+    rows = report["large"]
+    assert [(r["mode"], r["batch"], r["frames"]) for r in rows] == [("frame", 2, 30),
+                                                                    ("sequence", 1, 60)]
+    assert all(r["device"] == "cpu" and r["fps"] > 0 for r in rows)
+    assert (tmp_path / "benchmark.json").exists()
