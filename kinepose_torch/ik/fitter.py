@@ -189,10 +189,11 @@ class KinePose(nn.Module):
             return analytic_init(sk, prob.target_local, prob.weight_local, prob.target_global,
                                  prob.weight_global)
 
-        def run(prob: IKProblem, **extra) -> torch.Tensor:
-            """Solve; keep the solver's result for the per-sequence tallies."""
+        def run(prob: IKProblem, split: int = 0, **extra) -> torch.Tensor:
+            """Solve; keep the solver's result for the per-sequence tallies (``split = T``:
+            a chained 1b solve of ``B * T`` frames, kept as one result per frame)."""
             out = solve(prob, solver_opts, **extra)
-            solves.append(out)
+            solves.extend(_split_frames(out, split) if split else [out])
             return out.params
 
         if opts.mode == "frame" and not opts.resolved_warm_start:
@@ -249,7 +250,7 @@ class KinePose(nn.Module):
             first = dataclasses.replace(full.window(0, 1), temporal_weight=no_temporal)
             init[:, 0] = start(first)[:, 0]
             prob = dataclasses.replace(prob, init=init.reshape(prob.init.shape))
-            return run(prob, warm_chain=T).reshape(full.batch, T, -1)
+            return run(prob, split=T, warm_chain=T).reshape(full.batch, T, -1)
         sols: list[torch.Tensor] = []
         for t in range(T):
             prob = dataclasses.replace(full.window(t, t + 1), temporal_weight=no_temporal)
@@ -326,3 +327,14 @@ def _tallies(solves: list[SolverResult], B: int, dev: torch.device
                          c.reshape(B, -1).amax(1))
         iters, conv, code = iters + it, conv & ok, torch.maximum(code, c)
     return iters, conv, code
+
+
+def _split_frames(out: SolverResult, t_n: int) -> list[SolverResult]:
+    """A solve of ``B * T`` one-frame problems (frame-major per sequence) as ``T`` results of
+    ``B`` problems, one per frame (what the 1b loop returns)."""
+    def part(x: torch.Tensor, t: int) -> torch.Tensor:
+        return x.reshape((-1, t_n) + tuple(x.shape[1:]))[:, t]
+
+    return [SolverResult(params=part(out.params, t), loss=part(out.loss, t),
+                         iterations=part(out.iterations, t), converged=part(out.converged, t),
+                         stop_code=part(out.stop_code, t)) for t in range(t_n)]
