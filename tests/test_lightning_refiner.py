@@ -18,7 +18,8 @@ from kinepose_torch.lightning.refiner import RefinerModule, TemporalRefiner  # n
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "experiments" / "refiner.yaml"
-TINY = ["--trainer.max_epochs=1", "--trainer.limit_train_batches=2",
+TINY = ["--trainer.max_epochs=1", "--trainer.check_val_every_n_epoch=1",
+        "--trainer.limit_train_batches=2",
         "--trainer.limit_val_batches=1", "--data.synthetic.per_speed=1",
         "--data.synthetic.frames=10", "--data.window=10", "--data.batch_size=4",
         "--data.val_fraction=0.3", "--model.hidden=16", "--model.plausibility_iters=2"]

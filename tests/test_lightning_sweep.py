@@ -62,6 +62,21 @@ def test_sweep_resumes_and_fails_killed_trials(tmp_path, capsys):
     assert (out / "objective_vs_params.png").stat().st_size > 0
 
 
+def test_grid_sweep_runs_each_point_once_across_runs(tmp_path):
+    grid = {**TINY, "sampler": {"type": "grid"},
+            "space": {"temporal_weight": {"type": "categorical", "choices": [0.0, 0.5]},
+                      "init": {"type": "categorical", "choices": ["analytic", "rest"]}}}
+    cfg = _write(tmp_path, grid)
+    out = tmp_path / "grid"
+    assert run_sweep(cfg, 3, out, log=lambda *_: None)["complete"] == 3
+    lines: list[str] = []
+    assert run_sweep(cfg, 3, out, log=lines.append)["complete"] == 4  # 1 point was left
+    assert any("1 grid point(s) left" in s for s in lines)
+    rows = _csv(out / "results.csv")
+    assert sorted((float(r["temporal_weight"]), r["init"]) for r in rows) == \
+        [(0.0, "analytic"), (0.0, "rest"), (0.5, "analytic"), (0.5, "rest")]
+
+
 @pytest.mark.parametrize("patch, needle", [
     ({"spaec": {}}, "spaec: unknown key"),
     ({"sampler": {"type": "tpe", "seed": "zero"}}, "sampler.seed: expected int"),

@@ -5,34 +5,38 @@
 #   kinepose-lightning fit --config configs/experiments/refiner.yaml --trainer.max_epochs 3
 seed_everything: 0
 model:
-  hidden: 128
-  kernel_size: 3
+  hidden: 64
+  kernel_size: 5
   layers: 3
   dropout: 0.0
-  lr: 0.002
+  lr: 0.003
   position_weight: 1.0
   direction_weight: 0.1
   plausibility_weight: 0.1
-  plausibility_iters: 10
+  plausibility_iters: 20
+  plausibility_backward: implicit
+  plausibility_windows: 4
   skeleton: kinepose19
   ik_mode: sequence
   ik_method: lm
 data:
   synthetic:
     per_speed: 12
-    frames: 30
+    frames: 60
     seed: 0
   window: 30
+  stride: 10
   batch_size: 16
   val_fraction: 0.2
   seed: 0
   corruption:
     noise_std: 0.02
-    noise_frames: 3.0
-    bias_std: 0.01
+    noise_frames: 1.0
+    bias_std: 0.005
     drop_prob: 0.02
 trainer:
   max_epochs: 12
+  check_val_every_n_epoch: 2
   accelerator: cpu
   devices: 1
   log_every_n_steps: 5

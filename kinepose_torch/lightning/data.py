@@ -360,7 +360,9 @@ class KeypointDataModule(L.LightningDataModule):
         synthetic: Synthetic sequences (with ground-truth rotations for MPJAS).
         skeleton: Skeleton of the synthetic motion (built-in name or YAML).
         window: Frames per window.
-        stride: Frames between windows (default ``window``).
+        stride: Frames between training windows (default ``window``).
+        eval_stride: Frames between validation / test / predict windows (default
+            ``window``: no overlap).
         batch_size: Windows per batch.
         val_fraction, test_fraction: Shares of clip groups held out.
         seed: Seed of the split, the shuffling and the corruption.
@@ -372,7 +374,8 @@ class KeypointDataModule(L.LightningDataModule):
 
     def __init__(self, clips: list[ClipSet] | None = None,
                  synthetic: SyntheticClips | None = None, skeleton: str = "kinepose19",
-                 window: int = 30, stride: int | None = None, batch_size: int = 16,
+                 window: int = 30, stride: int | None = None,
+                 eval_stride: int | None = None, batch_size: int = 16,
                  val_fraction: float = 0.25, test_fraction: float = 0.0, seed: int = 0,
                  corruption: Corruption | None = None, num_workers: int = 0):
         super().__init__()
@@ -383,8 +386,9 @@ class KeypointDataModule(L.LightningDataModule):
             check_clip_set(cs)
         if window < 2:
             raise ValueError(f"window: at least 2 frames, got {window}")
-        if stride is not None and stride < 1:
-            raise ValueError(f"stride: at least 1, got {stride}")
+        for name, st in (("stride", stride), ("eval_stride", eval_stride)):
+            if st is not None and st < 1:
+                raise ValueError(f"{name}: at least 1, got {st}")
         if batch_size < 1:
             raise ValueError(f"batch_size: at least 1, got {batch_size}")
         for name, f in (("val_fraction", val_fraction), ("test_fraction", test_fraction)):
@@ -392,6 +396,7 @@ class KeypointDataModule(L.LightningDataModule):
                 raise ValueError(f"{name}: must be in [0, 1), got {f}")
         self.synthetic, self.skeleton_name = synthetic, skeleton
         self.window, self.stride, self.batch_size = window, stride, batch_size
+        self.eval_stride = eval_stride
         self.fractions = (val_fraction, test_fraction)
         self.seed, self.corruption, self.num_workers = seed, corruption, num_workers
         self.clips: list[Clip] | None = None
@@ -411,7 +416,8 @@ class KeypointDataModule(L.LightningDataModule):
         self.setup()
         clips = self.clips or []
         idx = range(len(clips)) if split == "all" else self.split[split]
-        return WindowDataset([clips[i] for i in idx], self.window, self.stride,
+        stride = self.stride if split == "train" else self.eval_stride
+        return WindowDataset([clips[i] for i in idx], self.window, stride,
                              self.corruption, _mix(self.seed, _SPLITS[split]),
                              fresh=split == "train", num_joints=self.num_joints)
 

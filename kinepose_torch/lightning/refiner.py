@@ -10,12 +10,14 @@ are centred on the mean of their visible points (the network is translation inva
 * a data term: ``position_weight * mean |refined - clean|`` (metres) plus
   ``direction_weight *`` the mean angle between refined and clean link directions over the
   chain's loss vectors (:func:`~kinepose_torch.ik.losses.direction_loss`, radians), and
-* a plausibility term, ``plausibility_weight *`` the residual ``L_frame`` of the constrained
-  chain fitted to the refined keypoints: how far they are from any pose the skeleton's DOFs
-  and ROMs allow. The chain is fitted by ``KinePose.fit`` (frame mode, no gradient) and the
-  loss is :class:`~kinepose_torch.ik.losses.KinePoseLoss` at that pose, differentiated
-  w.r.t. the keypoints only; by Danskin's theorem this is the gradient of the minimum value
-  ``min_theta L_frame(theta, x)`` itself wherever the fit is at its (unique) minimum.
+* a plausibility term, ``plausibility_weight *`` the layer's
+  :func:`~kinepose_torch.ik.training_losses.plausibility_loss`: the residual ``L_frame`` of
+  the constrained chain fitted to the refined keypoints by the differentiable
+  :class:`~kinepose_torch.ik.layer.KinePoseLayer` (frame mode), i.e. how far they are from any
+  pose the skeleton's DOFs and ROMs allow. ``plausibility_backward="implicit"`` (default)
+  differentiates through the fit (implicit function theorem); ``"none"`` only through the
+  keypoints' own link directions — by Danskin's theorem the same gradient of the minimum
+  ``min_theta L_frame(theta, x)`` wherever the fit is at its (unique) minimum, cheaper.
 
 Validation is the downstream IK accuracy: ``KinePose.fit`` (``ik_mode``, default the whole
 window as a sequence) on the refined windows and, for comparison, on the noisy input;
@@ -36,6 +38,7 @@ from torch import nn
 from ..core.skeleton import load_skeleton
 from ..eval.metrics import link_direction_error, mpjas
 from ..ik.fitter import KinePose
+from ..ik.layer import KinePoseLayer
 from ..ik.losses import KinePoseLoss, direction_loss, link_vectors
 from ..keypoints.formats import CANONICAL_NAMES
 
@@ -135,7 +138,11 @@ class RefinerModule(L.LightningModule):
         direction_weight: Weight of the link-direction term (per radian).
         plausibility_weight: Weight of the constrained-fit residual (per radian); 0 skips
             the fits during training.
-        plausibility_iters: Solver iterations of the training-time fits.
+        plausibility_iters: LM iterations of the layer's fits.
+        plausibility_backward: The layer's backward, ``"implicit"``, ``"unroll"`` or
+            ``"none"``.
+        plausibility_windows: Windows of a batch the plausibility term is computed on (the
+            first ones; the batches are shuffled), to bound the cost of its fits.
         skeleton: Chain for the plausibility term and the validation fits.
         ik_mode: ``KinePose.fit`` mode of the validation fits.
         ik_method: Its solver.
@@ -144,7 +151,8 @@ class RefinerModule(L.LightningModule):
     def __init__(self, hidden: int = 128, kernel_size: int = 3, layers: int = 3,
                  dropout: float = 0.0, lr: float = 1e-3, weight_decay: float = 0.0,
                  position_weight: float = 1.0, direction_weight: float = 0.1,
-                 plausibility_weight: float = 0.1, plausibility_iters: int = 10,
+                 plausibility_weight: float = 0.1, plausibility_iters: int = 20,
+                 plausibility_backward: str = "implicit", plausibility_windows: int = 4,
                  skeleton: str = "kinepose19", ik_mode: str = "sequence",
                  ik_method: str = "lm"):
         super().__init__()
@@ -153,15 +161,20 @@ class RefinerModule(L.LightningModule):
                         ("plausibility_weight", plausibility_weight)):
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name}: a finite number >= 0, got {v}")
+        if plausibility_windows < 1:
+            raise ValueError(f"plausibility_windows: at least 1, got {plausibility_windows}")
         self.save_hyperparameters()
+        self._input_metrics: dict[tuple, dict[str, torch.Tensor]] = {}
         self.net = TemporalRefiner(K, hidden, kernel_size, layers, dropout)
         sk = load_skeleton(skeleton, dtype=torch.float32)
         self.fitter = KinePose(sk)
         targets = sk.target_indices(list(CANONICAL_NAMES))
-        self.chain_loss = KinePoseLoss(sk.local_pairs, sk.global_pairs, targets)
+        chain = KinePoseLoss(sk.local_pairs, sk.global_pairs, targets)
+        self.layer = KinePoseLayer(sk, keypoint_format="h36m17", mode="frame",
+                                   backward=plausibility_backward, max_iter=plausibility_iters)
         # keypoint index pairs of the chain's loss vectors (for the direction term)
         self.kp_pairs: torch.Tensor
-        pairs = torch.cat([self.chain_loss.local_kp, self.chain_loss.global_kp])
+        pairs = torch.cat([chain.local_kp, chain.global_kp])
         self.register_buffer("kp_pairs", pairs, persistent=False)
 
     @property
@@ -186,11 +199,12 @@ class RefinerModule(L.LightningModule):
         return pos, (ang * frames).sum() / frames.sum().clamp_min(1.0)
 
     def plausibility(self, refined: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """Residual ``L_frame`` of the constrained chain fitted to ``refined`` (rad)."""
-        with torch.no_grad():
-            fit = self.fitter.fit(refined.detach(), keypoint_format=list(CANONICAL_NAMES),
-                                  mode="frame", max_iter=self._hp.plausibility_iters)
-        per_frame = self.chain_loss(fit.positions.detach(), refined)
+        """The layer's ``plausibility_loss`` of ``refined`` over real frames (rad)."""
+        grad = torch.is_grad_enabled()
+        with torch.enable_grad():  # the layer's implicit backward needs autograd even here
+            per_frame = self.layer.plausibility_loss(refined)
+        if not grad:
+            per_frame = per_frame.detach()
         frames = mask.to(refined.dtype)
         return (per_frame * frames).sum() / frames.sum().clamp_min(1.0)
 
@@ -200,8 +214,9 @@ class RefinerModule(L.LightningModule):
         hp = self._hp
         out = {"position": pos, "direction": ang, "refined": refined}
         loss = hp.position_weight * pos + hp.direction_weight * ang
-        if hp.plausibility_weight > 0:
-            out["plausibility"] = self.plausibility(refined, batch["mask"])
+        if hp.plausibility_weight > 0 and torch.is_grad_enabled():  # training only
+            n = hp.plausibility_windows
+            out["plausibility"] = self.plausibility(refined[:n], batch["mask"][:n])
             loss = loss + hp.plausibility_weight * out["plausibility"]
         out["loss"] = loss
         return out
@@ -240,7 +255,11 @@ class RefinerModule(L.LightningModule):
         self.log(f"{prefix}_loss", out["loss"], batch_size=n)
         self.log(f"{prefix}_position", out["position"], batch_size=n)
         refined = self._ik_metrics(out["refined"].detach(), batch)
-        noisy = self._ik_metrics(batch["points"], batch)
+        # the held-out windows' corruption is fixed: fit the noisy input once per window set
+        key = (prefix, tuple(batch["clip"].tolist()), tuple(batch["start"].tolist()))
+        if key not in self._input_metrics:
+            self._input_metrics[key] = self._ik_metrics(batch["points"], batch)
+        noisy = self._input_metrics[key]
         for k, v in refined.items():
             self.log(f"{prefix}_{k}", v, batch_size=n, prog_bar=k == "mpjas")
             self.log(f"{prefix}_{k}_input", noisy[k], batch_size=n)

@@ -6,8 +6,9 @@ stopped and resumed: the same command again adds ``N`` trials to the same study.
 heartbeats; a trial whose worker was killed stops beating and is marked ``FAIL`` by the next
 worker that starts a trial (never run again under its number, never counted as complete).
 ``--workers W`` runs ``W`` worker processes against the same study (each its share of the
-``N`` trials, its own sampler seed). Each run rewrites ``DIR/results.csv`` (one row per
-finished trial: number, parameters, objective, time), ``DIR/results.md`` and
+``N`` trials, its own sampler seed; a grid sweep enqueues its untaken grid points in the
+database, so parallel workers never run one twice). Each run rewrites ``DIR/results.csv``
+(one row per finished trial: number, parameters, objective, time), ``DIR/results.md`` and
 ``DIR/objective_vs_params.png``, atomically. The config format is in :mod:`.sweep_config`.
 """
 
@@ -17,6 +18,7 @@ import argparse
 import csv
 import functools
 import io
+import itertools
 import math
 import multiprocessing as mp
 import time
@@ -185,10 +187,8 @@ def open_study(cfg: SweepConfig, storage: str, worker: int = 0) -> optuna.Study:
     rdb = optuna.storages.RDBStorage(storage, heartbeat_interval=cfg.heartbeat_interval,
                                      grace_period=cfg.grace_period, **kwargs)
     seed = cfg.seed + worker
-    if cfg.sampler == "grid":
-        sampler: optuna.samplers.BaseSampler = optuna.samplers.GridSampler(
-            {n: p.grid_values() for n, p in cfg.space.items()}, seed=seed)
-    elif cfg.sampler == "random":
+    sampler: optuna.samplers.BaseSampler
+    if cfg.sampler in ("random", "grid"):  # grid points are enqueued (see _enqueue_grid)
         sampler = optuna.samplers.RandomSampler(seed=seed)
     else:
         sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=4)
@@ -196,6 +196,27 @@ def open_study(cfg: SweepConfig, storage: str, worker: int = 0) -> optuna.Study:
                  else optuna.study.StudyDirection.MINIMIZE)
     return optuna.create_study(storage=rdb, study_name=cfg.name, direction=direction,
                                sampler=sampler, load_if_exists=True)
+
+
+def _enqueue_grid(study: optuna.Study, cfg: SweepConfig, trials: int) -> int:
+    """Enqueue up to ``trials`` grid points no trial has taken yet; returns how many.
+
+    Workers then pop them from the database one at a time, so parallel workers never run a
+    grid point twice (Optuna's ``GridSampler`` can, in parallel); a point whose trial
+    failed (e.g. was killed) is enqueued again.
+    """
+    names = list(cfg.space)
+    combos = itertools.product(*(cfg.space[n].grid_values() for n in names))
+    states = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.RUNNING,
+              optuna.trial.TrialState.WAITING)
+    taken = set()
+    for t in study.get_trials(deepcopy=False, states=states):
+        params = t.params or t.system_attrs.get("fixed_params", {})
+        taken.add(tuple(params.get(n) for n in names))
+    todo = [c for c in combos if c not in taken][:trials]
+    for c in todo:
+        study.enqueue_trial(dict(zip(names, c, strict=True)))
+    return len(todo)
 
 
 def _worker(config: str, storage: str, out_dir: str, trials: int, worker: int) -> None:
@@ -232,11 +253,18 @@ def run_sweep(config: str | Path, trials: int, out_dir: str | Path, workers: int
     storage = storage or f"sqlite:///{(out / 'study.db').resolve()}"
     study = open_study(cfg, storage)  # creates it once, before the workers race to
     before = len(study.get_trials(deepcopy=False))
+    optuna.storages.fail_stale_trials(study)  # a killed worker's trial: FAIL, not taken
+    if cfg.sampler == "grid":
+        asked, trials = trials, _enqueue_grid(study, cfg, trials)
+        if trials < asked:
+            log(f"sweep {cfg.name}: {trials} grid point(s) left to run (asked for {asked})")
     shares = [trials // workers + (w < trials % workers) for w in range(workers)]
     log(f"sweep {cfg.name}: {trials} trial(s) on {workers} worker(s), study {storage} "
         f"({before} trial(s) so far)")
     t0 = time.perf_counter()
-    if workers == 1:
+    if trials == 0:
+        pass
+    elif workers == 1:
         _worker(str(config), storage, str(out), trials, 0)
     else:
         ctx = mp.get_context("spawn")
