@@ -145,6 +145,7 @@ def train(cfg: SweepConfig, params: dict[str, Any], trial_dir: Path) -> tuple[fl
             f"--trainer.logger.init_args.save_dir={trial_dir}"]
     argv += [f"--{k}={v}" for k, v in params.items()]
     t0 = time.perf_counter()
+    warnings.filterwarnings("ignore", message="LightningCLI's args parameter")  # argv is ours
     cli = RefinerCLI(RefinerModule, KeypointDataModule, args=argv,
                      save_config_kwargs={"overwrite": True}, auto_configure_optimizers=False)
     metric = cfg.data.get("metric", "val_mpjas")
