@@ -15,6 +15,8 @@ import csv
 import sys
 from pathlib import Path
 
+import yaml
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import config_parser, machine_info, md_table, write_json  # noqa: E402
 
@@ -34,9 +36,12 @@ def _epochs(metrics: Path) -> list[dict]:
 
 
 def _validate(config: str, ckpt: str | None) -> dict:
-    cli = RefinerCLI(RefinerModule, KeypointDataModule, run=False,
-                     args=["--config", config, "--trainer.logger=false",
-                           "--trainer.enable_checkpointing=false"],
+    cfg = yaml.safe_load(Path(config).read_text())
+    for key in ("ckpt_path", "weights_only"):  # a `fit` run's config holds its subcommand's
+        cfg.pop(key, None)
+    cli = RefinerCLI(RefinerModule, KeypointDataModule, run=False, save_config_callback=None,
+                     args=["--config", yaml.safe_dump(cfg), "--trainer.logger=false",
+                           "--trainer.enable_progress_bar=false"],
                      auto_configure_optimizers=False)
     out = cli.trainer.validate(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt,
                                verbose=False)
