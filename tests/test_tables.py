@@ -53,8 +53,10 @@ def test_csv_round_trip(tmp_path, skeleton64, motion):
     loss = torch.rand(5, dtype=torch.float64)
     write_motion_csv(f, skeleton64, fps=50, params=p, root_positions=root, frame_loss=loss)
     header = f.read_text().splitlines()[0]
-    assert header == "frame,time,joint,quantity,x,y,z,value"
-    joints, time, q = read_csv(f)
+    assert header == "frame,time_s,joint,quantity,unit,x,y,z,value"
+    joints, time, q, units = read_csv(f, with_units=True)
+    assert units == {"position": "m", "angle": "rad", "global_rotvec": "rad",
+                     "angular_velocity": "rad/s", "frame_loss": "rad"}
     assert joints == skeleton64.joint_names
     np.testing.assert_allclose(time, np.arange(5) / 50)
     np.testing.assert_allclose(q["position"], out.positions.numpy(), atol=1e-12)
@@ -71,9 +73,27 @@ def test_csv_scalar_per_joint_and_errors(tmp_path):
     with pytest.raises(ValueError, match="quantities"):
         write_csv(tmp_path / "t.csv", ["a", "b"], 10, {"bad": np.ones((3, 4))})
     bad = tmp_path / "bad.csv"
-    bad.write_text("frame,time,joint,quantity,x,y,z,value\n0,0.0,a,pos,1,x,3,\n")
+    bad.write_text("frame,time_s,joint,quantity,unit,x,y,z,value\n0,0.0,a,pos,m,1,x,3,\n")
     with pytest.raises(ValueError, match="line 2"):
         read_csv(bad)
+    old = tmp_path / "old.csv"  # the header before the unit column still reads
+    old.write_text("frame,time,joint,quantity,x,y,z,value\n0,0.0,a,pos,1,2,3,\n")
+    np.testing.assert_array_equal(read_csv(old)[2]["pos"], [[[1.0, 2.0, 3.0]]])
+    bad.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(ValueError, match="not a readable CSV"):
+        read_csv(bad)
+
+
+def test_read_npz_refuses_what_is_not_a_motion_archive(tmp_path):
+    """A BVH, an empty file, a pickled object or a bare array: one clear ValueError."""
+    (tmp_path / "m.bvh").write_text("HIERARCHY\nROOT Hips\n")
+    (tmp_path / "e.npz").write_bytes(b"")
+    np.save(tmp_path / "o.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    np.save(tmp_path / "a.npy", np.zeros(3))
+    for name in ("m.bvh", "e.npz", "o.npy", "a.npy"):
+        with pytest.raises(ValueError, match="not a readable .npz motion file") as e:
+            read_npz(tmp_path / name)
+        assert "allow_pickle" not in str(e.value)
 
 
 @pytest.mark.parametrize("writer", ["npz", "csv"])

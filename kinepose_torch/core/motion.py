@@ -12,6 +12,7 @@ import math
 import numbers
 from typing import TYPE_CHECKING
 
+import numpy as np
 import torch
 
 from .rotations import euler_twin, rotmat_to_euler, rotmat_to_rotvec
@@ -30,10 +31,17 @@ __all__ = [
 ]
 
 
-def check_fps(fps: float) -> float:
-    """``fps`` (frames per second) as a float; ``ValueError`` unless finite and positive."""
-    if not (isinstance(fps, numbers.Real) and math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive number, got {fps!r}")
+def check_fps(fps: float, where: str = "fps") -> float:
+    """``fps`` (frames per second) as a float; ``ValueError`` (naming ``where``, e.g. a file's
+    key) unless a finite positive real number (not a bool)."""
+    try:
+        ok = (isinstance(fps, numbers.Real) and not isinstance(fps, (bool, np.bool_))
+              and math.isfinite(fps) and fps > 0)
+    except OverflowError:  # an int too large for a float
+        ok = False
+    if not ok:
+        raise ValueError(f"{where}: the frame rate must be a positive number, got "
+                         f"{str(fps)[:40]!r}")
     return float(fps)
 
 

@@ -27,7 +27,7 @@ def check_writable(path: str | os.PathLike, overwrite: bool = False) -> Path:
         The path as a :class:`~pathlib.Path`.
     Raises:
         FileExistsError: ``path`` exists and ``overwrite`` is False.
-        ValueError: ``path`` is a folder, or its folder does not exist.
+        ValueError: ``path`` is a folder, or its folder does not exist or is not writable.
     """
     p = Path(path)
     if p.is_dir():
@@ -36,6 +36,8 @@ def check_writable(path: str | os.PathLike, overwrite: bool = False) -> Path:
         raise ValueError(f"output folder {p.parent} does not exist (for {p})")
     if p.exists() and not overwrite:
         raise FileExistsError(f"{p} exists; pass overwrite=True (CLI: --force) to replace it")
+    if not os.access(p.parent, os.W_OK | os.X_OK):
+        raise ValueError(f"output folder {p.parent} is not writable (for {p})")
     return p
 
 

@@ -41,14 +41,23 @@ from __future__ import annotations
 
 import json
 import math
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..core.motion import check_fps
 from ..keypoints.formats import KeypointFormat, as_format
 from .bvh_keypoints import read_bvh_points
-from .text_readers import CONF_KEYS, read_csv_keypoints, read_text_keypoints, read_trc_keypoints
+from .text_readers import (
+    CONF_KEYS,
+    read_csv_keypoints,
+    read_text,
+    read_text_keypoints,
+    read_trc_keypoints,
+)
 
 __all__ = ["read_keypoints", "READERS"]
 
@@ -56,45 +65,111 @@ _NPZ_KEYS = ("keypoints", "points", "positions", "positions_3d", "poses_3d", "jo
 _JSON_KEYS = ("pose_world_landmarks", "world_landmarks", "landmarks", "landmark", "keypoints")
 
 
+def _load_error(path: Path, e: BaseException) -> ValueError:
+    """A one-line ValueError for a ``.npy`` / ``.npz`` that numpy cannot load."""
+    msg = str(e)
+    if "allow_pickle" in msg or "Object arrays" in msg:
+        return ValueError(f"{path}: holds Python objects (a pickled array); only numeric "
+                          "arrays are read (files are never unpickled)")
+    if isinstance(e, EOFError) or not msg:
+        msg = "empty or truncated file"
+    return ValueError(f"{path}: not a readable {path.suffix or 'numpy'} file ({msg})")
+
+
+_LOAD_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, KeyError,
+                RuntimeError)
+
+
 def _read_npy(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ...]:
-    arr = np.load(path, allow_pickle=False)
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except _LOAD_ERRORS as e:
+        raise _load_error(path, e) from None
+    if isinstance(arr, np.lib.npyio.NpzFile):  # an .npz saved under a .npy name
+        arr.close()
+        raise ValueError(f"{path}: is an .npz archive, not an .npy array; rename it to .npz")
     return _split_array(arr, f"{path}") + (None, {})
 
 
 def _split_array(arr: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray | None]:
-    if arr.ndim == 2 and arr.shape[-1] == 3:
+    if arr.ndim == 2 and arr.shape[-1] in (3, 4):
         arr = arr[None]
-    if arr.ndim != 3 or arr.shape[-1] not in (3, 4) or not np.issubdtype(arr.dtype, np.number):
+    if np.iscomplexobj(arr):
+        raise ValueError(f"{where}: complex array (dtype {arr.dtype}); keypoints are real "
+                         "(x, y, z) coordinates")
+    if (arr.ndim != 3 or arr.shape[-1] not in (3, 4) or arr.dtype == bool
+            or not np.issubdtype(arr.dtype, np.number)):
         raise ValueError(f"{where}: expected a numeric (T, K, 3) array, got shape "
                          f"{arr.shape} dtype {arr.dtype}")
-    conf = arr[..., 3].astype(float) if arr.shape[-1] == 4 else None
-    return arr[..., :3].astype(float), conf
+    if arr.shape[0] == 0 or arr.shape[1] == 0:
+        raise ValueError(f"{where}: empty array of shape {arr.shape} (no frames or keypoints)")
+    with np.errstate(over="ignore", invalid="ignore"):
+        arr = arr.astype(np.float64)
+    conf = arr[..., 3] if arr.shape[-1] == 4 else None
+    return arr[..., :3], conf
 
 
 def _read_npz(path: Path, fmt: KeypointFormat | None, key: str | None = None,
               **_: Any) -> tuple[Any, ...]:
-    with np.load(path, allow_pickle=False) as z:
-        keys = list(z.keys())
-        if key is not None:
-            if key not in keys:
-                raise ValueError(f"{path}: key {key!r} not found; keys: {keys}")
+    try:
+        z = np.load(path, allow_pickle=False)
+    except _LOAD_ERRORS as e:
+        raise _load_error(path, e) from None
+    if not isinstance(z, np.lib.npyio.NpzFile):  # an .npy under an .npz name
+        raise ValueError(f"{path}: is an .npy array, not an .npz archive; rename it to .npy")
+    try:
+        with z:
+            return _npz_contents(path, z, key)
+    except _LOAD_ERRORS as e:
+        if isinstance(e, ValueError) and str(e).startswith(str(path)):
+            raise  # ours, already clear
+        raise _load_error(path, e) from None
+
+
+def _npz_contents(path: Path, z: Any, key: str | None) -> tuple[Any, ...]:
+    keys = list(z.keys())
+    if key is not None:
+        if key not in keys:
+            raise ValueError(f"{path}: key {key!r} not found; keys: {keys}")
+    else:
+        shapes = {k: z[k].shape for k in keys}
+        cands = [k for k in keys if len(shapes[k]) == 3 and shapes[k][-1] == 3]
+        named = [k for k in _NPZ_KEYS if k in keys]
+        if len(cands) == 1:
+            key = cands[0]
+        elif named:
+            key = named[0]
         else:
-            cands = [k for k in keys if z[k].ndim == 3 and z[k].shape[-1] == 3]
-            named = [k for k in _NPZ_KEYS if k in keys]
-            if len(cands) == 1:
-                key = cands[0]
-            elif named:
-                key = named[0]
-            else:
-                raise ValueError(f"{path}: cannot tell which array holds the keypoints; "
-                                 f"pass key=... (keys: {keys})")
-        pts, conf = _split_array(z[key], f"{path}: key {key!r}")
-        for ck in CONF_KEYS:
-            if conf is None and ck in keys and z[ck].shape == pts.shape[:2]:
-                conf = z[ck].astype(float)
-        names = [str(n) for n in z["keypoint_names"]] if "keypoint_names" in keys else None
-        fps = float(z["fps"]) if "fps" in keys and z["fps"].size == 1 else None
-    return pts, conf, names, {"key": key, **({"fps": fps} if fps else {})}
+            raise ValueError(f"{path}: cannot tell which array holds the keypoints; "
+                             f"pass key=... (CLI: --key NAME; keys: {keys})")
+    pts, conf = _split_array(z[key], f"{path}: key {key!r}")
+    for ck in CONF_KEYS:
+        if conf is None and ck in keys and z[ck].shape == pts.shape[:2]:
+            c = z[ck]
+            if not np.issubdtype(c.dtype, np.number) or np.iscomplexobj(c):
+                raise ValueError(f"{path}: key {ck!r}: confidence must be numeric, got "
+                                 f"dtype {c.dtype}")
+            conf = c.astype(float)
+    names = None
+    if "keypoint_names" in keys:
+        names = [str(n) for n in np.atleast_1d(z["keypoint_names"])]
+        if len(names) != pts.shape[1]:
+            raise ValueError(f"{path}: key 'keypoint_names' has {len(names)} names for "
+                             f"{pts.shape[1]} keypoints")
+    meta: dict[str, Any] = {"key": key}
+    if "fps" in keys:
+        f = z["fps"]
+        if f.size != 1 or not np.issubdtype(f.dtype, np.number) or f.dtype == bool:
+            raise ValueError(f"{path}: key 'fps' must be one number, got shape {f.shape} "
+                             f"dtype {f.dtype}")
+        meta["fps"] = check_fps(f.item(), f"{path}: key 'fps'")
+    return pts, conf, names, meta
+
+
+def _short(x: Any, n: int = 80) -> str:
+    """``repr`` cut to ``n`` characters (error messages stay one readable line)."""
+    r = repr(x)
+    return r if len(r) <= n else r[:n - 3] + "..."
 
 
 def _landmarks(frame: Any, where: str) -> tuple[list | None, str]:
@@ -115,13 +190,22 @@ def _landmarks(frame: Any, where: str) -> tuple[list | None, str]:
 
 def _read_json(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ...]:
     try:
-        data = json.loads(path.read_text())
+        return _parse_json(path, json.loads(read_text(path)))
     except json.JSONDecodeError as e:
         raise ValueError(f"{path}:{e.lineno}: not valid JSON: {e.msg}") from None
+    except RecursionError:
+        raise ValueError(f"{path}: JSON nested too deeply") from None
+    except ValueError as e:
+        if str(e).startswith(str(path)):
+            raise
+        raise ValueError(f"{path}: not valid JSON: {e}") from None  # e.g. a 5000-digit integer
+
+
+def _parse_json(path: Path, data: Any) -> tuple[Any, ...]:
     meta: dict[str, Any] = {}
     if isinstance(data, dict):
-        if "fps" in data:
-            meta["fps"] = float(data["fps"])
+        if data.get("fps") is not None:
+            meta["fps"] = check_fps(data["fps"], f"{path}: key 'fps'")
         if "frames" not in data:
             raise ValueError(f"{path}: key 'frames' missing (or give a list of frames)")
         data, root = data["frames"], "frames"
@@ -155,12 +239,15 @@ def _read_json(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, .
             elif isinstance(lm, list) and len(lm) in (3, 4):
                 vals, c = lm[:3], (lm[3] if len(lm) == 4 else None)
             else:
-                raise ValueError(f"{w}: a landmark is {{x, y, z}} or [x, y, z(, c)], got {lm!r}")
+                raise ValueError(f"{w}: a landmark is {{x, y, z}} or [x, y, z(, c)], got "
+                                 f"{_short(lm)}")
             try:
+                if any(isinstance(v, (bool, str)) for v in vals + [c]):
+                    raise TypeError
                 pts[t, i] = [float(v) for v in vals]
                 conf[t, i] = math.nan if c is None else float(c)
-            except (TypeError, ValueError):
-                raise ValueError(f"{w}: non-numeric value in {lm!r}") from None
+            except (TypeError, ValueError, OverflowError):
+                raise ValueError(f"{w}: non-numeric value in {_short(lm)}") from None
     has_conf = bool(np.isfinite(conf).any())
     return pts, conf if has_conf else None, names, meta
 
@@ -177,17 +264,23 @@ def _read_c3d(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ..
         try:
             reader = c3d.Reader(fh)
             frames = [p.copy() for _, p, _ in reader.read_frames()]
+            names = [str(s).strip() for s in reader.point_labels]
+            param = reader.get("POINT:UNITS")
+            units = None if param is None else param.string_value.strip().lower() or None
+            rate = float(reader.point_rate)
         except Exception as e:  # the c3d package raises assorted errors on bad files
             raise ValueError(f"{path}: not a readable C3D file: {e}") from e
-        names = [str(s).strip() for s in reader.point_labels]
-        units = reader.get("POINT:UNITS").string_value.strip().lower()
-        rate = float(reader.point_rate)
     if not frames:
         raise ValueError(f"{path}: no frames")
     arr = np.stack(frames).astype(float)
+    if arr.ndim != 3 or arr.shape[1] == 0:
+        raise ValueError(f"{path}: no 3D points (analog-only C3D?)")
     pts, residual = arr[..., :3], arr[..., 3]
     pts[residual < 0] = np.nan
-    return pts, None, names, {"fps": rate, "units": units, "residual": residual}
+    meta: dict[str, Any] = {"residual": residual, "fps": check_fps(rate, f"{path}: POINT:RATE")}
+    if units is not None:
+        meta["units"] = units
+    return pts, None, names if len(names) == pts.shape[1] else None, meta
 
 
 READERS = {".npy": _read_npy, ".npz": _read_npz, ".txt": read_text_keypoints,
@@ -227,7 +320,19 @@ def read_keypoints(path: str | Path, format: str | KeypointFormat | None = None,
     if not path.is_file():
         raise ValueError(f"{path}: file not found")
     fmt = None if format is None else as_format(format)
-    pts, conf, names, extra = READERS[suffix](path, fmt, key=key, num_keypoints=num_keypoints)
+    if num_keypoints is not None and not (isinstance(num_keypoints, int)
+                                          and not isinstance(num_keypoints, bool)
+                                          and num_keypoints >= 1):
+        raise ValueError(f"num_keypoints: a positive int, got {num_keypoints!r}")
+    try:
+        pts, conf, names, extra = READERS[suffix](path, fmt, key=key,
+                                                  num_keypoints=num_keypoints)
+    except MemoryError:
+        raise ValueError(f"{path}: too large to read into memory") from None
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read: {e.strerror or e}") from None
+    if pts.ndim != 3 or 0 in pts.shape:
+        raise ValueError(f"{path}: no keypoints (shape {pts.shape})")
     if fmt is not None:
         if names is not None and set(fmt.keypoints) <= set(names):
             idx = [names.index(n) for n in fmt.keypoints]

@@ -21,11 +21,13 @@ key                  shape              meaning
 plus any ``extra`` arrays. Everything loads with ``np.load(path, allow_pickle=False)``.
 
 CSV (tidy, one row per frame x joint x quantity), header
-``frame,time,joint,quantity,x,y,z,value``: vector quantities fill ``x, y, z`` and leave
-``value`` empty; per-joint scalars fill ``value``; per-frame scalars (e.g. a loss) have an
-empty ``joint``. Quantities written by :func:`write_motion_csv`: ``position`` (skeleton
-units), ``angle`` (rad; root = rotation vector), ``global_rotvec`` (rad, global frame as a
-rotation vector) and ``angular_velocity`` (rad/s, world frame).
+``frame,time_s,joint,quantity,unit,x,y,z,value``: ``time_s`` is in seconds, ``unit`` names
+the unit of the row's numbers; vector quantities fill ``x, y, z`` and leave ``value`` empty;
+per-joint scalars fill ``value``; per-frame scalars (e.g. a loss) have an empty ``joint``.
+Quantities written by :func:`write_motion_csv`: ``position`` (skeleton units, e.g. ``m``),
+``angle`` (``rad``; root = rotation vector), ``global_rotvec`` (``rad``, global frame as a
+rotation vector), ``angular_velocity`` (``rad/s``, world frame) and ``frame_loss``
+(``rad``). Loads directly with ``pandas.read_csv``.
 """
 
 from __future__ import annotations
@@ -33,7 +35,10 @@ from __future__ import annotations
 import copy
 import csv
 import json
+import math
 import os
+import zipfile
+import zlib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -51,7 +56,8 @@ __all__ = ["write_npz", "read_npz", "write_csv", "read_csv", "write_motion_csv",
 MotionArray = torch.Tensor | np.ndarray | None
 """A motion input of the writers: a tensor or array (converted to float64), or None."""
 
-_CSV_HEADER = ["frame", "time", "joint", "quantity", "x", "y", "z", "value"]
+_CSV_HEADER = ["frame", "time_s", "joint", "quantity", "unit", "x", "y", "z", "value"]
+_OLD_CSV_HEADER = ["frame", "time", "joint", "quantity", "x", "y", "z", "value"]  # read only
 
 
 def _tensor(x: Any, name: str) -> torch.Tensor | None:
@@ -147,40 +153,57 @@ def read_npz(path: str | os.PathLike) -> dict[str, Any]:
         ``units`` str, ``skeleton`` and ``metadata`` as dicts.
     """
     try:
-        with np.load(path, allow_pickle=False) as z:
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise ValueError("a single array, not an archive")
+        with z:
             data = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as e:
-        raise ValueError(f"{path}: not a readable .npz file ({e})") from e
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+        msg = str(e)
+        if "pickle" in msg:
+            msg = "not a numpy archive (numpy would have to unpickle it, which is never done)"
+        raise ValueError(f"{path}: not a readable .npz motion file written by `kinepose fit` "
+                         f"({msg or type(e).__name__})") from None
     for k in ("global_rotations", "joint_names", "fps"):
         if k not in data:
             raise ValueError(f"{path}: key {k!r} missing; not a kinepose motion file")
     for k in ("joint_names", "param_names"):
         if k in data:
             data[k] = [str(s) for s in data[k]]
-    data["fps"] = float(data["fps"])
+    f = data["fps"]
+    try:
+        data["fps"] = check_fps(f.item() if f.size == 1 else math.nan)
+    except ValueError:
+        raise ValueError(f"{path}: key 'fps' must be a positive number, got {f!r}") from None
     for k in ("units",):
         if k in data:
             data[k] = str(data[k])
     for k in ("skeleton", "metadata"):
         if k in data:
-            data[k] = json.loads(str(data[k]))
+            try:
+                data[k] = json.loads(str(data[k]))
+            except (ValueError, RecursionError) as e:
+                raise ValueError(f"{path}: key {k!r} is not valid JSON ({e})") from None
     return data
 
 
 def write_csv(path: str | os.PathLike, joint_names: Sequence[str], fps: float,
-              quantities: Mapping[str, Any], overwrite: bool = False) -> None:
+              quantities: Mapping[str, Any], overwrite: bool = False,
+              units: Mapping[str, str] | None = None) -> None:
     """Write quantities to a tidy CSV (layout in the module doc), atomically.
 
     Args:
         path: Output file.
         joint_names: ``J`` names.
-        fps: Frames per second (``time = frame / fps``).
+        fps: Frames per second (``time_s = frame / fps``).
         quantities: name -> array ``(T, J, 3)`` (vector), ``(T, J)`` (per-joint scalar) or
             ``(T,)`` (per-frame scalar); all with the same ``T``.
         overwrite: Replace an existing file.
+        units: name -> unit written in the ``unit`` column (empty for quantities not named).
     """
     fps = check_fps(fps)
     check_writable(path, overwrite)
+    units = dict(units or {})
     names = list(joint_names)
     arrays, t_len = {}, None
     for q, v in quantities.items():
@@ -200,51 +223,65 @@ def write_csv(path: str | os.PathLike, joint_names: Sequence[str], fps: float,
         for f in range(t_len or 0):
             time = repr(f / fps)
             for q, a in arrays.items():
+                u = units.get(q, "")
                 if a.ndim == 1:
-                    w.writerow([f, time, "", q, "", "", "", repr(float(a[f]))])
+                    w.writerow([f, time, "", q, u, "", "", "", repr(float(a[f]))])
                     continue
                 for j, jn in enumerate(names):
                     if a.ndim == 2:
-                        w.writerow([f, time, jn, q, "", "", "", repr(float(a[f, j]))])
+                        w.writerow([f, time, jn, q, u, "", "", "", repr(float(a[f, j]))])
                     else:
                         x, y, z = (repr(float(c)) for c in a[f, j])
-                        w.writerow([f, time, jn, q, x, y, z, ""])
+                        w.writerow([f, time, jn, q, u, x, y, z, ""])
 
 
-def read_csv(path: str | os.PathLike) -> tuple[list[str], np.ndarray, dict[str, np.ndarray]]:
-    """Read a tidy CSV written by :func:`write_csv`.
+def read_csv(path: str | os.PathLike, with_units: bool = False) -> tuple[Any, ...]:
+    """Read a tidy CSV written by :func:`write_csv` (also the older header without ``unit``).
 
+    Args:
+        path: The file.
+        with_units: Also return the ``unit`` of each quantity.
     Returns:
-        ``(joint_names, time (T,), quantities)`` with the same array shapes as written.
+        ``(joint_names, time (T,), quantities)`` with the same array shapes as written, and
+        ``units`` (quantity -> unit) with ``with_units``.
     Raises:
         ValueError: wrong header or a malformed row (the message names the line).
     """
     rows: dict[str, dict[tuple[int, str], list[float]]] = {}
     kinds: dict[str, str] = {}
+    units: dict[str, str] = {}
     joints: list[str] = []
     times: dict[int, float] = {}
-    with open(path, newline="", encoding="utf-8") as fh:
-        r = csv.reader(fh)
-        header = next(r, None)
-        if header != _CSV_HEADER:
-            raise ValueError(f"{path}, line 1: header must be {','.join(_CSV_HEADER)}, "
-                             f"got {header}")
-        for line, row in enumerate(r, start=2):
-            if len(row) != len(_CSV_HEADER):
-                raise ValueError(f"{path}, line {line}: {len(row)} fields, expected 8")
-            try:
-                frame, time = int(row[0]), float(row[1])
-                kind = "vector" if row[4] != "" else ("frame" if row[2] == "" else "joint")
-                vals = ([float(v) for v in row[4:7]] if kind == "vector" else [float(row[7])])
-            except ValueError as e:
-                raise ValueError(f"{path}, line {line}: bad number ({e})") from None
-            q, jn = row[3], row[2]
-            if kinds.setdefault(q, kind) != kind:
-                raise ValueError(f"{path}, line {line}: quantity {q!r} mixes row kinds")
-            if kind != "frame" and jn not in joints:
-                joints.append(jn)
-            times[frame] = time
-            rows.setdefault(q, {})[(frame, jn)] = vals
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            r = csv.reader(fh)
+            header = next(r, None)
+            if header not in (_CSV_HEADER, _OLD_CSV_HEADER):
+                raise ValueError(f"{path}, line 1: header must be {','.join(_CSV_HEADER)}, "
+                                 f"got {header}")
+            old = header == _OLD_CSV_HEADER
+            for line, row in enumerate(r, start=2):
+                if old:
+                    row = row[:4] + [""] + row[4:]
+                if len(row) != len(_CSV_HEADER):
+                    raise ValueError(f"{path}, line {line}: {len(row) - old} fields, "
+                                     f"expected {len(header)}")
+                try:
+                    frame, time = int(row[0]), float(row[1])
+                    kind = "vector" if row[5] != "" else ("frame" if row[2] == "" else "joint")
+                    vals = [float(v) for v in row[5:8]] if kind == "vector" else [float(row[8])]
+                except ValueError as e:
+                    raise ValueError(f"{path}, line {line}: bad number ({e})") from None
+                q, jn = row[3], row[2]
+                if kinds.setdefault(q, kind) != kind:
+                    raise ValueError(f"{path}, line {line}: quantity {q!r} mixes row kinds")
+                units.setdefault(q, row[4])
+                if kind != "frame" and jn not in joints:
+                    joints.append(jn)
+                times[frame] = time
+                rows.setdefault(q, {})[(frame, jn)] = vals
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise ValueError(f"{path}: not a readable CSV file ({e})") from None
     n = len(times)
     if sorted(times) != list(range(n)):
         raise ValueError(f"{path}: frames must be 0..T-1 without gaps")
@@ -257,7 +294,8 @@ def read_csv(path: str | os.PathLike) -> tuple[list[str], np.ndarray, dict[str, 
             idx = (f,) if kind == "frame" else (f, joints.index(jn))
             a[idx] = vals if kind == "vector" else vals[0]
         out[q] = a
-    return joints, np.array([times[f] for f in range(n)]), out
+    time_arr = np.array([times[f] for f in range(n)])
+    return (joints, time_arr, out, units) if with_units else (joints, time_arr, out)
 
 
 def write_motion_csv(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
@@ -275,6 +313,8 @@ def write_motion_csv(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
     q: dict[str, torch.Tensor | None] = {"position": m["positions"], "angle": m["angles"],
          "global_rotvec": rotmat_to_rotvec(m["global_rotations"]),
          "angular_velocity": angular_velocity(m["global_rotations"], fps)}
+    units = {"position": skeleton.config.units, "angle": "rad", "global_rotvec": "rad",
+             "angular_velocity": "rad/s", "frame_loss": "rad"}
     if frame_loss is not None:
         q["frame_loss"] = _tensor(frame_loss, "frame_loss")
-    write_csv(path, skeleton.joint_names, fps, q, overwrite=overwrite)
+    write_csv(path, skeleton.joint_names, fps, q, overwrite=overwrite, units=units)

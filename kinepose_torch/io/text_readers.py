@@ -11,18 +11,44 @@ raises ``ValueError`` naming the file and line.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..core.motion import check_fps
 from ..keypoints.formats import KeypointFormat
 
-__all__ = ["CONF_KEYS", "read_text_keypoints", "read_csv_keypoints", "read_trc_keypoints"]
+__all__ = ["CONF_KEYS", "read_text_keypoints", "read_csv_keypoints", "read_trc_keypoints",
+           "read_text", "fps_from_time"]
 
 CONF_KEYS = ("confidence", "scores", "score", "visibility", "conf")
 """Column / key names read as per-keypoint confidence."""
+_MAX_CELLS = 50_000_000  # a tidy CSV naming more (frame, keypoint) pairs is refused
+
+
+def read_text(path: Path) -> str:
+    """The file's text, UTF-8 (a byte-order mark is dropped); ``ValueError`` otherwise."""
+    try:
+        return path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not UTF-8 text (byte {e.start}: "
+                         f"{e.object[e.start:e.start + 1]!r}); is it a binary file?") from None
+
+
+def fps_from_time(time: np.ndarray) -> float | None:
+    """Frame rate from a time column ``(T,)`` in seconds: ``1 / median step`` when the
+    times are finite and increase; ``None`` otherwise (or for one frame)."""
+    t = np.asarray(time, dtype=float)
+    if t.size < 2 or not np.isfinite(t).all():
+        return None
+    dt = np.diff(t)
+    if not (dt > 0).all():
+        return None
+    fps = 1.0 / float(np.median(dt))
+    return fps if math.isfinite(fps) and fps > 0 else None
 
 
 def _float(text: str, where: str) -> float:
@@ -31,7 +57,8 @@ def _float(text: str, where: str) -> float:
     try:
         return float(text)
     except ValueError:
-        raise ValueError(f"{where}: not a number: {text!r}") from None
+        shown = text if len(text) <= 40 else text[:37] + "..."
+        raise ValueError(f"{where}: not a number: {shown!r}") from None
 
 
 def read_text_keypoints(path: Path, fmt: KeypointFormat | None,
@@ -41,7 +68,7 @@ def read_text_keypoints(path: Path, fmt: KeypointFormat | None,
     blocks: list[tuple[int, list[list[float]]]] = []  # (first line, rows)
     current: list[list[float]] = []
     start = 1
-    for lineno, line in enumerate(path.read_text().splitlines() + [""], 1):
+    for lineno, line in enumerate(read_text(path).splitlines() + [""], 1):
         text = line.split("#", 1)[0].strip()
         if not text:
             if current:
@@ -81,8 +108,10 @@ def _find(header: list[str], names: tuple[str, ...]) -> int | None:
 def read_csv_keypoints(path: Path, fmt: KeypointFormat | None,
                        num_keypoints: int | None = None, **_: Any) -> tuple[Any, ...]:
     """CSV keypoints, tidy or wide layout, with or without a header (see :mod:`.readers`)."""
-    with open(path, newline="") as fh:
-        rows = [r for r in csv.reader(fh)]
+    try:
+        rows = list(csv.reader(io.StringIO(read_text(path), newline="")))
+    except csv.Error as e:
+        raise ValueError(f"{path}: not a readable CSV file ({e})") from None
     numbered = [(i, r) for i, r in enumerate(rows, 1) if any(c.strip() for c in r)]
     if not numbered:
         raise ValueError(f"{path}: empty CSV")
@@ -104,7 +133,8 @@ def read_csv_keypoints(path: Path, fmt: KeypointFormat | None,
     body = numbered[1:]
     ix, iy, iz = (_find(header, (a,)) for a in ("x", "y", "z"))
     if None not in (ix, iy, iz):
-        return _tidy(path, header, body, (ix, iy, iz), fmt) + ({"layout": "tidy"},)
+        pts, conf, names, meta = _tidy(path, header, body, (ix, iy, iz), fmt)
+        return pts, conf, names, {**meta, "layout": "tidy"}
     cols: dict[str, dict[str, int]] = {}
     for c, h in enumerate(header):
         h = h.strip()
@@ -156,9 +186,12 @@ def _tidy(path: Path, header: list[str], body: list, ixyz: tuple, fmt: KeypointF
     if fi is None or ki is None:
         raise ValueError(f"{path}: tidy CSV needs columns 'frame' and 'keypoint' (or 'joint'); "
                          f"header: {header}")
+    ti = _find(header, ("time", "t"))
     records: list[tuple[int, str, list[float], float | None]] = []
     frames: dict[int, int] = {}
     names: dict[str, int] = {}
+    seen: dict[tuple[int, str], int] = {}
+    times: dict[int, float] = {}
     for lineno, row in body:
         where = f"{path}:{lineno}"
         if len(row) < len(header):
@@ -167,10 +200,19 @@ def _tidy(path: Path, header: list[str], body: list, ixyz: tuple, fmt: KeypointF
         if not math.isfinite(f) or f != int(f):
             raise ValueError(f"{where}: column 'frame' must be an integer, got {row[fi]!r}")
         name = row[ki].strip()
+        if (int(f), name) in seen:
+            raise ValueError(f"{where}: frame {int(f)} keypoint {name!r} repeats line "
+                             f"{seen[(int(f), name)]}")
+        seen[(int(f), name)] = lineno
         frames.setdefault(int(f), len(frames))
         names.setdefault(name, len(names))
         vals = [_float(row[c], where) for c in ixyz]
+        if ti is not None:
+            times.setdefault(int(f), _float(row[ti], where))
         records.append((int(f), name, vals, _float(row[ci], where) if ci is not None else None))
+    if len(frames) * len(names) > _MAX_CELLS:
+        raise ValueError(f"{path}: {len(frames)} frames x {len(names)} keypoints is too many "
+                         f"for {len(records)} rows")
     order = sorted(frames)
     fpos = {f: i for i, f in enumerate(order)}
     pts = np.full((len(order), len(names), 3), np.nan)
@@ -179,12 +221,13 @@ def _tidy(path: Path, header: list[str], body: list, ixyz: tuple, fmt: KeypointF
         pts[fpos[f], names[name]] = vals
         if conf is not None:
             conf[fpos[f], names[name]] = c
-    return pts, conf, list(names)
+    meta = {"time": np.asarray([times[f] for f in order])} if ti is not None else {}
+    return pts, conf, list(names), meta
 
 
 def read_trc_keypoints(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ...]:
     """OpenSim ``.trc`` marker file (header rows, then ``Frame# Time x y z ...`` rows)."""
-    lines = path.read_text().splitlines()
+    lines = read_text(path).splitlines()
     if len(lines) < 5 or not lines[0].startswith("PathFileType"):
         raise ValueError(f"{path}:1: not a TRC file (expected 'PathFileType' on line 1)")
     split = (lambda s: s.split("\t")) if "\t" in lines[3] else (lambda s: s.split())
@@ -195,7 +238,11 @@ def read_trc_keypoints(path: Path, fmt: KeypointFormat | None, **_: Any) -> tupl
     for k in ("DataRate", "NumMarkers"):
         if k not in head:
             raise ValueError(f"{path}:2: key {k!r} missing from the header")
-    n = int(_float(head["NumMarkers"], f"{path}:3"))
+    nm = _float(head["NumMarkers"], f"{path}:3")
+    if not (math.isfinite(nm) and nm == int(nm) and 1 <= nm <= 100_000):
+        raise ValueError(f"{path}:3: NumMarkers must be a positive integer, got "
+                         f"{head['NumMarkers']!r}")
+    n = int(nm)
     names = [s.strip() for s in split(lines[3])[2:] if s.strip()]
     if len(names) != n:
         raise ValueError(f"{path}:4: {len(names)} marker names, NumMarkers says {n}")
@@ -211,7 +258,8 @@ def read_trc_keypoints(path: Path, fmt: KeypointFormat | None, **_: Any) -> tupl
         rows.append([_float(x, f"{path}:{lineno}") for x in f[2:2 + 3 * n]])
     if not rows:
         raise ValueError(f"{path}: no data rows")
-    meta = {"fps": _float(head["DataRate"], f"{path}:3"), "time": np.asarray(times)}
+    meta = {"fps": check_fps(_float(head["DataRate"], f"{path}:3"), f"{path}:3: DataRate"),
+            "time": np.asarray(times)}
     if "Units" in head:
         meta["units"] = head["Units"].strip().lower()
     return np.asarray(rows).reshape(len(rows), n, 3), None, names, meta

@@ -35,7 +35,8 @@ from .formats import (
 )
 
 __all__ = ["UNIT_SCALE", "axis_vector", "default_forward", "frame_rotation", "frame_defaults",
-           "to_skeleton_frame", "estimate_up_axis", "check_up_axis", "check_handedness"]
+           "to_skeleton_frame", "estimate_up_axis", "up_axis_angle", "check_up_axis",
+           "check_handedness"]
 
 """Metres per unit; ``"normalized"`` is kept as is (the fit is scale-free)."""
 
@@ -201,6 +202,27 @@ def estimate_up_axis(points: Any, fmt: str | KeypointFormat) -> tuple[str | None
     return ("-" if d[k] < 0 else "") + "xyz"[k], d
 
 
+def up_axis_angle(points: Any, up_axis: str, fmt: str | KeypointFormat
+                  ) -> tuple[str | None, float | None]:
+    """The data's nearest up axis and its angle (degrees) from ``up_axis``.
+
+    Args:
+        points: ``(..., K, 3)`` in ``fmt`` order, in the input frame.
+        up_axis: The option to compare with.
+        fmt: The format.
+
+    Returns:
+        ``(axis name, angle)``; ``(None, None)`` when the data do not determine it.
+    """
+    u = axis_vector(up_axis, "up_axis")
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        est, d = estimate_up_axis(points, fmt)
+    if est is None:
+        return None, None
+    return est, float(np.degrees(np.arctan2(np.linalg.norm(np.cross(d, u)), d @ u)))
+
+
 def check_up_axis(points: Any, up_axis: str, fmt: str | KeypointFormat,
                   tolerance_deg: float = 60.0) -> str | None:
     """Warn (``UserWarning``) when the data's up direction disagrees with ``up_axis``.
@@ -214,11 +236,9 @@ def check_up_axis(points: Any, up_axis: str, fmt: str | KeypointFormat,
     Returns:
         The estimated up axis (``None`` when the data do not determine it).
     """
-    u = axis_vector(up_axis, "up_axis")
-    est, d = estimate_up_axis(points, fmt)
-    if est is None:
+    est, ang = up_axis_angle(points, up_axis, fmt)
+    if est is None or ang is None:
         return None
-    ang = float(np.degrees(np.arctan2(np.linalg.norm(np.cross(d, u)), d @ u)))
     if ang > tolerance_deg:
         warnings.warn(f"up_axis={up_axis!r} disagrees with the data: the mean hip->thorax/head "
                       f"direction is {ang:.0f} deg away from it and closest to {est!r}; pass "

@@ -248,6 +248,7 @@ def write_skeleton_yaml(config: SkeletonConfig, path: str | Path, overwrite: boo
         FileExistsError: ``path`` exists and ``overwrite`` is false.
         ValueError: the suffix is not ``.yaml`` / ``.yml``.
     """
+
     path = Path(path)
     if path.suffix not in (".yaml", ".yml"):
         raise ValueError(f"path: a skeleton YAML must end in .yaml or .yml, got {path}")

@@ -1,0 +1,126 @@
+"""Keypoints and confidences as :meth:`KinePose.fit` needs them, or a clear ``ValueError``.
+
+:func:`prepare_points` accepts numpy arrays and torch tensors of real numbers (any float or
+integer dtype, any strides, any scale and offset) and refuses what cannot be fitted, naming
+the argument: complex, bool, object, sparse, half-precision tensors (the solvers' linear
+algebra needs float32 or float64), wrong shapes, nothing finite, every frame's keypoints
+coincident (e.g. all zeros), confidences that are negative, infinite or zero everywhere.
+
+The fit compares link directions only, so it is invariant to translation and scale. The
+points are therefore centred (per sequence, at the median of their finite coordinates) and
+scaled (by their largest deviation from it) **in float64 before** the cast to the working
+dtype: a float64 clip 10 km from the origin or at 1e±30 scale loses nothing in float32, and
+a float32 tensor of 1e30 does not overflow when squared. A coordinate that is NaN or ±inf
+makes its keypoint missing (NaN); a keypoint with zero (or NaN) confidence is missing too;
+a frame whose observed keypoints all coincide has nothing to fit and becomes missing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+__all__ = ["prepare_points", "prepare_confidence"]
+
+_COINCIDENT = 1e-12  # relative spread below which a frame's keypoints count as one point
+
+
+def _as_tensor(x, name: str, default_dtype: torch.dtype) -> torch.Tensor:
+    """``x`` as a float64 tensor (numpy input) or as is (float tensors), checked."""
+    if isinstance(x, np.ndarray):
+        if x.dtype == bool or np.iscomplexobj(x) or not np.issubdtype(x.dtype, np.number):
+            raise ValueError(f"{name}: expected a real numeric array, got dtype {x.dtype}")
+        return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float64))
+    if not torch.is_tensor(x):
+        raise ValueError(f"{name}: expected a tensor or array, got {type(x).__name__}")
+    if x.layout != torch.strided:
+        raise ValueError(f"{name}: sparse tensors ({x.layout}) are not supported; pass "
+                         f"{name}.to_dense() (missing keypoints as NaN, not as zeros)")
+    if x.is_complex() or x.dtype == torch.bool:
+        raise ValueError(f"{name}: expected real numbers, got dtype {x.dtype}")
+    if x.dtype in (torch.float16, torch.bfloat16):
+        raise ValueError(f"{name}: dtype {x.dtype} is not supported (the solvers need float32 "
+                         f"or float64); pass {name}.float()")
+    if not x.is_floating_point():
+        return x.to(default_dtype)
+    return x
+
+
+def prepare_points(points, dtype: torch.dtype) -> tuple[torch.Tensor, bool]:
+    """Checked, centred and scaled keypoints.
+
+    Args:
+        points: ``(T, K, 3)`` or ``(B, T, K, 3)`` array or tensor (NaN = missing).
+        dtype: Working dtype for numpy and integer inputs (float tensors keep theirs).
+
+    Returns:
+        ``(points (B, T, K, 3), squeezed)``: the working dtype, on the input's device,
+        centred and scaled per sequence (see module doc), NaN where missing; ``squeezed``
+        says the input had no batch dim.
+
+    Raises:
+        ValueError: see module doc.
+    """
+    x = _as_tensor(points, "points", dtype)
+    out_dtype = dtype if isinstance(points, np.ndarray) else x.dtype
+    if x.dim() not in (3, 4) or x.shape[-1] != 3:
+        raise ValueError(f"points: expected shape (T, K, 3) or (B, T, K, 3), got "
+                         f"{tuple(x.shape)}")
+    if x.numel() == 0:
+        raise ValueError(f"points: empty input of shape {tuple(x.shape)}")
+    squeeze = x.dim() == 3
+    x = (x.unsqueeze(0) if squeeze else x).to(torch.float64)
+    finite = torch.isfinite(x).all(-1, keepdim=True)
+    if not bool(finite.any()):
+        raise ValueError("points: no finite keypoint (all NaN or inf)")
+    x = torch.where(finite, x, torch.full_like(x, float("nan")))
+    b = x.shape[0]
+    flat = x.reshape(b, -1, 3)
+    centre = flat.nanmedian(dim=1).values  # (B, 3); NaN for a sequence with nothing finite
+    dev = (flat - centre[:, None]).abs().nan_to_num(nan=0.0, posinf=0.0)
+    scale = dev.amax(dim=(1, 2))  # (B,)
+    scale = torch.where(scale > 0, scale, torch.ones_like(scale))
+    x = (x - centre[:, None, None, None]) / scale[:, None, None, None]
+    # frames whose observed keypoints coincide carry no direction: missing
+    spread = (x - x.nanmean(dim=2, keepdim=True)).abs().nan_to_num(nan=0.0).amax(dim=(2, 3))
+    flat_frame = spread <= _COINCIDENT  # (B, T)
+    if bool(flat_frame.all()):
+        raise ValueError("points: in every frame all keypoints coincide (e.g. all zeros): "
+                         "no link direction to fit")
+    x = torch.where(flat_frame[..., None, None], torch.full_like(x, float("nan")), x)
+    return x.to(out_dtype), squeeze
+
+
+def prepare_confidence(confidence, points: torch.Tensor, squeezed: bool) -> torch.Tensor:
+    """Checked confidences ``(B, T, K)`` in the points' dtype; NaN -> 0.
+
+    Args:
+        confidence: ``(T, K)`` / ``(B, T, K)`` weights >= 0 (array, tensor or bool mask).
+        points: The prepared ``(B, T, K, 3)`` points.
+        squeezed: Whether ``points`` had no batch dim (``confidence`` neither, then).
+
+    Raises:
+        ValueError: wrong shape or dtype, negative or infinite values, no keypoint with a
+            positive confidence.
+    """
+    if isinstance(confidence, np.ndarray) and confidence.dtype == bool:
+        confidence = confidence.astype(np.float64)
+    elif torch.is_tensor(confidence) and confidence.dtype == torch.bool:
+        confidence = confidence.double()
+    c = _as_tensor(confidence, "confidence", torch.float64).to(device=points.device,
+                                                              dtype=torch.float64)
+    if squeezed:
+        c = c.unsqueeze(0)
+    if tuple(c.shape) != tuple(points.shape[:-1]):
+        raise ValueError(f"confidence: expected shape {tuple(points.shape[:-1])}"
+                         f"{' (without the batch dim)' if squeezed else ''}, got "
+                         f"{tuple(c.shape[1:] if squeezed else c.shape)}")
+    if bool((c < 0).any()) or bool(torch.isinf(c).any()):
+        raise ValueError("confidence: must be finite and >= 0 (NaN = unknown = 0), got values "
+                         f"in [{float(c.nan_to_num(nan=0).min()):g}, "
+                         f"{float(c.nan_to_num(nan=0).max()):g}]")
+    c = c.nan_to_num(nan=0.0)
+    observed = torch.isfinite(points).all(-1)
+    if not bool(((c > 0) & observed).any()):
+        raise ValueError("confidence: zero (or NaN) for every observed keypoint; nothing to fit")
+    return c.to(points.dtype)
