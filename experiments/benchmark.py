@@ -116,7 +116,7 @@ def real_clip(models, methods, slsqp_frames, log) -> dict:
     if not REAL_CLIP.exists():
         log(f"real clip {REAL_CLIP} absent: skipped")
         return {"skipped": f"{REAL_CLIP} absent"}
-    clip = np.load(REAL_CLIP)
+    clip = np.load(REAL_CLIP, allow_pickle=False)
     rows = []
     slsqp_fps = None
     for (dev, dt), model in models.items():

@@ -256,3 +256,148 @@ def test_real_videopose3d_file():
     got, meta = read_keypoints(path, "h36m17")
     assert got.shape == (900, 17, 3) and np.isfinite(got).all()
     assert meta["format"] == "h36m17"
+
+
+# ---------------------------------------------------------------- fuzz-campaign regressions
+def test_npy_npz_that_numpy_cannot_load_are_one_clear_error(tmp_path, pts):
+    cases = {
+        "empty.npy": b"",
+        "empty.npz": b"",
+        "trunc.npy": b"\x93NUMPY\x01\x00v\x00{'descr': '<f8'",
+        "corrupt.npz": b"PK\x03\x04\x14\x00garbage",
+    }
+    for name, content in cases.items():
+        (tmp_path / name).write_bytes(content)
+    np.save(tmp_path / "objects.npy", np.array([{"x": 1}] * 3, dtype=object), allow_pickle=True)
+    np.savez(tmp_path / "objects.npz", keypoints=np.array([None, 1], dtype=object))
+    np.save(tmp_path / "arr.npz.npy", pts)
+    (tmp_path / "arr.npz").write_bytes((tmp_path / "arr.npz.npy").read_bytes())
+    np.savez(tmp_path / "zip.npz", keypoints=pts)
+    (tmp_path / "zip.npy").write_bytes((tmp_path / "zip.npz").read_bytes())
+    for name in list(cases) + ["objects.npy", "objects.npz", "arr.npz", "zip.npy"]:
+        with pytest.raises(ValueError, match=name.replace(".", r"\.")) as e:
+            read_keypoints(tmp_path / name)
+        assert "\n" not in str(e.value)
+    with pytest.raises(ValueError, match="never unpickled"):
+        read_keypoints(tmp_path / "objects.npy")
+
+
+@pytest.mark.parametrize(("arr", "match"), [
+    (np.zeros((2, 17, 3), complex), "complex"),
+    (np.zeros((2, 17, 3), bool), "dtype bool"),
+    (np.zeros((0, 17, 3)), "empty"),
+    (np.zeros((2, 0, 3)), "empty"),
+    (np.zeros((2, 17, 3, 1)), r"\(T, K, 3\)"),
+    (np.array(["a", "b", "c"]), "numeric"),
+])
+def test_npy_odd_arrays(tmp_path, arr, match):
+    np.save(tmp_path / "a.npy", arr)
+    with pytest.raises(ValueError, match=match):
+        read_keypoints(tmp_path / "a.npy")
+
+
+def test_npy_float16_int_and_negative_strides(tmp_path, pts):
+    np.save(tmp_path / "h.npy", pts.astype(np.float16))
+    got = read_keypoints(tmp_path / "h.npy")[0]
+    assert got.dtype == np.float64 and np.allclose(got, pts, rtol=1e-2, atol=0.1)
+    np.save(tmp_path / "i.npy", pts.astype(np.int32))
+    assert read_keypoints(tmp_path / "i.npy")[0].dtype == np.float64
+    np.save(tmp_path / "r.npy", pts[::-1])
+    np.testing.assert_array_equal(read_keypoints(tmp_path / "r.npy")[0], pts[::-1])
+
+
+def test_npz_bad_fps_and_names(tmp_path, pts):
+    for fps in (0.0, -3.0, np.nan, True, "fast"):
+        np.savez(tmp_path / "a.npz", keypoints=pts, fps=np.array(fps))
+        with pytest.raises(ValueError, match="fps"):
+            read_keypoints(tmp_path / "a.npz")
+    np.savez(tmp_path / "b.npz", keypoints=pts, keypoint_names=np.array(["a", "b"]))
+    with pytest.raises(ValueError, match="2 names for 17 keypoints"):
+        read_keypoints(tmp_path / "b.npz")
+
+
+def test_text_files_that_are_not_utf8(tmp_path):
+    for suffix in (".txt", ".csv", ".json", ".trc"):
+        p = tmp_path / f"bin{suffix}"
+        p.write_bytes(b"1 2 3\n\xff\xfe\x00\x81 binary")
+        with pytest.raises(ValueError, match="not UTF-8"):
+            read_keypoints(p)
+    bom = tmp_path / "bom.txt"
+    bom.write_bytes(b"\xef\xbb\xbf1 2 3\n")
+    assert read_keypoints(bom, num_keypoints=1)[0].shape == (1, 1, 3)
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+    ('{"fps": null, "frames": [[[1, 2, 3]]]}', None),
+    ('{"fps": true, "frames": [[[1, 2, 3]]]}', "frame rate"),
+    ('{"fps": 0, "frames": [[[1, 2, 3]]]}', "frame rate"),
+    ('{"fps": "50", "frames": [[[1, 2, 3]]]}', "frame rate"),
+    ('{"fps": 1e999, "frames": [[[1, 2, 3]]]}', "frame rate"),
+    ('[[[1, 2, ' + "9" * 400 + ']]]', "non-numeric"),
+    ('[[[1, 2, ' + "9" * 5000 + ']]]', "JSON"),
+    ('[[[1, 2, true]]]', "non-numeric"),
+    ('[[["1", 2, 3]]]', "non-numeric"),
+    ('"just a string"', "list of frames"),
+    ('{"frames": {"a": 1}}', "list of frames"),
+])
+def test_odd_json(tmp_path, text, match):
+    p = tmp_path / "a.json"
+    p.write_text(text)
+    if match is None:
+        got, meta = read_keypoints(p)
+        assert got.shape == (1, 1, 3) and "fps" not in meta
+        return
+    with pytest.raises(ValueError, match=match) as e:
+        read_keypoints(p)
+    assert len(str(e.value)) < 300
+
+
+def test_trc_bad_header_values(tmp_path, pts):
+    _write_trc(tmp_path / "a.trc", pts, list(H36M.keypoints))
+    good = (tmp_path / "a.trc").read_text().splitlines()
+    for value, match in (("inf", "NumMarkers"), ("nan", "NumMarkers"), ("-2", "NumMarkers"),
+                         ("1.5", "NumMarkers")):
+        lines = good.copy()
+        lines[2] = lines[2].replace("\t17\t", f"\t{value}\t")
+        (tmp_path / "b.trc").write_text("\n".join(lines))
+        with pytest.raises(ValueError, match=match):
+            read_keypoints(tmp_path / "b.trc")
+    lines = good.copy()
+    lines[2] = "0\t" + lines[2].split("\t", 1)[1]  # DataRate 0
+    (tmp_path / "c.trc").write_text("\n".join(lines))
+    with pytest.raises(ValueError, match="DataRate"):
+        read_keypoints(tmp_path / "c.trc")
+
+
+def test_csv_field_limit_duplicates_and_time(tmp_path, pts):
+    p = tmp_path / "big.csv"
+    p.write_text("x,y,z\n" + "1" * 200_000 + ",2,3\n")
+    with pytest.raises(ValueError, match=r"big\.csv"):
+        read_keypoints(p)
+    rows = ["frame,time,keypoint,x,y,z"] + [
+        f"{f},{f / 25},{n},{pts[f, k, 0]},{pts[f, k, 1]},{pts[f, k, 2]}"
+        for f in range(4) for k, n in enumerate(H36M.keypoints)]
+    (tmp_path / "t.csv").write_text("\n".join(rows) + "\n")
+    got, meta = read_keypoints(tmp_path / "t.csv", "h36m17")
+    np.testing.assert_allclose(meta["time"], np.arange(4) / 25)
+    (tmp_path / "d.csv").write_text("\n".join(rows + [rows[3]]) + "\n")
+    with pytest.raises(ValueError, match=r"d\.csv:70: frame 0 keypoint 'RKnee' repeats line 4"):
+        read_keypoints(tmp_path / "d.csv")
+
+
+def test_c3d_without_units(tmp_path, pts, monkeypatch):
+    c3d = pytest.importorskip("c3d")
+    import warnings
+    w = c3d.Writer(point_rate=60.0, point_units="mm")
+    w.add_frames([(np.hstack([pts[f], np.zeros((17, 2))]).astype(np.float32), np.array([]))
+                  for f in range(4)])
+    w.set_point_labels(list(H36M.keypoints))
+    with open(tmp_path / "a.c3d", "wb") as fh, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        w.write(fh)
+    real = c3d.Reader.get
+    monkeypatch.setattr(c3d.Reader, "get", lambda self, key, *a: None if key == "POINT:UNITS"
+                        else real(self, key, *a))
+    got, meta = read_keypoints(tmp_path / "a.c3d", "h36m17")
+    assert "units" not in meta and meta["fps"] == 60.0 and got.shape == (4, 17, 3)

@@ -154,7 +154,7 @@ def test_real_videopose3d_is_z_up_without_warning():
     path = DATA / "videopose3d_h36m17.npy"
     if not path.is_file():
         pytest.skip(f"{path} absent")
-    pts = np.load(path)
+    pts = np.load(path, allow_pickle=False)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert check_up_axis(pts, "z", "h36m17") == "z"

@@ -172,7 +172,7 @@ def test_real_videopose3d_lengths_are_plausible():
         pytest.skip(f"{path} absent")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        out, rep = scale_skeleton("kinepose19", np.load(path), "h36m17")
+        out, rep = scale_skeleton("kinepose19", np.load(path, allow_pickle=False), "h36m17")
     link = {(k.parent, k.child): k for k in rep.links}
     for seg in [("HipR", "KneeR"), ("HipL", "KneeL"), ("KneeR", "AnkleR")]:
         assert 0.35 < link[seg].length < 0.55 and link[seg].iqr < 0.05

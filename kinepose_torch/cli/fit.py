@@ -1,224 +1,238 @@
-"""``kinepose fit``, ``formats`` and ``plot`` (see :mod:`kinepose_torch.cli.main`)."""
+"""``kinepose fit``: read a keypoint file, check and convert it, fit once, write every output.
+
+One input gives any number of outputs (``--out a.bvh --out a.mot --out a.npz``) from one fit.
+Every output is checked before the input is read (suffix, folder, ``--force``, not the input
+itself) and written through a temporary file; ``--save-skeleton`` is written after them, so a
+failed fit leaves nothing behind. The units and up axis are checked against the subject's
+anatomy (:mod:`kinepose_torch.keypoints.anatomy`): implausible values are an error unless
+the option was given explicitly (then a warning). Folder mode is in :mod:`.batch`.
+"""
 
 from __future__ import annotations
 
 import argparse
-import sys
+import math
 import time
-from dataclasses import dataclass
+import warnings
 from pathlib import Path
 from typing import Any
 
-from ..core.units import KEYPOINT_UNITS, UNIT_M
-from ..ik.fitter import MODES
-from ..ik.solvers import METHODS
-from ..io.placement import UP_CHOICES
-from ..io.readers import READERS
-from ..keypoints.formats import AXES
+from .options import (
+    IN_TYPES,
+    OUT_TYPES,
+    add_fit_parsers,
+    check_device,
+    check_fit_options,
+    resolve_mode,
+)
 
-__all__ = ["add_fit_parsers", "run_command", "fit_file", "fit_path", "export_fitted", "FittedClip",
-           "check_output", "input_files"]
+__all__ = ["add_fit_parsers", "run_command", "fit_file", "single_outputs", "IN_TYPES",
+           "OUT_TYPES", "DEFAULT_FPS"]
 
-OUT_TYPES = (".bvh", ".mot", ".npz", ".csv")  # what _export writes
-IN_TYPES = tuple(READERS)
 DEFAULT_FPS = 50.0  # when neither --fps nor the file gives a frame rate
 ON_BOUND_TOL = 1e-4  # rad: a parameter this close to a ROM bound counts as on it
-
-
-def add_fit_parsers(sub: Any) -> None:
-    """Add the ``fit``, ``formats`` and ``plot`` sub-commands."""
-    f = sub.add_parser(
-        "fit", help="fit a keypoint file (or every file in a folder) and export the motion",
-        description="Fit the skeleton to 3D keypoints and write joint orientations. INPUT is a "
-                    f"keypoint file ({' '.join(IN_TYPES)}) or a folder of them; "
-                    f"OUT a file ({' '.join(OUT_TYPES)}) or, for a folder, an output folder.")
-    f.add_argument("input", help="keypoint file or folder")
-    f.add_argument("--out", required=True, help="output file (.bvh/.mot/.npz/.csv) or folder")
-    f.add_argument("--ext", default="bvh", choices=[e[1:] for e in OUT_TYPES],
-                   help="output type in folder mode (default bvh)")
-    f.add_argument("--format", default=None,
-                   help="keypoint format of the input: a name (see `kinepose formats`) or a "
-                        "format YAML (e.g. a marker-to-keypoint mapping for .trc/.c3d); "
-                        "default h36m17, for .bvh chosen from its joint names")
-    f.add_argument("--skeleton", default="kinepose19",
-                   help="built-in skeleton name or skeleton YAML path (default kinepose19)")
-    f.add_argument("--mode", choices=MODES, default=None,
-                   help="algorithm: frame (paper 1a/1b), patch (paper 2), sequence (default)")
-    f.add_argument("--temporal", action="store_true",
-                   help="temporal fit: patches with --patch M, else the whole sequence")
-    f.add_argument("--warm-start", action="store_true", help="frame mode: start from the "
-                   "previous frame (paper 1b)")
-    f.add_argument("--patch", type=int, default=None, help="patch size M (implies --mode patch)")
-    f.add_argument("--lambda", dest="lam", type=float, default=None,
-                   help="temporal weight lambda, motion-scaled (default 0.5 sequence, 0.1 patch)")
-    f.add_argument("--method", default="lm", choices=METHODS,
-                   help="solver (default lm)")
-    f.add_argument("--fps", type=float, default=None,
-                   help="frame rate (default: from the file, else 50)")
-    f.add_argument("--up-axis", choices=AXES[:6], default=None,
-                   help="input up axis (default: the format's)")
-    f.add_argument("--forward-axis", choices=AXES[:6], default=None,
-                   help="input forward axis (default: the format's)")
-    f.add_argument("--units", choices=KEYPOINT_UNITS, default=None,
-                   help="input units (default: the file's or the format's)")
-    f.add_argument("--out-units", choices=tuple(UNIT_M), default="m",
-                   help="units of BVH offsets / translations (default m)")
-    f.add_argument("--bvh-up", choices=UP_CHOICES, default="y",
-                   help="BVH output: up axis of the file (default y, as Blender and "
-                        "MotionBuilder expect; z keeps ours)")
-    f.add_argument("--no-scale", action="store_true",
-                   help="keep the skeleton's link lengths (default: scale them to the subject)")
-    f.add_argument("--save-skeleton", default=None,
-                   help="also write the subject-scaled skeleton YAML here")
-    f.add_argument("--key", default=None, help=".npz input: the array name")
-    f.add_argument("--online", action="store_true", help="fit causally frame by frame with "
-                   "KinePoseStream (as a live stream would; --lag frames of delay)")
-    f.add_argument("--lag", type=int, default=0, help="--online: frames of delay (default 0)")
-    f.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
-    f.add_argument("--float64", action="store_true", help="fit in float64 (default float32)")
-    f.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    from .fit_distributed import add_distributed_arguments
-
-    add_distributed_arguments(f)
-
-    fm = sub.add_parser("formats", help="list the keypoint formats and their defaults")
-    fm.add_argument("name", nargs="?", help="show one format's keypoints")
-
-    pl = sub.add_parser("plot", help="plot a fitted motion (.npz written by `kinepose fit`)")
-    pl.add_argument("input", help=".npz from `kinepose fit --out X.npz`")
-    pl.add_argument("--out", required=True, help="output folder for the PNG / GIF files")
-    pl.add_argument("--frames", default=None,
-                    help="comma-separated frames for the 3D views (default: 4 spread frames)")
-    pl.add_argument("--animate", action="store_true", help="also write an animation (GIF)")
-    pl.add_argument("--force", action="store_true", help="overwrite existing outputs")
 
 
 def run_command(args: argparse.Namespace) -> int:
     """Dispatch ``fit`` / ``formats`` / ``plot``."""
     if args.command == "formats":
-        return _formats(args)
+        from .plot import formats_command
+
+        return formats_command(args)
     if args.command == "plot":
-        return _plot(args)
-    return _fit(args)
+        from .plot import plot_command
+
+        return plot_command(args)
+    return fit_command(args)
 
 
-def _formats(args: argparse.Namespace) -> int:
-    from ..keypoints.formats import list_formats, load_keypoint_format
-    from ..keypoints.reference_frames import frame_defaults
+def fit_command(args: argparse.Namespace) -> int:
+    """``kinepose fit INPUT --out ...``: one file, or every keypoint file of a folder."""
+    check_fit_options(args)
+    check_device(args.device)
+    src = Path(args.input)
+    if not src.exists():
+        raise FileNotFoundError(f"{src}: no such file or folder")
+    if src.is_dir():
+        from .batch import fit_folder
 
-    if args.name:
-        fmt = load_keypoint_format(args.name)
-        print(f"{fmt.name}: {fmt.num_keypoints} keypoints")
-        for i, n in enumerate(fmt.keypoints):
-            print(f"  {i:>3} {n}")
-        for n, parts in fmt.derived.items():
-            print(f"  derived {n} = mean({', '.join(parts)})")
-        return 0
-    print(f"{'format':<14}{'K':>4}  {'up':<4}{'forward':<9}{'units':<11}description")
-    for name in list_formats():
-        fmt = load_keypoint_format(name)
-        d = frame_defaults(fmt)
-        print(f"{name:<14}{fmt.num_keypoints:>4}  {str(d.get('up_axis')):<4}"
-              f"{str(d.get('forward_axis')):<9}{str(d.get('units')):<11}"
-              f"{getattr(fmt, 'description', '') or ''}")
-    return 0
+        return fit_folder(src, args)
+    summary = fit_file(src, single_outputs(src, args), args)
+    return 0 if summary else 1
 
 
-def _mode(args: argparse.Namespace) -> tuple[str, int]:
-    if args.patch is not None and args.patch < 1:
-        raise ValueError(f"--patch: must be >= 1, got {args.patch}")
-    mode = args.mode
-    if mode is None:
-        mode = "patch" if args.patch else ("sequence" if args.temporal or not args.warm_start
-                                           else "frame")
-    return mode, args.patch or 5
+def single_outputs(src: Path, args: argparse.Namespace) -> list[Path]:
+    """The outputs of a one-file fit: the ``--out`` files, or ``FOLDER/<stem>.<ext>`` per
+    ``--ext`` when the only ``--out`` is an existing folder."""
+    outs = [Path(o) for o in args.out]
+    if len(outs) == 1 and outs[0].is_dir():
+        return [outs[0] / f"{src.stem}.{e}" for e in (args.ext or ["bvh"])]
+    if args.ext:
+        raise ValueError(f"--ext {args.ext[0]} applies when --out is a folder; name the files "
+                         "instead (--out motion.bvh --out motion.npz)")
+    return outs
 
 
-def fit_file(path: Path, out: Path, args: argparse.Namespace, quiet: bool = False) -> dict:
-    """Fit one keypoint file and write ``out``; returns a summary dict."""
-    check_output(out, args)
-    t0 = time.perf_counter()
-    fitted = fit_path(path, args)
-    export_fitted(out, fitted, args)
-    summary = {"input": str(path), "output": str(out), **fitted.summary,
-               "wall_s": time.perf_counter() - t0}
+def check_outputs(outputs: list[Path], inputs: list[Path], force: bool) -> None:
+    """Validate every output before any work: known suffix, distinct, writable folder, not an
+    existing file without ``--force``, never an input file."""
+    from ..io.atomic import check_writable
+
+    seen: dict[str, Path] = {}
+    ins = {str(p.resolve()) for p in inputs}
+    for out in outputs:
+        if out.suffix.lower() not in OUT_TYPES:
+            raise ValueError(f"--out {out}: unknown output type {out.suffix or '(none)'!r}; "
+                             f"use one of {', '.join(OUT_TYPES)}")
+        key = str(out.resolve())
+        if key in seen:
+            raise ValueError(f"--out {out}: given twice")
+        if key in ins:
+            raise ValueError(f"--out {out}: is the input file; choose another name")
+        seen[key] = out
+        try:
+            check_writable(out, force)
+        except FileExistsError:
+            raise FileExistsError(f"{out} exists; pass --force to overwrite it") from None
+
+
+def _frame_options(args: argparse.Namespace, meta: dict[str, Any], fmt, path: Path
+                   ) -> tuple[str, str | None, str]:
+    from ..keypoints.formats import UNITS
+
+    up = args.up_axis or fmt.default_up_axis
+    fwd = args.forward_axis if args.forward_axis or args.up_axis else fmt.default_forward_axis
+    units = args.units or meta.get("units") or fmt.default_units or "m"
+    if units not in UNITS:
+        raise ValueError(f"{path}: the file gives its units as {units!r}, not one of "
+                         f"{', '.join(UNITS)}; pass --units")
+    return up, fwd, units
+
+
+def _check_anatomy(points, fmt, up: str, units: str, args: argparse.Namespace, path: Path,
+                   notes: list[str]) -> None:
+    """Units and up axis against the subject (error unless the option was explicit)."""
+    from ..keypoints.anatomy import PLAUSIBLE_HEIGHT_M, check_frame
+
+    chk = check_frame(points, fmt, up, units)
+    lo, hi = PLAUSIBLE_HEIGHT_M
+    if chk.units_plausible is False:
+        h = chk.height
+        what = (f"the subject would be {h:.3g} m tall (ankle to head) with --units {units}, "
+                f"implausible for a person (expected {lo:g}-{hi:g} m)")
+        if chk.suggested_units:
+            what += f"; the file looks like {chk.suggested_units}: pass --units " \
+                    f"{chk.suggested_units}"
+        else:
+            what += "; no --units makes it plausible: check the data"
+        if args.units is None:
+            raise ValueError(f"{path}: {what} (or --units {units} to fit it anyway)")
+        notes.append(f"{what}; fitting anyway as --units {units} was given")
+    if chk.up_plausible is False:
+        what = (f"the data's up direction (hips to head) is {chk.up_angle_deg:.0f} deg from "
+                f"--up-axis {up} and closest to {chk.data_up_axis}: pass --up-axis "
+                f"{chk.data_up_axis}")
+        if args.up_axis is None:
+            raise ValueError(f"{path}: {what} (or --up-axis {up} if the subject really lies "
+                             "that way)")
+        notes.append(f"{what}; fitting anyway as --up-axis {up} was given")
+    if chk.mirrored and args.handedness is None:
+        notes.append(f"the keypoints look mirrored (agreement {chk.handedness:.2f}): the input "
+                     "axes are left-handed or left/right labels are swapped; pass "
+                     "--handedness left if the axes are left-handed")
+
+
+def _fps(args: argparse.Namespace, meta: dict[str, Any]) -> tuple[float, str]:
+    from ..io.text_readers import fps_from_time
+
+    if args.fps is not None:
+        return float(args.fps), "--fps"
+    if meta.get("fps") is not None:
+        return float(meta["fps"]), "file"
+    if meta.get("time") is not None:
+        f = fps_from_time(meta["time"])
+        if f is not None:
+            return f, "time column"
+    return DEFAULT_FPS, "default; pass --fps"
+
+
+def fit_file(path: Path, outputs: list[Path], args: argparse.Namespace, quiet: bool = False,
+             echo=print) -> dict:
+    """Fit one keypoint file and write every output; returns a summary dict.
+
+    Warnings (the units/axis notes, and any raised while reading or fitting) are printed as
+    ``kinepose fit: FILE: warning: ...`` and kept in ``summary["warnings"]``.
+
+    Raises:
+        ValueError, FileExistsError: bad options, input or outputs (nothing written).
+    """
+    notes: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        summary = _fit_file(path, outputs, args, notes)
+    for w in caught:
+        if not issubclass(w.category, DeprecationWarning):
+            notes.append(str(w.message))
+    notes = list(dict.fromkeys(notes))
+    summary["warnings"] = notes
+    import sys
+
+    for n in notes:
+        print(f"kinepose fit: {path.name}: warning: {n}", file=sys.stderr)
     if not quiet:
-        res = fitted.result
-        print(f"{path.name}: {res.num_frames} frames -> {out} in {summary['wall_s']:.2f} s "
-              f"(fit {res.time_s:.2f} s, {res.fps:,.0f} frames/s, {summary['mode']}/"
-              f"{args.method}); mean link-direction error {summary['link_error_deg']:.2f} deg; "
-              f"{summary['frames_on_bound']} frames with a DOF on a ROM bound")
+        echo(summary["line"])
         top = sorted(summary["frames_on_bound_per_dof"].items(), key=lambda kv: -kv[1])[:5]
         if top:
-            print("  frames on a bound per DOF (top 5): "
-                  + ", ".join(f"{n} {c}" for n, c in top))
+            echo("  frames on a bound per DOF (top 5): " + ", ".join(f"{n} {c}" for n, c in top))
     return summary
 
 
-def check_output(out: Path, args: argparse.Namespace) -> None:
-    """Refuse an unknown output type, or an existing output without ``--force``."""
-    if out.suffix.lower() not in OUT_TYPES:
-        raise ValueError(f"--out: unknown output type {out.suffix!r}; use one of {OUT_TYPES}")
-    if out.exists() and not args.force:
-        raise FileExistsError(f"{out} exists; pass --force to overwrite")
-
-
-@dataclass
-class FittedClip:
-    """What :func:`fit_path` computed for one file, ready for :func:`export_fitted`.
-
-    Attributes:
-        skeleton: The (subject-scaled) chain the motion was fitted with.
-        result: The :class:`~kinepose_torch.ik.fitter.FitResult`.
-        root: ``(T, 3)`` root translation (the keypoints' pelvis), metres.
-        canonical: ``(T, 17, 3)`` the keypoints in the canonical H36M-17 layout, metres.
-        fps: Frame rate.
-        summary: Quality figures (``frames``, ``fit_s``, ``link_error_deg``, ...).
-    """
-
-    skeleton: Any
-    result: Any
-    root: Any
-    canonical: Any
-    fps: float
-    summary: dict
-
-
-def fit_path(path: Path, args: argparse.Namespace) -> FittedClip:
-    """Read, convert, scale and fit one keypoint file (no output written)."""
+def _fit_file(path: Path, outputs: list[Path], args: argparse.Namespace,
+              notes: list[str]) -> dict:
     import torch
 
     from .. import KinePose, load_skeleton
-    from ..eval.metrics import link_direction_error
-    from ..io.bvh_keypoints import default_format
+    from ..eval.metrics import fit_quality, on_bound, quality_line
     from ..io.placement import root_trajectory
     from ..io.readers import read_keypoints
-    from ..keypoints.formats import CANONICAL_NAMES, as_format, joint_points, to_canonical
+    from ..keypoints.formats import as_format, joint_points, to_canonical
     from ..keypoints.reference_frames import to_skeleton_frame
 
-    fmt = as_format(args.format or default_format(path))
+    check_outputs(outputs, [path], args.force)
+    if args.save_skeleton:
+        from ..io.atomic import check_writable
+
+        try:
+            check_writable(args.save_skeleton, args.force)
+        except FileExistsError:
+            raise FileExistsError(f"--save-skeleton {args.save_skeleton} exists; pass --force "
+                                  "to overwrite it") from None
+    bvh_out = any(o.suffix.lower() == ".bvh" for o in outputs)
+    for opt, value in (("--out-units", args.out_units), ("--bvh-up", getattr(args, "bvh_up", None))):
+        if value is not None and not bvh_out:
+            raise ValueError(f"{opt} {value} applies to .bvh outputs only")
+    fmt = as_format(args.format)
+    device = check_device(args.device)
+    t0 = time.perf_counter()
     points, meta = read_keypoints(path, fmt, key=args.key)
-    units = args.units or meta.get("units")
-    pts = to_skeleton_frame(points, up_axis=args.up_axis, forward_axis=args.forward_axis,
-                            units=units, fmt=fmt)
-    fps = float(args.fps or meta.get("fps") or DEFAULT_FPS)
+    up, fwd, units = _frame_options(args, meta, fmt, path)
+    _check_anatomy(points, fmt, up, units, args, path, notes)
+    pts = to_skeleton_frame(points, up_axis=up, forward_axis=fwd, units=units, fmt=fmt,
+                            handedness=args.handedness or "right", check=False)
+    fps, fps_from = _fps(args, meta)
     dtype = torch.float64 if args.float64 else torch.float32
     sk = load_skeleton(args.skeleton, dtype=dtype)
-    scale_report = None
+    scale_report, cfg = None, None
     if not args.no_scale:
         from ..core.skeleton import Skeleton
         from ..keypoints.scaling import scale_skeleton
 
         cfg, scale_report = scale_skeleton(sk, pts, fmt, units="m")
         sk = Skeleton(cfg, dtype=dtype)
-        if args.save_skeleton:
-            from ..keypoints.scaling import write_skeleton_yaml
-
-            write_skeleton_yaml(cfg, args.save_skeleton, overwrite=args.force)
-    sk = sk.to(args.device)
-    mode, patch = _mode(args)
+    sk = sk.to(device)
+    mode, patch = resolve_mode(args)
     conf = meta.get("confidence")
-    kpt = torch.as_tensor(pts, dtype=dtype, device=args.device)
+    kpt = torch.as_tensor(pts, dtype=torch.float64).to(device=device, dtype=dtype)
     conf_t = None if conf is None else torch.as_tensor(conf)
     if getattr(args, "online", False):
         from ..ik.stream import KinePoseStream
@@ -231,38 +245,52 @@ def fit_path(path: Path, args: argparse.Namespace) -> FittedClip:
         res = KinePose(sk).fit(kpt, keypoint_format=fmt, mode=mode, warm_start=args.warm_start,
                                patch_size=patch, temporal_weight=args.lam, method=args.method,
                                confidence=conf_t)
+    if not bool(torch.isfinite(res.params).all()):
+        raise ValueError(f"{path}: the fit gave non-finite angles (nothing written); check the "
+                         "keypoints for extreme values")
     # world-space input keeps its pelvis; root-relative input stands on the floor
     root, _ = root_trajectory(res.positions.detach(), joint_points(sk, kpt, fmt)[:, 0])
     canon = to_canonical(kpt, fmt)
-    err = link_direction_error(res.positions, canon, sk, sk.target_indices(list(CANONICAL_NAMES)))
-    lo, hi = sk.lower.to(res.params), sk.upper.to(res.params)
-    at = ((res.params - lo).abs() < ON_BOUND_TOL) | ((hi - res.params).abs() < ON_BOUND_TOL)
-    summary = {"frames": res.num_frames, "fit_s": res.time_s,
-               "link_error_deg": float(err.mean()),
+    quality = fit_quality(res.positions, canon, sk)
+    for out in outputs:
+        _export(out, sk, res, root, canon, quality, fps, args)
+    if args.save_skeleton and cfg is not None:
+        from ..keypoints.scaling import write_skeleton_yaml
+
+        write_skeleton_yaml(cfg, args.save_skeleton, overwrite=args.force,
+                            comment=f"subject-scaled {cfg.name} from {path.name} "
+                                    "(kinepose fit --save-skeleton)")
+    at = on_bound(res.params, sk, ON_BOUND_TOL)
+    q = quality[torch.isfinite(quality)]
+    summary = {"input": str(path), "outputs": [str(o) for o in outputs],
+               "frames": res.num_frames, "fit_s": res.time_s,
+               "wall_s": time.perf_counter() - t0,
+               "link_error_deg": float(q.mean()) if q.numel() else math.nan,
                "frames_on_bound": int(at.any(-1).sum()),
                "frames_on_bound_per_dof": {n: int(c) for n, c in
                                            zip(sk.param_names, at.sum(0).tolist(), strict=True)
                                            if c},
-               "mode": mode, "method": args.method, "fps": fps}
+               "mode": mode, "method": args.method, "fps": fps, "fps_from": fps_from}
     if scale_report is not None:
         summary["scale"] = scale_report
-    return FittedClip(sk, res, root, canon, fps, summary)
+    fps_note = "" if fps_from in ("--fps", "file") else f", {fps:g} fps ({fps_from})"
+    summary["line"] = (f"{path.name}: {res.num_frames} frames -> "
+                       f"{', '.join(str(o) for o in outputs)} in {summary['wall_s']:.2f} s "
+                       f"(fit {res.time_s:.2f} s, {res.fps:,.0f} frames/s, {mode}/"
+                       f"{args.method}{fps_note}); {quality_line(quality)}; "
+                       f"{summary['frames_on_bound']} frames with a DOF on a ROM bound")
+    return summary
 
 
-def export_fitted(out: Path, fitted: FittedClip, args: argparse.Namespace) -> None:
-    """Write a fitted clip by suffix of ``out`` (atomically: the writers use
-    :mod:`kinepose_torch.io.atomic`)."""
-    _export(out, fitted.skeleton, fitted.result, fitted.root, fitted.canonical, fitted.fps, args)
-
-
-def _export(out: Path, sk, res, root, canon, fps: float, args: argparse.Namespace) -> None:
+def _export(out: Path, sk, res, root, canon, quality, fps: float,
+            args: argparse.Namespace) -> None:
     kw = dict(fps=fps, params=res.params, overwrite=args.force)
     suffix = out.suffix.lower()
     if suffix == ".bvh":
         from ..io.bvh import write_bvh
 
-        write_bvh(out, sk, root_positions=root, units=args.out_units,
-                  up=getattr(args, "bvh_up", "y"), **kw)
+        write_bvh(out, sk, root_positions=root, units=args.out_units or "m",
+                  up=getattr(args, "bvh_up", None) or "y", **kw)
     elif suffix == ".mot":
         from ..io.opensim import write_opensim
 
@@ -272,81 +300,9 @@ def _export(out: Path, sk, res, root, canon, fps: float, args: argparse.Namespac
 
         write_npz(out, sk, root_positions=root,
                   extra={"frame_loss": res.frame_loss.detach().cpu().numpy(),
-                         "keypoints": canon.detach().cpu().numpy()}, **kw)
+                         "keypoints": canon.detach().cpu().numpy(),
+                         "link_error_deg": quality.detach().cpu().double().numpy()}, **kw)
     else:
         from ..io.tables import write_motion_csv
 
         write_motion_csv(out, sk, root_positions=root, frame_loss=res.frame_loss, **kw)
-
-
-def _fit(args: argparse.Namespace) -> int:
-    src, out = Path(args.input), Path(args.out)
-    if not src.exists():
-        raise FileNotFoundError(f"{src}: no such file or folder")
-    if getattr(args, "devices", None) is not None:
-        from .fit_distributed import fit_distributed
-
-        return fit_distributed(src, out, args)
-    if src.is_file():
-        fit_file(src, out, args)
-        return 0
-    files = input_files(src)
-    out.mkdir(parents=True, exist_ok=True)
-    failed = 0
-    for p in _progress(files, "fitting"):
-        try:
-            fit_file(p, out / f"{p.stem}.{args.ext}", args, quiet=True)
-        except (ValueError, FileExistsError) as e:
-            failed += 1
-            print(f"kinepose fit: {p.name}: {e}", file=sys.stderr)
-    print(f"fitted {len(files) - failed}/{len(files)} files into {out}")
-    return 1 if failed else 0
-
-
-def input_files(src: Path) -> list[Path]:
-    """The keypoint files of a folder, sorted by name."""
-    files = sorted(p for p in src.iterdir() if p.suffix.lower() in IN_TYPES)
-    if not files:
-        raise ValueError(f"{src}: no keypoint files ({', '.join(IN_TYPES)})")
-    return files
-
-
-def _progress(items, desc: str):
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        return items
-    return tqdm(items, desc=desc, unit="file", file=sys.stderr)
-
-
-def _plot(args: argparse.Namespace) -> int:
-    from types import SimpleNamespace
-
-    import torch
-
-    from .. import load_skeleton, parse_skeleton_config
-    from ..core.skeleton import Skeleton
-    from ..io.tables import read_npz
-    from ..viz.plot import plot_all
-
-    data = read_npz(args.input)
-    cfg = data.get("skeleton")
-    sk = (Skeleton(parse_skeleton_config(cfg, source=str(args.input)), dtype=torch.float64)
-          if isinstance(cfg, dict) else load_skeleton(dtype=torch.float64))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    if "params" not in data:
-        raise ValueError(f"{args.input}: key 'params' missing; write it with `kinepose fit`")
-    params = torch.as_tensor(data["params"], dtype=torch.float64)
-    motion = sk(params)
-    loss = data.get("frame_loss")
-    result = SimpleNamespace(params=params, angles=sk.params_to_angles(params),
-                             positions=motion.positions, skeleton=sk,
-                             frame_loss=None if loss is None else torch.as_tensor(loss))
-    frames = [int(f) for f in args.frames.split(",")] if args.frames else None
-    kpts = data.get("keypoints")
-    written = plot_all(out, result, keypoints=kpts, fps=float(data["fps"]), frames=frames,
-                       animation="gif" if args.animate else None, overwrite=args.force)
-    for w in written:
-        print(w)
-    return 0

@@ -6,13 +6,25 @@ Run ``kinepose --help`` or ``kinepose COMMAND --help``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
+import signal
 import sys
 
 from ..ik.fitter import MODES
 from ..ik.solvers import METHODS
+from .options import add_fit_parsers, check_device, nonnegative_float, normalize_argv, positive_int
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "EXPECTED_ERRORS", "Terminated"]
+
+EXPECTED_ERRORS = (ValueError, FileExistsError, FileNotFoundError, ImportError,
+                   PermissionError, IsADirectoryError, NotADirectoryError)
+"""Errors reported as their message alone (bad input, options, files, missing extras)."""
+
+
+class Terminated(BaseException):
+    """Raised in the main thread on SIGTERM, so ``finally`` blocks (temporary files) run."""
 
 _EPILOG = """examples:
   kinepose demo                         fit the paper's synthetic protocol, print accuracy, speed
@@ -28,11 +40,14 @@ _EPILOG = """examples:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for tests and docs)."""
+    from .. import __version__
+
     p = argparse.ArgumentParser(
         prog="kinepose",
         description="Joint orientations of a biomechanically constrained skeleton from the 3D "
                     "keypoints of any pose estimator (KinePose, IMVIP 2022).",
         epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"kinepose {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     d = sub.add_parser("demo", help="generate the paper's 24 synthetic sequences, fit them, "
@@ -41,15 +56,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="solver (default: lm)")
     d.add_argument("--mode", default="sequence", choices=MODES,
                    help="algorithm (default: sequence)")
-    d.add_argument("--patch", type=int, default=5, help="patch size M for --mode patch")
-    d.add_argument("--lambda", dest="lam", type=float, default=None,
+    d.add_argument("--patch", type=positive_int, default=5, help="patch size M for --mode patch")
+    d.add_argument("--lambda", dest="lam", type=nonnegative_float, default=None,
                    help="temporal weight lambda (motion-scaled; default 0.5 sequence, 0.1 patch)")
-    d.add_argument("--frames", type=int, default=30, help="frames per sequence (default 30)")
+    d.add_argument("--frames", type=positive_int, default=30,
+                   help="frames per sequence (default 30)")
     d.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     d.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     d.add_argument("--float64", action="store_true", help="fit in float64 (default float32)")
-
-    from .fit import add_fit_parsers
 
     add_fit_parsers(sub)
     from .sweep import add_sweep_parser
@@ -66,6 +80,7 @@ def demo(args: argparse.Namespace) -> int:
     from ..eval.metrics import mpjas
     from ..eval.synthetic import paper_sequences
 
+    check_device(args.device)
     dtype = torch.float64 if args.float64 else torch.float32
     if args.frames < 2:
         raise ValueError(f"--frames: need at least 2, got {args.frames}")
@@ -94,26 +109,63 @@ def demo(args: argparse.Namespace) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def _sigterm_raises():
+    """SIGTERM -> :class:`Terminated` while the command runs (main thread only)."""
+    def handler(signum, frame):
+        raise Terminated(signum)
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except (ValueError, OSError):  # not the main thread, or no signals here
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``kinepose`` console script."""
+    """Entry point of the ``kinepose`` console script.
+
+    Returns the exit code: 0 done, 1 an error (one line ``kinepose CMD: error: ...`` on
+    stderr, no traceback; set ``KINEPOSE_DEBUG=1`` for one), 130 interrupted (Ctrl-C), 143
+    terminated (SIGTERM; temporary files are removed). Usage errors exit through argparse
+    with code 2.
+    """
     parser = build_parser()
+    argv = normalize_argv(list(sys.argv[1:] if argv is None else argv), parser)
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 0
+    cmd = f"kinepose {args.command}"
+    debug = bool(os.environ.get("KINEPOSE_DEBUG"))
     try:
-        if args.command == "demo":
-            return demo(args)
-        if args.command == "sweep":
-            from .sweep import run_sweep_command
+        with _sigterm_raises():
+            if args.command == "demo":
+                return demo(args)
+            if args.command == "sweep":
+                from .sweep import run_sweep_command
 
-            return run_sweep_command(args)
-        from .fit import run_command
+                return run_sweep_command(args)
+            from .fit import run_command
 
-        return run_command(args)
-    except (ValueError, FileExistsError, FileNotFoundError, ImportError) as e:
-        print(f"kinepose {args.command}: error: {e}", file=sys.stderr)
-        return 2
+            return run_command(args)
+    except KeyboardInterrupt:
+        print(f"{cmd}: interrupted", file=sys.stderr)
+        return 130
+    except Terminated:
+        print(f"{cmd}: terminated", file=sys.stderr)
+        return 143
+    except Exception as e:
+        if debug:
+            raise
+        from .batch import describe_error
+
+        print(f"{cmd}: error: {describe_error(e)}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -5,7 +5,8 @@
 * :func:`swing_twist_error`: the same relative rotation split into swing (of a limb axis)
   and twist (about it), the ambiguity that extended limbs create.
 * :func:`link_direction_error`: degrees between chain links and keypoint links (for real data,
-  where no GT orientation exists).
+  where no GT orientation exists); :func:`fit_quality` / :func:`quality_line`: the one quality
+  figure the command line reports (its mean over frames).
 * :func:`rom_violations`, :func:`frames_on_bound`: ROM box checks.
 """
 
@@ -25,8 +26,12 @@ __all__ = [
     "swing_twist_error",
     "link_twist_axes",
     "link_direction_error",
+    "fit_quality",
+    "quality_line",
+    "QUALITY_NAME",
     "rom_violations",
     "frames_on_bound",
+    "on_bound",
 ]
 
 
@@ -175,7 +180,8 @@ def link_twist_axes(skeleton: Skeleton) -> torch.Tensor:
 
 
 def link_direction_error(positions: torch.Tensor, keypoints: torch.Tensor, skeleton: Skeleton,
-                         targets: torch.Tensor, include_global: bool = False) -> torch.Tensor:
+                         targets: torch.Tensor, include_global: bool = False,
+                         empty: float = 0.0) -> torch.Tensor:
     """Mean angle between chain links and keypoint links per frame, degrees.
 
     Over the skeleton's local loss vectors (and its global ones with ``include_global``);
@@ -187,6 +193,7 @@ def link_direction_error(positions: torch.Tensor, keypoints: torch.Tensor, skele
         skeleton: The chain.
         targets: ``(J,)`` keypoint index per joint (:meth:`Skeleton.target_indices`).
         include_global: Also average over the global vectors.
+        empty: Value of frames without any observed link (e.g. ``nan``).
     Returns:
         ``(...)`` degrees.
     """
@@ -201,7 +208,46 @@ def link_direction_error(positions: torch.Tensor, keypoints: torch.Tensor, skele
     ok = torch.isfinite(tv).all(-1)
     ang = angle_between(link_vectors(positions, pairs), torch.nan_to_num(tv))
     ang = torch.where(ok, ang, torch.zeros_like(ang))
-    return torch.rad2deg(ang.sum(-1) / ok.sum(-1).clamp_min(1))
+    n = ok.sum(-1)
+    err = torch.rad2deg(ang.sum(-1) / n.clamp_min(1))
+    return torch.where(n > 0, err, torch.full_like(err, empty))
+
+
+QUALITY_NAME = "mean link-direction error"
+"""The name of the one fit-quality figure that ``kinepose fit`` and ``kinepose plot`` report."""
+
+
+def fit_quality(positions: torch.Tensor, keypoints: torch.Tensor, skeleton: Skeleton,
+                keypoint_names: Sequence[str] | None = None) -> torch.Tensor:
+    """The fit-quality figure per frame: :func:`link_direction_error` over the skeleton's
+    local loss vectors, degrees, NaN in frames without an observed link.
+
+    Its mean over the observed frames (:func:`quality_line`) is what ``kinepose fit`` prints
+    and stores (``link_error_deg`` in the NPZ) and what ``kinepose plot`` reports.
+
+    Args:
+        positions: ``(..., T, J, 3)`` fitted joint positions.
+        keypoints: ``(..., T, K, 3)`` keypoints the fit consumed.
+        skeleton: The chain.
+        keypoint_names: The ``K`` names (default the canonical H36M-17 layout).
+    Returns:
+        ``(..., T)`` degrees.
+    """
+    if keypoint_names is None:
+        from ..keypoints.formats import CANONICAL_NAMES
+
+        keypoint_names = CANONICAL_NAMES
+    targets = skeleton.target_indices(list(keypoint_names))
+    return link_direction_error(positions, keypoints, skeleton, targets, empty=float("nan"))
+
+
+def quality_line(per_frame) -> str:
+    """``"mean link-direction error 3.75 deg"`` from :func:`fit_quality`'s ``(T,)`` output
+    (the mean over frames with an observed link)."""
+    x = torch.as_tensor(per_frame, dtype=torch.float64).reshape(-1)
+    x = x[torch.isfinite(x)]
+    value = f"{float(x.mean()):.2f} deg" if x.numel() else "n/a (no observed link)"
+    return f"{QUALITY_NAME} {value}"
 
 
 def rom_violations(params: torch.Tensor, skeleton: Skeleton, tol: float = 1e-6) -> torch.Tensor:
@@ -231,6 +277,20 @@ def frames_on_bound(params: torch.Tensor, skeleton: Skeleton, tol: float = 1e-4
     if params.shape[-1] != skeleton.num_params:
         raise ValueError(f"params: last dim must be {skeleton.num_params}, "
                          f"got {tuple(params.shape)}")
-    lo, hi = skeleton.lower.to(params), skeleton.upper.to(params)
-    on = ((params - lo).abs() <= tol) | ((hi - params).abs() <= tol)
+    on = on_bound(params, skeleton, tol)
     return on.reshape(-1, params.shape[-1]).to(params.dtype).mean(0)
+
+
+def on_bound(params: torch.Tensor, skeleton: Skeleton, tol: float = 1e-4) -> torch.Tensor:
+    """Whether each parameter sits within ``tol`` (radians) of a finite ROM bound.
+
+    Args:
+        params: ``(..., P)``.
+    Returns:
+        ``(..., P)`` bool.
+    """
+    if params.shape[-1] != skeleton.num_params:
+        raise ValueError(f"params: last dim must be {skeleton.num_params}, "
+                         f"got {tuple(params.shape)}")
+    lo, hi = skeleton.lower.to(params), skeleton.upper.to(params)
+    return ((params - lo).abs() <= tol) | ((hi - params).abs() <= tol)

@@ -200,8 +200,8 @@ def plot_joint_angles(path: str | os.PathLike, skeleton: Skeleton,
 # ---------------------------------------------------------------------------- loss
 def plot_frame_loss(path: str | os.PathLike, frame_loss: torch.Tensor | np.ndarray,
                     fps: float | None = None, overwrite: bool = False, logy: bool = False,
-                    dpi: int = 110,
-                    title: str | None = None, label: str = "fit") -> Path:
+                    dpi: int = 110, title: str | None = None, label: str = "fit",
+                    ylabel: str = "L_frame (deg)", mean_label: str = "mean") -> Path:
     """Loss per frame (``L_frame``, Eq. 9) in degrees, with its mean.
 
     Args:
@@ -210,6 +210,8 @@ def plot_frame_loss(path: str | os.PathLike, frame_loss: torch.Tensor | np.ndarr
         fps: x axis in seconds when given.
         overwrite: Replace an existing ``path``.
         logy: Logarithmic y axis.
+        ylabel: y axis label; ``mean_label``: legend text before the mean's value (the
+            command line draws its quality figure with ``"mean link-direction error"``).
     Returns:
         The written path.
     """
@@ -222,11 +224,11 @@ def plot_frame_loss(path: str | os.PathLike, frame_loss: torch.Tensor | np.ndarr
             label=label)
     if np.isfinite(loss).any():
         m = float(np.nanmean(loss))
-        ax.axhline(m, color="tab:orange", ls="--", lw=1, label=f"mean {m:.2f} deg")
+        ax.axhline(m, color="tab:orange", ls="--", lw=1, label=f"{mean_label} {m:.2f} deg")
     if logy:
         ax.set_yscale("log")
     ax.set_xlabel(xlabel)
-    ax.set_ylabel("L_frame (deg)")
+    ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, frameon=False)
     ax.set_title(title or "Link-direction loss per frame", fontsize=11)
@@ -240,7 +242,7 @@ def plot_all(folder: str | os.PathLike, result: Any,
              fps: float | None = None, frames: Sequence[int] | None = None,
              animation: str | None = "gif", index: int | tuple[int, ...] | None = None,
              joints: Sequence[str | int] | None = None, max_frames: int = 300,
-             overwrite: bool = False, prefix: str = "") -> list[Path]:
+             overwrite: bool = False, prefix: str = "", link_error=None) -> list[Path]:
     """Write every picture of a fit into ``folder``: ``angles.png``, ``loss.png``,
     ``pose3d.png`` and ``animation.gif``/``.mp4`` (``animation=None`` skips it).
 
@@ -254,6 +256,9 @@ def plot_all(folder: str | os.PathLike, result: Any,
         max_frames: The animation draws at most this many frames (every ``ceil(T /
             max_frames)``-th, still in real time); about 0.15 s of CPU per frame.
         prefix: Prepended to every file name.
+        link_error: Optional ``(T,)`` per-frame link-direction error in degrees
+            (:func:`kinepose_torch.eval.metrics.fit_quality`); when given, ``loss.png`` shows
+            it with its mean (the figure ``kinepose fit`` prints) instead of ``L_frame``.
     Returns:
         The written paths. Existing files are checked before anything is written.
     """
@@ -265,7 +270,8 @@ def plot_all(folder: str | os.PathLike, result: Any,
         raise ValueError(f"max_frames: must be a positive int, got {max_frames!r}")
     if keypoints is not None and index is not None and np.ndim(keypoints) > 3:
         keypoints = to_numpy(keypoints)[index]  # batched keypoints: the same sequence
-    names = ["angles.png", "pose3d.png"] + (["loss.png"] if d.frame_loss is not None else [])
+    has_loss = d.frame_loss is not None or link_error is not None
+    names = ["angles.png", "pose3d.png"] + (["loss.png"] if has_loss else [])
     names += [f"animation.{animation}"] if animation else []
     paths = {n: folder / (prefix + n) for n in names}
     for p in paths.values():
@@ -278,7 +284,14 @@ def plot_all(folder: str | os.PathLike, result: Any,
             raise RuntimeError("animation='mp4' needs ffmpeg, which is not installed; use 'gif'")
     written = [plot_joint_angles(paths["angles.png"], d.skeleton, d.params, fps, joints,
                                  overwrite=overwrite)]
-    if d.frame_loss is not None:
+    if link_error is not None:
+        from ..eval.metrics import QUALITY_NAME
+
+        written.append(plot_frame_loss(paths["loss.png"], np.radians(to_numpy(link_error)), fps,
+                                       overwrite=overwrite, ylabel="link-direction error (deg)",
+                                       mean_label=QUALITY_NAME,
+                                       title="Link-direction error per frame"))
+    elif d.frame_loss is not None:
         written.append(plot_frame_loss(paths["loss.png"], d.frame_loss, fps, overwrite=overwrite))
     written.append(plot_pose_3d(paths["pose3d.png"], d.skeleton, d.positions, keypoints, frames,
                                 targets, fps, overwrite=overwrite))

@@ -1,0 +1,236 @@
+"""Options of ``kinepose fit``, ``formats`` and ``plot``: parsers, value checks, conflicts.
+
+Value checks run in argparse (``--fps 0`` is a usage error, exit code 2); combinations that
+contradict each other (``--patch 5 --mode frame``) and unavailable devices raise a
+``ValueError`` worded in command-line spelling (exit code 1). Axis values that start with a
+dash (``--up-axis -y``) are accepted as written (:func:`normalize_argv`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+from ..core.units import KEYPOINT_UNITS, UNIT_M
+from ..ik.fitter import MODES
+from ..ik.solvers import METHODS
+from ..io.placement import UP_CHOICES
+from ..io.readers import READERS
+from ..keypoints.formats import AXES as _ALL_AXES
+
+__all__ = ["AXES", "OUT_TYPES", "IN_TYPES", "add_fit_parsers", "normalize_argv",
+           "check_fit_options", "check_device", "positive_float", "nonnegative_float",
+           "positive_int"]
+
+AXES = list(_ALL_AXES[:6])  # x y z -x -y -z (the "+x" spellings are accepted in Python only)
+OUT_TYPES = (".bvh", ".mot", ".npz", ".csv")  # what fit._export writes
+IN_TYPES = tuple(READERS)
+
+
+def _number(text: str, what: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what}, got {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{what}, got {text!r}")
+    return v
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    v = _number(text, "must be a positive number")
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def nonnegative_float(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    v = _number(text, "must be a number >= 0")
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
+
+
+def add_fit_parsers(sub: Any) -> None:
+    """Add the ``fit``, ``formats`` and ``plot`` sub-commands."""
+    f = sub.add_parser(
+        "fit", help="fit a keypoint file (or every file in a folder) and export the motion",
+        description="Fit the skeleton to 3D keypoints and write joint orientations. INPUT is a "
+                    f"keypoint file ({' '.join(IN_TYPES)}) or a folder of them; "
+                    f"OUT a file ({' '.join(OUT_TYPES)}; repeat --out for several from one "
+                    "fit) or, for a folder, an output folder.")
+    f.add_argument("input", help="keypoint file or folder")
+    f.add_argument("--out", required=True, action="append",
+                   help="output file (.bvh/.mot/.npz/.csv), repeatable: --out a.bvh --out "
+                        "a.npz writes both from one fit; or an output folder")
+    f.add_argument("--ext", action="append", choices=[e[1:] for e in OUT_TYPES], default=None,
+                   help="output type(s) when --out is a folder, repeatable (default bvh)")
+    f.add_argument("--format", default="h36m17",
+                   help="keypoint format of the input (see `kinepose formats`; default h36m17)")
+    f.add_argument("--skeleton", default="kinepose19",
+                   help="built-in skeleton name or skeleton YAML path (default kinepose19)")
+    f.add_argument("--mode", choices=MODES, default=None,
+                   help="algorithm: frame (paper 1a/1b), patch (paper 2), sequence (default)")
+    f.add_argument("--temporal", action="store_true",
+                   help="temporal fit: patches with --patch M, else the whole sequence")
+    f.add_argument("--warm-start", action="store_true", help="frame mode: start from the "
+                   "previous frame (paper 1b)")
+    f.add_argument("--patch", type=positive_int, default=None,
+                   help="patch size M (implies --mode patch)")
+    f.add_argument("--lambda", dest="lam", type=nonnegative_float, default=None,
+                   help="temporal weight lambda, motion-scaled (default 0.5 sequence, 0.1 patch)")
+    f.add_argument("--method", default="lm", choices=METHODS,
+                   help="solver (default lm)")
+    f.add_argument("--fps", type=positive_float, default=None,
+                   help="frame rate (default: from the file or its time column, else 50)")
+    f.add_argument("--up-axis", choices=AXES, default=None,
+                   help="input up axis, e.g. --up-axis -y (default: the format's; checked "
+                        "against the data unless given)")
+    f.add_argument("--forward-axis", choices=AXES, default=None,
+                   help="input forward axis (default: the format's)")
+    f.add_argument("--handedness", choices=["right", "left"], default=None,
+                   help="handedness of the input axes (default right; left mirrors, e.g. Unity)")
+    f.add_argument("--units", choices=KEYPOINT_UNITS, default=None,
+                   help="input units (default: the file's or the format's; checked against "
+                        "the subject's height unless given)")
+    f.add_argument("--out-units", choices=tuple(UNIT_M), default=None,
+                   help="units of BVH offsets / translations (default m)")
+    f.add_argument("--bvh-up", choices=UP_CHOICES, default=None,
+                   help="BVH output: up axis of the file (default y, as Blender and "
+                        "MotionBuilder expect; z keeps ours)")
+    f.add_argument("--no-scale", action="store_true",
+                   help="keep the skeleton's link lengths (default: scale them to the subject)")
+    f.add_argument("--save-skeleton", default=None,
+                   help="also write the subject-scaled skeleton YAML here (after the fit)")
+    f.add_argument("--key", default=None, help=".npz input: the array name")
+    f.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, mps)")
+    f.add_argument("--float64", action="store_true", help="fit in float64 (default float32)")
+    f.add_argument("--force", action="store_true", help="overwrite existing outputs")
+
+    fm = sub.add_parser("formats", help="list the keypoint formats and their defaults")
+    fm.add_argument("name", nargs="?", help="show one format's keypoints")
+
+    pl = sub.add_parser("plot", help="plot a fitted motion (.npz written by `kinepose fit`)")
+    pl.add_argument("input", help=".npz from `kinepose fit --out X.npz`")
+    pl.add_argument("--out", required=True, help="output folder for the PNG / GIF files")
+    pl.add_argument("--frames", default=None,
+                    help="comma-separated frames for the 3D views (default: 4 spread frames)")
+    pl.add_argument("--animate", action="store_true", help="also write an animation (GIF)")
+    pl.add_argument("--force", action="store_true", help="overwrite existing outputs")
+
+
+def _dash_value_options(parser: argparse.ArgumentParser) -> set[str]:
+    """Option strings (in every sub-command) whose choices include values starting with -."""
+    found: set[str] = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sp in action.choices.values():
+                found |= _dash_value_options(sp)
+        elif action.option_strings and action.choices and any(
+                isinstance(c, str) and c.startswith("-") for c in action.choices):
+            found.update(action.option_strings)
+    return found
+
+
+def normalize_argv(argv: list[str], parser: argparse.ArgumentParser) -> list[str]:
+    """Join ``--up-axis -y`` into ``--up-axis=-y`` for options whose values may start with
+    a dash (argparse would read ``-y`` as an option otherwise)."""
+    opts = _dash_value_options(parser)
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok == "--":
+            out.extend(argv[i:])
+            break
+        if tok in opts and i + 1 < len(argv) and argv[i + 1].startswith("-") \
+                and len(argv[i + 1]) > 1 and not argv[i + 1].startswith("--"):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+def resolve_mode(args: argparse.Namespace) -> tuple[str, int]:
+    """``(mode, patch size)`` from ``--mode``, ``--patch``, ``--temporal``, ``--warm-start``."""
+    mode = args.mode
+    if mode is None:
+        mode = "patch" if args.patch else ("frame" if args.warm_start else "sequence")
+    return mode, args.patch or 5
+
+
+def check_fit_options(args: argparse.Namespace) -> None:
+    """Refuse option combinations where one would be silently ignored.
+
+    Raises:
+        ValueError: naming the options in command-line spelling.
+    """
+    mode, _ = resolve_mode(args)
+    if args.patch is not None and mode != "patch":
+        raise ValueError(f"--patch {args.patch} applies to --mode patch, not --mode {mode}; "
+                         "drop one of them")
+    if args.warm_start and mode != "frame":
+        raise ValueError(f"--warm-start applies to --mode frame, not --mode {mode}; drop one "
+                         "of them")
+    if args.temporal and mode == "frame":
+        raise ValueError("--temporal asks for a temporal fit, --mode frame/--warm-start for a "
+                         "frame-by-frame one; drop one of them")
+    if args.lam is not None and mode == "frame":
+        raise ValueError(f"--lambda {args.lam:g} is the temporal weight; --mode frame has no "
+                         "temporal term (use --mode patch or sequence, or drop --lambda)")
+    if args.save_skeleton is not None and args.no_scale:
+        raise ValueError("--save-skeleton writes the subject-scaled skeleton; with --no-scale "
+                         "nothing is scaled (drop one of them)")
+    if args.save_skeleton is not None and Path(args.save_skeleton).suffix.lower() not in (
+            ".yaml", ".yml"):
+        raise ValueError(f"--save-skeleton {args.save_skeleton}: must end in .yaml or .yml")
+    if args.forward_axis is not None and args.up_axis is not None \
+            and args.forward_axis.lstrip("-") == args.up_axis.lstrip("-"):
+        raise ValueError(f"--forward-axis {args.forward_axis} must be perpendicular to "
+                         f"--up-axis {args.up_axis}")
+
+
+def check_device(name: str):
+    """The torch device named by ``--device``, or a ``ValueError`` saying why it cannot be
+    used here (unknown name, no CUDA in this torch build or machine, index out of range)."""
+    import torch
+
+    try:
+        dev = torch.device(name)
+    except (RuntimeError, ValueError, TypeError):
+        raise ValueError(f"--device {name}: not a torch device (use cpu, cuda, cuda:N or "
+                         "mps)") from None
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            build = (f"built with CUDA {torch.version.cuda}" if torch.version.cuda
+                     else "a CPU-only build")
+            raise ValueError(f"--device {name}: CUDA is not available (torch "
+                             f"{torch.__version__}, {build}; no usable GPU found); use "
+                             "--device cpu, or install a CUDA build of torch (see README, "
+                             "Set up)")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise ValueError(f"--device {name}: only {torch.cuda.device_count()} CUDA "
+                             "device(s) here")
+    elif dev.type == "mps":
+        if not (getattr(torch.backends, "mps", None) and torch.backends.mps.is_available()):
+            raise ValueError(f"--device {name}: MPS is not available here; use --device cpu")
+    elif dev.type != "cpu":
+        raise ValueError(f"--device {name}: only cpu, cuda and mps are supported")
+    return dev
