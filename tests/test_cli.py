@@ -141,7 +141,7 @@ def test_one_fit_many_outputs(clip, tmp_path, capsys):
 
 def test_negative_axis_values_as_the_docs_write_them(clip, tmp_path, capsys):
     out = tmp_path / "m.npz"
-    rot = np.load(clip, allow_pickle=False)[..., [0, 2, 1]] * np.array([1.0, -1.0, 1.0])  # Z up -> -Y up
+    rot = np.load(clip, allow_pickle=False)[..., [0, 2, 1]] * np.array([1.0, -1.0, 1.0])
     src = tmp_path / "ydown.npy"
     np.save(src, rot)
     assert main(["fit", str(src), "--out", str(out), "--up-axis", "-y", "--forward-axis", "x",

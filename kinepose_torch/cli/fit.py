@@ -208,7 +208,8 @@ def _fit_file(path: Path, outputs: list[Path], args: argparse.Namespace,
             raise FileExistsError(f"--save-skeleton {args.save_skeleton} exists; pass --force "
                                   "to overwrite it") from None
     bvh_out = any(o.suffix.lower() == ".bvh" for o in outputs)
-    for opt, value in (("--out-units", args.out_units), ("--bvh-up", getattr(args, "bvh_up", None))):
+    for opt, value in (("--out-units", args.out_units),
+                       ("--bvh-up", getattr(args, "bvh_up", None))):
         if value is not None and not bvh_out:
             raise ValueError(f"{opt} {value} applies to .bvh outputs only")
     fmt = as_format(args.format)

@@ -157,7 +157,7 @@ def read_npz(path: str | os.PathLike) -> dict[str, Any]:
         if not isinstance(z, np.lib.npyio.NpzFile):
             raise ValueError("a single array, not an archive")
         with z:
-            data = {k: z[k] for k in z.files}
+            data: dict[str, Any] = {k: z[k] for k in z.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:
         msg = str(e)
         if "pickle" in msg:
