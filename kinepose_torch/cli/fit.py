@@ -98,7 +98,7 @@ def check_outputs(outputs: list[Path], inputs: list[Path], force: bool) -> None:
 
 def _frame_options(args: argparse.Namespace, meta: dict[str, Any], fmt, path: Path
                    ) -> tuple[str, str | None, str]:
-    from ..keypoints.formats import UNITS
+    from ..core.units import KEYPOINT_UNITS as UNITS
 
     up = args.up_axis or fmt.default_up_axis
     fwd = args.forward_axis if args.forward_axis or args.up_axis else fmt.default_forward_axis

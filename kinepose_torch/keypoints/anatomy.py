@@ -27,8 +27,9 @@ from typing import Any
 
 import numpy as np
 
+from ..core.units import UNIT_SCALE
 from .formats import KeypointFormat, as_format
-from .reference_frames import UNIT_SCALE, check_handedness, up_axis_angle
+from .reference_frames import check_handedness, up_axis_angle
 
 __all__ = ["PLAUSIBLE_HEIGHT_M", "BodySize", "FrameCheck", "estimate_body_size",
            "suggest_units", "check_frame"]
