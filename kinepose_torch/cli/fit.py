@@ -90,10 +90,12 @@ def check_outputs(outputs: list[Path], inputs: list[Path], force: bool) -> None:
         if key in ins:
             raise ValueError(f"--out {out}: is the input file; choose another name")
         seen[key] = out
-        try:
-            check_writable(out, force)
-        except FileExistsError:
-            raise FileExistsError(f"{out} exists; pass --force to overwrite it") from None
+        companions = [out.with_suffix(".osim")] if out.suffix.lower() == ".mot" else []
+        for p in [out] + companions:  # a .mot comes with its OpenSim model
+            try:
+                check_writable(p, force)
+            except FileExistsError:
+                raise FileExistsError(f"{p} exists; pass --force to overwrite it") from None
 
 
 def _frame_options(args: argparse.Namespace, meta: dict[str, Any], fmt, path: Path
