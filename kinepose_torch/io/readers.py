@@ -41,8 +41,6 @@ from __future__ import annotations
 
 import json
 import math
-import zipfile
-import zlib
 from pathlib import Path
 from typing import Any
 
@@ -73,11 +71,13 @@ def _load_error(path: Path, e: BaseException) -> ValueError:
                           "arrays are read (files are never unpickled)")
     if isinstance(e, EOFError) or not msg:
         msg = "empty or truncated file"
+    msg = _short_text(msg.splitlines()[0] if msg.strip() else type(e).__name__)
     return ValueError(f"{path}: not a readable {path.suffix or 'numpy'} file ({msg})")
 
 
-_LOAD_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, KeyError,
-                RuntimeError)
+# numpy parses .npy headers with ast/tokenize and .npz members with zipfile/zlib: on a
+# corrupt file any of their exceptions may come out (TokenError, SyntaxError, BadZipFile...)
+_LOAD_ERRORS = (Exception,)
 
 
 def _read_npy(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ...]:
@@ -168,7 +168,10 @@ def _npz_contents(path: Path, z: Any, key: str | None) -> tuple[Any, ...]:
 
 def _short(x: Any, n: int = 80) -> str:
     """``repr`` cut to ``n`` characters (error messages stay one readable line)."""
-    r = repr(x)
+    return _short_text(repr(x), n)
+
+
+def _short_text(r: str, n: int = 200) -> str:
     return r if len(r) <= n else r[:n - 3] + "..."
 
 

@@ -37,8 +37,6 @@ import csv
 import json
 import math
 import os
-import zipfile
-import zlib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -158,7 +156,7 @@ def read_npz(path: str | os.PathLike) -> dict[str, Any]:
             raise ValueError("a single array, not an archive")
         with z:
             data: dict[str, Any] = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+    except Exception as e:  # numpy/zipfile/zlib/ast raise many kinds on corrupt files
         msg = str(e)
         if "pickle" in msg:
             msg = "not a numpy archive (numpy would have to unpickle it, which is never done)"
