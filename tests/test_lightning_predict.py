@@ -79,7 +79,7 @@ def test_ddp_two_processes_match_single_process(folder, tmp_path, capsys):
 
 def test_distributed_fit_bad_arguments(folder, tmp_path, capsys):
     one = next(folder.glob("clip*.npy"))
-    assert main(["fit", str(one), "--out", str(tmp_path / "x"), "--devices", "1"]) == 2
+    assert main(["fit", str(one), "--out", str(tmp_path / "x"), "--devices", "1"]) == 1
     assert "needs a folder" in capsys.readouterr().err
-    assert main(["fit", str(folder), "--out", str(tmp_path / "y"), "--devices", "0"]) == 2
+    assert main(["fit", str(folder), "--out", str(tmp_path / "y"), "--devices", "0"]) == 1
     assert "--devices" in capsys.readouterr().err

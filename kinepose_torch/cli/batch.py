@@ -12,8 +12,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from .options import IN_TYPES
-
 __all__ = ["fit_folder", "output_names"]
 
 
@@ -37,7 +35,7 @@ def output_names(files: list[Path]) -> dict[Path, str]:
 
 def fit_folder(src: Path, args: argparse.Namespace) -> int:
     """Fit every keypoint file of ``src`` into the ``--out`` folder; 1 if any failed."""
-    from .fit import fit_file
+    from .fit import fit_file, input_files
 
     if len(args.out) != 1:
         raise ValueError(f"{src} is a folder: give one output folder (--out results/), not "
@@ -51,9 +49,7 @@ def fit_folder(src: Path, args: argparse.Namespace) -> int:
     if args.save_skeleton:
         raise ValueError("--save-skeleton writes one subject's skeleton; fit the files of a "
                          "folder one by one to save each")
-    files = sorted(p for p in src.iterdir() if p.is_file() and p.suffix.lower() in IN_TYPES)
-    if not files:
-        raise ValueError(f"{src}: no keypoint files ({', '.join(IN_TYPES)})")
+    files = input_files(src)
     exts = args.ext or ["bvh"]
     names = output_names(files)
     renamed = [p.name for p in files if names[p] != p.stem]

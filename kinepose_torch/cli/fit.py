@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +28,9 @@ from .options import (
     resolve_mode,
 )
 
-__all__ = ["add_fit_parsers", "run_command", "fit_file", "single_outputs", "IN_TYPES",
-           "OUT_TYPES", "DEFAULT_FPS"]
+__all__ = ["add_fit_parsers", "run_command", "fit_file", "fit_path", "export_fitted",
+           "FittedClip", "check_output", "check_outputs", "input_files", "single_outputs",
+           "IN_TYPES", "OUT_TYPES", "DEFAULT_FPS"]
 
 DEFAULT_FPS = 50.0  # when neither --fps nor the file gives a frame rate
 ON_BOUND_TOL = 1e-4  # rad: a parameter this close to a ROM bound counts as on it
@@ -53,6 +56,13 @@ def fit_command(args: argparse.Namespace) -> int:
     src = Path(args.input)
     if not src.exists():
         raise FileNotFoundError(f"{src}: no such file or folder")
+    if getattr(args, "devices", None) is not None:
+        from .fit_distributed import fit_distributed
+
+        if len(args.out) != 1 or (args.ext and len(args.ext) > 1):
+            raise ValueError("--devices: one --out folder and at most one --ext")
+        args.ext = (args.ext or ["bvh"])[0]  # the Lightning path writes one type per file
+        return fit_distributed(src, Path(args.out[0]), args)
     if src.is_dir():
         from .batch import fit_folder
 
@@ -158,48 +168,58 @@ def _fps(args: argparse.Namespace, meta: dict[str, Any]) -> tuple[float, str]:
     return DEFAULT_FPS, "default; pass --fps"
 
 
-def fit_file(path: Path, outputs: list[Path], args: argparse.Namespace, quiet: bool = False,
-             echo=print) -> dict:
-    """Fit one keypoint file and write every output; returns a summary dict.
+@dataclass
+class FittedClip:
+    """What :func:`fit_path` computed for one file, ready for :func:`export_fitted`.
 
-    Warnings (the units/axis notes, and any raised while reading or fitting) are printed as
-    ``kinepose fit: FILE: warning: ...`` and kept in ``summary["warnings"]``.
+    Attributes:
+        skeleton: The (subject-scaled) chain the motion was fitted with.
+        result: The :class:`~kinepose_torch.ik.fitter.FitResult`.
+        root: ``(T, 3)`` root translation, metres (world pelvis, or on the floor).
+        canonical: ``(T, 17, 3)`` the keypoints in the canonical H36M-17 layout, metres.
+        quality: ``(T,)`` link-direction error per frame, degrees
+            (:func:`~kinepose_torch.eval.metrics.fit_quality`).
+        fps: Frame rate.
+        summary: Quality figures (``frames``, ``fit_s``, ``link_error_deg``, ...).
+        config: The subject-scaled ``SkeletonConfig`` (``None`` with ``--no-scale``).
+    """
+
+    skeleton: Any
+    result: Any
+    root: Any
+    canonical: Any
+    quality: Any
+    fps: float
+    summary: dict
+    config: Any = None
+
+
+def check_output(out: Path, args: argparse.Namespace) -> None:
+    """Refuse an output that cannot be written (see :func:`check_outputs`)."""
+    check_outputs([Path(out)], [], args.force)
+
+
+def input_files(src: Path) -> list[Path]:
+    """The keypoint files of a folder, sorted by name."""
+    files = sorted(p for p in src.iterdir() if p.is_file() and p.suffix.lower() in IN_TYPES)
+    if not files:
+        raise ValueError(f"{src}: no keypoint files ({', '.join(IN_TYPES)})")
+    return files
+
+
+def fit_file(path: Path, outputs: list[Path] | Path, args: argparse.Namespace,
+             quiet: bool = False, echo=print) -> dict:
+    """Fit one keypoint file once and write every output; returns a summary dict.
+
+    Every output (and ``--save-skeleton``) is checked before the input is read; the skeleton
+    YAML is written after the outputs. Warnings (the units/axis notes, and any raised while
+    reading or fitting) are printed as ``kinepose fit: FILE: warning: ...`` and kept in
+    ``summary["warnings"]``.
 
     Raises:
         ValueError, FileExistsError: bad options, input or outputs (nothing written).
     """
-    notes: list[str] = []
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        summary = _fit_file(path, outputs, args, notes)
-    for w in caught:
-        if not issubclass(w.category, DeprecationWarning):
-            notes.append(str(w.message))
-    notes = list(dict.fromkeys(notes))
-    summary["warnings"] = notes
-    import sys
-
-    for n in notes:
-        print(f"kinepose fit: {path.name}: warning: {n}", file=sys.stderr)
-    if not quiet:
-        echo(summary["line"])
-        top = sorted(summary["frames_on_bound_per_dof"].items(), key=lambda kv: -kv[1])[:5]
-        if top:
-            echo("  frames on a bound per DOF (top 5): " + ", ".join(f"{n} {c}" for n, c in top))
-    return summary
-
-
-def _fit_file(path: Path, outputs: list[Path], args: argparse.Namespace,
-              notes: list[str]) -> dict:
-    import torch
-
-    from .. import KinePose, load_skeleton
-    from ..eval.metrics import fit_quality, on_bound, quality_line
-    from ..io.placement import root_trajectory
-    from ..io.readers import read_keypoints
-    from ..keypoints.formats import as_format, joint_points, to_canonical
-    from ..keypoints.reference_frames import to_skeleton_frame
-
+    outputs = [Path(outputs)] if isinstance(outputs, (str, Path)) else [Path(o) for o in outputs]
     check_outputs(outputs, [path], args.force)
     if args.save_skeleton:
         from ..io.atomic import check_writable
@@ -214,14 +234,65 @@ def _fit_file(path: Path, outputs: list[Path], args: argparse.Namespace,
                        ("--bvh-up", getattr(args, "bvh_up", None))):
         if value is not None and not bvh_out:
             raise ValueError(f"{opt} {value} applies to .bvh outputs only")
+    t0 = time.perf_counter()
+    notes: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            fitted = fit_path(path, args, notes)
+            for out in outputs:
+                export_fitted(out, fitted, args)
+        finally:
+            notes += [str(w.message) for w in caught
+                      if not issubclass(w.category, DeprecationWarning)]
+            for n in dict.fromkeys(notes):
+                print(f"kinepose fit: {path.name}: warning: {n}", file=sys.stderr)
+    if args.save_skeleton and fitted.config is not None:
+        from ..keypoints.scaling import write_skeleton_yaml
+
+        write_skeleton_yaml(fitted.config, args.save_skeleton, overwrite=args.force,
+                            comment=f"subject-scaled {fitted.config.name} from {path.name} "
+                                    "(kinepose fit --save-skeleton)")
+    summary = {"input": str(path), "outputs": [str(o) for o in outputs], **fitted.summary,
+               "wall_s": time.perf_counter() - t0, "warnings": list(dict.fromkeys(notes))}
+    res = fitted.result
+    fps_from = summary["fps_from"]
+    fps_note = "" if fps_from in ("--fps", "file") else f", {fitted.fps:g} fps ({fps_from})"
+    summary["line"] = (f"{path.name}: {res.num_frames} frames -> "
+                       f"{', '.join(str(o) for o in outputs)} in {summary['wall_s']:.2f} s "
+                       f"(fit {res.time_s:.2f} s, {res.fps:,.0f} frames/s, {summary['mode']}/"
+                       f"{args.method}{fps_note}); {summary['quality']}; "
+                       f"{summary['frames_on_bound']} frames with a DOF on a ROM bound")
+    if not quiet:
+        echo(summary["line"])
+        top = sorted(summary["frames_on_bound_per_dof"].items(), key=lambda kv: -kv[1])[:5]
+        if top:
+            echo("  frames on a bound per DOF (top 5): " + ", ".join(f"{n} {c}" for n, c in top))
+    return summary
+
+
+def fit_path(path: Path, args: argparse.Namespace, notes: list[str] | None = None
+             ) -> FittedClip:
+    """Read, check (units and up axis against anatomy), convert, scale and fit one keypoint
+    file; no output is written. ``notes`` collects the warnings worded for the CLI."""
+    import torch
+
+    from .. import KinePose, load_skeleton
+    from ..eval.metrics import fit_quality, on_bound, quality_line
+    from ..io.placement import root_trajectory
+    from ..io.readers import read_keypoints
+    from ..keypoints.formats import as_format, joint_points, to_canonical
+    from ..keypoints.reference_frames import to_skeleton_frame
+
+    notes = [] if notes is None else notes
     fmt = as_format(args.format)
     device = check_device(args.device)
-    t0 = time.perf_counter()
     points, meta = read_keypoints(path, fmt, key=args.key)
     up, fwd, units = _frame_options(args, meta, fmt, path)
     _check_anatomy(points, fmt, up, units, args, path, notes)
     pts = to_skeleton_frame(points, up_axis=up, forward_axis=fwd, units=units, fmt=fmt,
-                            handedness=args.handedness or "right", check=False)
+                            handedness=getattr(args, "handedness", None) or "right",
+                            check=False)
     fps, fps_from = _fps(args, meta)
     dtype = torch.float64 if args.float64 else torch.float32
     sk = load_skeleton(args.skeleton, dtype=dtype)
@@ -255,20 +326,11 @@ def _fit_file(path: Path, outputs: list[Path], args: argparse.Namespace,
     root, _ = root_trajectory(res.positions.detach(), joint_points(sk, kpt, fmt)[:, 0])
     canon = to_canonical(kpt, fmt)
     quality = fit_quality(res.positions, canon, sk)
-    for out in outputs:
-        _export(out, sk, res, root, canon, quality, fps, args)
-    if args.save_skeleton and cfg is not None:
-        from ..keypoints.scaling import write_skeleton_yaml
-
-        write_skeleton_yaml(cfg, args.save_skeleton, overwrite=args.force,
-                            comment=f"subject-scaled {cfg.name} from {path.name} "
-                                    "(kinepose fit --save-skeleton)")
     at = on_bound(res.params, sk, ON_BOUND_TOL)
     q = quality[torch.isfinite(quality)]
-    summary = {"input": str(path), "outputs": [str(o) for o in outputs],
-               "frames": res.num_frames, "fit_s": res.time_s,
-               "wall_s": time.perf_counter() - t0,
+    summary = {"frames": res.num_frames, "fit_s": res.time_s,
                "link_error_deg": float(q.mean()) if q.numel() else math.nan,
+               "quality": quality_line(quality),
                "frames_on_bound": int(at.any(-1).sum()),
                "frames_on_bound_per_dof": {n: int(c) for n, c in
                                            zip(sk.param_names, at.sum(0).tolist(), strict=True)
@@ -276,13 +338,14 @@ def _fit_file(path: Path, outputs: list[Path], args: argparse.Namespace,
                "mode": mode, "method": args.method, "fps": fps, "fps_from": fps_from}
     if scale_report is not None:
         summary["scale"] = scale_report
-    fps_note = "" if fps_from in ("--fps", "file") else f", {fps:g} fps ({fps_from})"
-    summary["line"] = (f"{path.name}: {res.num_frames} frames -> "
-                       f"{', '.join(str(o) for o in outputs)} in {summary['wall_s']:.2f} s "
-                       f"(fit {res.time_s:.2f} s, {res.fps:,.0f} frames/s, {mode}/"
-                       f"{args.method}{fps_note}); {quality_line(quality)}; "
-                       f"{summary['frames_on_bound']} frames with a DOF on a ROM bound")
-    return summary
+    return FittedClip(sk, res, root, canon, quality, fps, summary, cfg)
+
+
+def export_fitted(out: Path, fitted: FittedClip, args: argparse.Namespace) -> None:
+    """Write a fitted clip by the suffix of ``out`` (atomically: the writers use
+    :mod:`kinepose_torch.io.atomic`)."""
+    _export(Path(out), fitted.skeleton, fitted.result, fitted.root, fitted.canonical,
+            fitted.quality, fitted.fps, args)
 
 
 def _export(out: Path, sk, res, root, canon, quality, fps: float,

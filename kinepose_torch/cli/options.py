@@ -121,6 +121,9 @@ def add_fit_parsers(sub: Any) -> None:
     f.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, mps)")
     f.add_argument("--float64", action="store_true", help="fit in float64 (default float32)")
     f.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    from .fit_distributed import add_distributed_arguments
+
+    add_distributed_arguments(f)
 
     fm = sub.add_parser("formats", help="list the keypoint formats and their defaults")
     fm.add_argument("name", nargs="?", help="show one format's keypoints")
