@@ -111,7 +111,7 @@ def test_confidence_and_missing_keypoints(data):
     (np.zeros((5, 17)), "shape"),
     (np.zeros((0, 17, 3)), "empty"),
     (np.full((3, 17, 3), np.nan), "no finite"),
-    (np.zeros((3, 12, 3)), "keypoints per frame"),
+    (np.random.default_rng(0).normal(size=(3, 12, 3)), "keypoints per frame"),
     ("not an array", "tensor or array"),
 ])
 def test_bad_points_raise(data, points, match):

@@ -93,7 +93,7 @@ def test_grid_sweep_runs_each_point_once_across_runs(tmp_path):
 def test_bad_sweep_config_names_the_key(tmp_path, capsys, patch, needle):
     cfg = _write(tmp_path, {**TINY, **patch})
     out = tmp_path / "never"
-    assert main(["sweep", str(cfg), "--trials", "1", "--out", str(out)]) == 2
+    assert main(["sweep", str(cfg), "--trials", "1", "--out", str(out)]) == 1
     err = capsys.readouterr().err
     assert needle in err and str(cfg) in err
     assert not out.exists()  # nothing started
@@ -101,7 +101,7 @@ def test_bad_sweep_config_names_the_key(tmp_path, capsys, patch, needle):
 
 def test_missing_config_file(tmp_path, capsys):
     assert main(["sweep", str(tmp_path / "nope.yaml"), "--trials", "1",
-                 "--out", str(tmp_path / "o")]) == 2
+                 "--out", str(tmp_path / "o")]) == 1
     assert "nope.yaml" in capsys.readouterr().err
 
 

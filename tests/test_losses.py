@@ -351,3 +351,22 @@ def test_losses_torch_compile_match_eager(loss_fn, skeleton, make_params, make_k
     torch.testing.assert_close(got, ref, rtol=0, atol=1e-13)
     (g,) = torch.autograd.grad(got, params)
     torch.testing.assert_close(g, g_ref, rtol=0, atol=1e-12)
+
+
+def test_kinepose_loss_wrong_k_or_j_is_a_clear_error():
+    """Regression: wrong K/J ended in ``INDICES element is out of DATA bounds``."""
+    import kinepose_torch as kp_
+    from kinepose_torch.keypoints.formats import load_keypoint_format
+
+    sk = kp_.load_skeleton(dtype=torch.float64)
+    names = list(load_keypoint_format("h36m17").keypoints)
+    loss = kp_.KinePoseLoss(sk.local_pairs, sk.global_pairs, sk.target_indices(names))
+    pos = sk(sk.rest_params((2,), dtype=torch.float64)).positions
+    kpt = torch.randn(2, 17, 3, dtype=torch.float64)
+    assert loss(pos, kpt).shape == (2,)
+    with pytest.raises(ValueError, match="keypoints: expected shape"):
+        loss(pos, kpt[:, :12])
+    with pytest.raises(ValueError, match="positions: expected shape"):
+        loss(pos[:, :10], kpt)
+    with pytest.raises(ValueError, match="confidence"):
+        loss(pos, kpt, torch.ones(2, 16))

@@ -401,3 +401,11 @@ def test_c3d_without_units(tmp_path, pts, monkeypatch):
                         else real(self, key, *a))
     got, meta = read_keypoints(tmp_path / "a.c3d", "h36m17")
     assert "units" not in meta and meta["fps"] == 60.0 and got.shape == (4, 17, 3)
+
+
+def test_markers_that_are_not_joint_centres_get_a_mapping_hint(tmp_path, pts):
+    markers = [f"M{i}" for i in range(17)]
+    markers[0] = "Hip"  # shares a name, so the file's names are used
+    _write_trc(tmp_path / "m.trc", pts, markers)
+    with pytest.raises(ValueError, match=r"markers are not joint centres.*--format my\.yaml"):
+        read_keypoints(tmp_path / "m.trc", "h36m17")

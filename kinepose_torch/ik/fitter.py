@@ -46,6 +46,7 @@ from ..keypoints.formats import (
     to_canonical,
 )
 from .initialization import analytic_init
+from .inputs import prepare_confidence, prepare_points
 from .losses import motion_scale
 from .options import MODES, SOLVER_OPTIONS, FitOptions, _Options
 from .options import solver_options as make_solver_options
@@ -274,41 +275,19 @@ class KinePose(nn.Module):
 
     # ------------------------------------------------------------------ input checks
     def check_points(self, points, confidence):
-        """Keypoints ``(B, T, K, 3)``, confidence ``(B, T, K)`` or None, and the leading
-        dims of the input (``()`` for ``(T, K, 3)``); ``ValueError`` on bad input. Shared
-        with :class:`~kinepose_torch.ik.layer.KinePoseLayer` (graphs are kept)."""
-        dtype = self.skeleton.lower.dtype
-        if isinstance(points, np.ndarray):
-            if not np.issubdtype(points.dtype, np.number):
-                raise ValueError(f"points: expected a numeric array, got dtype {points.dtype}")
-            kp = torch.as_tensor(np.asarray(points, dtype=np.float64)).to(dtype)
-        elif torch.is_tensor(points):
-            kp = points if points.is_floating_point() else points.to(dtype)
-        else:
-            raise ValueError(f"points: expected a tensor or array, got {type(points).__name__}")
-        if kp.dim() < 3 or kp.shape[-1] != 3:
-            raise ValueError(f"points: expected shape (..., T, K, 3), e.g. (T, K, 3) or "
-                             f"(B, T, K, 3), got {tuple(kp.shape)}")
-        if kp.numel() == 0:
-            raise ValueError(f"points: empty input of shape {tuple(kp.shape)}")
-        lead = tuple(kp.shape[:-3])
-        kp = kp.reshape((-1,) + tuple(kp.shape[-3:]))
+        """Keypoints ``(B, T, K, 3)`` (checked, centred and scaled in float64:
+        :func:`~kinepose_torch.ik.inputs.prepare_points`), confidence ``(B, T, K)`` or None,
+        and the leading dims of the input (``()`` for ``(T, K, 3)``)."""
+        kp, lead = prepare_points(points, self.skeleton.lower.dtype)
         finite = torch.isfinite(kp).all(-1)
-        if not bool(finite.any()):
-            raise ValueError("points: no finite keypoint (all NaN or inf)")
         empty = ~finite.any(-1)
         if bool(empty.any()):
             b, t = (int(x) for x in empty.nonzero()[0])
             where = "the sequence" if not lead else "sequence " + ", ".join(
                 str(int(i)) for i in np.unravel_index(b, lead))
-            raise ValueError(f"points: frame {t} of {where} has no finite keypoint")
-        conf = None
-        if confidence is not None:
-            conf = torch.as_tensor(confidence).to(kp)
-            if tuple(conf.shape) != lead + tuple(kp.shape[1:-1]):
-                raise ValueError(f"confidence: expected shape "
-                                 f"{lead + tuple(kp.shape[1:-1])}, got {tuple(conf.shape)}")
-            conf = conf.reshape(kp.shape[:-1])
+            raise ValueError(f"points: frame {t} of {where} has no finite keypoint (or all "
+                             "its keypoints coincide)")
+        conf = None if confidence is None else prepare_confidence(confidence, kp, lead)
         return kp, conf, lead
 
 

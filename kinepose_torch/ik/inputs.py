@@ -46,58 +46,60 @@ def _as_tensor(x, name: str, default_dtype: torch.dtype) -> torch.Tensor:
     return x
 
 
-def prepare_points(points, dtype: torch.dtype) -> tuple[torch.Tensor, bool]:
+def prepare_points(points, dtype: torch.dtype) -> tuple[torch.Tensor, tuple[int, ...]]:
     """Checked, centred and scaled keypoints.
 
     Args:
-        points: ``(T, K, 3)`` or ``(B, T, K, 3)`` array or tensor (NaN = missing).
+        points: ``(..., T, K, 3)`` array or tensor, e.g. ``(T, K, 3)`` or ``(B, T, K, 3)``
+            (NaN = missing).
         dtype: Working dtype for numpy and integer inputs (float tensors keep theirs).
 
     Returns:
-        ``(points (B, T, K, 3), squeezed)``: the working dtype, on the input's device,
-        centred and scaled per sequence (see module doc), NaN where missing; ``squeezed``
-        says the input had no batch dim.
+        ``(points (N, T, K, 3), lead)``: the working dtype, on the input's device, centred
+        and scaled per sequence (see module doc), NaN where missing; ``lead`` are the
+        input's leading dims (``()`` for ``(T, K, 3)``; ``N`` is their product).
 
     Raises:
         ValueError: see module doc.
     """
     x = _as_tensor(points, "points", dtype)
     out_dtype = dtype if isinstance(points, np.ndarray) else x.dtype
-    if x.dim() not in (3, 4) or x.shape[-1] != 3:
-        raise ValueError(f"points: expected shape (T, K, 3) or (B, T, K, 3), got "
-                         f"{tuple(x.shape)}")
+    if x.dim() < 3 or x.shape[-1] != 3:
+        raise ValueError(f"points: expected shape (..., T, K, 3), e.g. (T, K, 3) or "
+                         f"(B, T, K, 3), got {tuple(x.shape)}")
     if x.numel() == 0:
         raise ValueError(f"points: empty input of shape {tuple(x.shape)}")
-    squeeze = x.dim() == 3
-    x = (x.unsqueeze(0) if squeeze else x).to(torch.float64)
+    lead = tuple(x.shape[:-3])
+    x = x.reshape((-1,) + tuple(x.shape[-3:])).to(torch.float64)
     finite = torch.isfinite(x).all(-1, keepdim=True)
     if not bool(finite.any()):
         raise ValueError("points: no finite keypoint (all NaN or inf)")
     x = torch.where(finite, x, torch.full_like(x, float("nan")))
-    b = x.shape[0]
-    flat = x.reshape(b, -1, 3)
-    centre = flat.nanmedian(dim=1).values  # (B, 3); NaN for a sequence with nothing finite
+    n = x.shape[0]
+    flat = x.reshape(n, -1, 3)
+    centre = flat.nanmedian(dim=1).values  # (N, 3); NaN for a sequence with nothing finite
     dev = (flat - centre[:, None]).abs().nan_to_num(nan=0.0, posinf=0.0)
-    scale = dev.amax(dim=(1, 2))  # (B,)
+    scale = dev.amax(dim=(1, 2))  # (N,)
     scale = torch.where(scale > 0, scale, torch.ones_like(scale))
-    x = (x - centre[:, None, None, None]) / scale[:, None, None, None]
+    x = (x - centre[:, None, None]) / scale[:, None, None, None]
     # frames whose observed keypoints coincide carry no direction: missing
     spread = (x - x.nanmean(dim=2, keepdim=True)).abs().nan_to_num(nan=0.0).amax(dim=(2, 3))
-    flat_frame = spread <= _COINCIDENT  # (B, T)
+    flat_frame = spread <= _COINCIDENT  # (N, T)
     if bool(flat_frame.all()):
         raise ValueError("points: in every frame all keypoints coincide (e.g. all zeros): "
                          "no link direction to fit")
     x = torch.where(flat_frame[..., None, None], torch.full_like(x, float("nan")), x)
-    return x.to(out_dtype), squeeze
+    return x.to(out_dtype), lead
 
 
-def prepare_confidence(confidence, points: torch.Tensor, squeezed: bool) -> torch.Tensor:
-    """Checked confidences ``(B, T, K)`` in the points' dtype; NaN -> 0.
+def prepare_confidence(confidence, points: torch.Tensor, lead: tuple[int, ...]
+                       ) -> torch.Tensor:
+    """Checked confidences ``(N, T, K)`` in the points' dtype; NaN -> 0.
 
     Args:
-        confidence: ``(T, K)`` / ``(B, T, K)`` weights >= 0 (array, tensor or bool mask).
-        points: The prepared ``(B, T, K, 3)`` points.
-        squeezed: Whether ``points`` had no batch dim (``confidence`` neither, then).
+        confidence: ``lead + (T, K)`` weights >= 0 (array, tensor or bool mask).
+        points: The prepared ``(N, T, K, 3)`` points.
+        lead: The input's leading dims (from :func:`prepare_points`).
 
     Raises:
         ValueError: wrong shape or dtype, negative or infinite values, no keypoint with a
@@ -109,12 +111,10 @@ def prepare_confidence(confidence, points: torch.Tensor, squeezed: bool) -> torc
         confidence = confidence.double()
     c = _as_tensor(confidence, "confidence", torch.float64).to(device=points.device,
                                                               dtype=torch.float64)
-    if squeezed:
-        c = c.unsqueeze(0)
-    if tuple(c.shape) != tuple(points.shape[:-1]):
-        raise ValueError(f"confidence: expected shape {tuple(points.shape[:-1])}"
-                         f"{' (without the batch dim)' if squeezed else ''}, got "
-                         f"{tuple(c.shape[1:] if squeezed else c.shape)}")
+    want = lead + tuple(points.shape[1:-1])
+    if tuple(c.shape) != want:
+        raise ValueError(f"confidence: expected shape {want}, got {tuple(c.shape)}")
+    c = c.reshape(points.shape[:-1])
     if bool((c < 0).any()) or bool(torch.isinf(c).any()):
         raise ValueError("confidence: must be finite and >= 0 (NaN = unknown = 0), got values "
                          f"in [{float(c.nan_to_num(nan=0).min()):g}, "

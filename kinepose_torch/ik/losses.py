@@ -211,6 +211,10 @@ class KinePoseLoss(nn.Module):
         if (self.local_kp < 0).any() or (self.global_kp < 0).any():
             raise ValueError("targets: every loss-vector joint needs a keypoint")
         self.squared = squared
+        pairs = torch.cat([self.local_pairs, self.global_pairs])
+        kps = torch.cat([self.local_kp, self.global_kp])
+        self._need = (int(pairs.max()) + 1 if pairs.numel() else 0,
+                      int(kps.max()) + 1 if kps.numel() else 0)  # J, K the indices need
         # set by from_skeleton when keypoints need converting to the canonical layout
         self.keypoint_format: KeypointFormat | None = None
 
@@ -243,6 +247,21 @@ class KinePoseLoss(nn.Module):
         loss.keypoint_format = fmt if convert else None
         return loss
 
+    def _check_shapes(self, positions: torch.Tensor, keypoints: torch.Tensor,
+                      confidence: torch.Tensor | None) -> None:
+        """``ValueError`` when ``J`` / ``K`` are too small for the loss vectors' indices."""
+        need_j, need_k = self._need
+        if positions.dim() < 2 or positions.shape[-1] != 3 or positions.shape[-2] < need_j:
+            raise ValueError(f"positions: expected shape (..., J, 3) with J >= {need_j}, got "
+                             f"{tuple(positions.shape)}")
+        if keypoints.dim() < 2 or keypoints.shape[-1] != 3 or keypoints.shape[-2] < need_k:
+            raise ValueError(f"keypoints: expected shape (..., K, 3) with K >= {need_k} (the "
+                             f"targets index keypoint {need_k - 1}), got "
+                             f"{tuple(keypoints.shape)}")
+        if confidence is not None and tuple(confidence.shape) != tuple(keypoints.shape[:-1]):
+            raise ValueError(f"confidence: expected shape {tuple(keypoints.shape[:-1])}, got "
+                             f"{tuple(confidence.shape)}")
+
     def target_vectors(self, keypoints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Local ``(..., L, 3)`` and global ``(..., A, 3)`` keypoint vectors."""
         return link_vectors(keypoints, self.local_kp), link_vectors(keypoints, self.global_kp)
@@ -264,6 +283,7 @@ class KinePoseLoss(nn.Module):
             keypoints = to_canonical(keypoints, self.keypoint_format)
             if confidence is not None:
                 confidence = canonical_confidence(confidence, self.keypoint_format)
+        self._check_shapes(positions, keypoints, confidence)
         kp = keypoints.to(positions.dtype)
         tl, tg, wl, wg = keypoint_directions(kp, self.local_kp, self.global_kp, confidence)
         return link_direction_loss(positions, self.local_pairs, self.global_pairs, tl, tg, wl,

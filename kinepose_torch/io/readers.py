@@ -344,7 +344,13 @@ def read_keypoints(path: str | Path, format: str | KeypointFormat | None = None,
         elif names is not None and (pts.shape[1] != fmt.num_keypoints
                                     or set(names) & set(fmt.keypoints)):
             lack = [n for n in fmt.keypoints if n not in names]
-            raise ValueError(f"{path}: lacks keypoints of format {fmt.name!r}: {lack}")
+            hint = ""
+            if suffix in (".trc", ".c3d"):
+                hint = ("; motion-capture markers are not joint centres: map them with a "
+                        "keypoint format YAML whose derived points are marker midpoints "
+                        "(--format my.yaml; see the README, Command line)")
+            raise ValueError(f"{path}: lacks keypoints of format {fmt.name!r}: "
+                             f"{_short(lack, 200)}{hint}")
         if pts.shape[1] != fmt.num_keypoints:
             raise ValueError(f"{path}: {pts.shape[1]} keypoints per frame, format {fmt.name!r} "
                              f"has {fmt.num_keypoints}")
