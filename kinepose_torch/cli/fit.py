@@ -279,13 +279,14 @@ def fit_path(path: Path, args: argparse.Namespace, notes: list[str] | None = Non
 
     from .. import KinePose, load_skeleton
     from ..eval.metrics import fit_quality, on_bound, quality_line
+    from ..io.bvh_keypoints import default_format
     from ..io.placement import root_trajectory
     from ..io.readers import read_keypoints
     from ..keypoints.formats import as_format, joint_points, to_canonical
     from ..keypoints.reference_frames import to_skeleton_frame
 
     notes = [] if notes is None else notes
-    fmt = as_format(args.format)
+    fmt = as_format(args.format or default_format(path))
     device = check_device(args.device)
     points, meta = read_keypoints(path, fmt, key=args.key)
     up, fwd, units = _frame_options(args, meta, fmt, path)

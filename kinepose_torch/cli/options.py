@@ -80,8 +80,10 @@ def add_fit_parsers(sub: Any) -> None:
                         "a.npz writes both from one fit; or an output folder")
     f.add_argument("--ext", action="append", choices=[e[1:] for e in OUT_TYPES], default=None,
                    help="output type(s) when --out is a folder, repeatable (default bvh)")
-    f.add_argument("--format", default="h36m17",
-                   help="keypoint format of the input (see `kinepose formats`; default h36m17)")
+    f.add_argument("--format", default=None,
+                   help="keypoint format of the input: a name (see `kinepose formats`) or a "
+                        "format YAML (e.g. a marker-to-keypoint mapping for .trc/.c3d); "
+                        "default h36m17, for .bvh chosen from its joint names")
     f.add_argument("--skeleton", default="kinepose19",
                    help="built-in skeleton name or skeleton YAML path (default kinepose19)")
     f.add_argument("--mode", choices=MODES, default=None,
