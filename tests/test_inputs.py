@@ -9,7 +9,7 @@ import torch
 import kinepose_torch as kp
 from kinepose_torch.eval.metrics import mpjas
 from kinepose_torch.eval.synthetic import paper_sequences
-from kinepose_torch.ik.inputs import prepare_confidence, prepare_points
+from kinepose_torch.ik.inputs import normalize_points, prepare_confidence, prepare_points
 
 
 @pytest.fixture(scope="module")
@@ -111,16 +111,27 @@ def test_negative_strides_ints_and_opposite_infinities(data):
 
 def test_prepare_points_is_scale_and_offset_free(data):
     _, points, _ = data
-    a, lead = prepare_points(points, torch.float64)
-    b, _ = prepare_points(points * 1e25 + 3e26, torch.float64)
+
+    def prep(x):
+        kp, dtype, lead = prepare_points(x, torch.float64)
+        return normalize_points(kp, dtype), lead
+
+    a, lead = prep(points)
+    b, _ = prep(points * 1e25 + 3e26)
     assert lead == () and a.shape == (1, 4, 17, 3)
-    torch.testing.assert_close(a, b, atol=1e-12, rtol=0)
-    assert float(a.abs().max()) == pytest.approx(1.0)
-    batched, lead = prepare_points(points.expand(2, 3, 4, 17, 3), torch.float64)
+    def links(v):
+        d = v[0, :, 1:] - v[0, :, :1]
+        return d / d.norm(dim=-1, keepdim=True)
+
+    torch.testing.assert_close(links(a), links(b), atol=1e-9, rtol=0)  # same directions
+    assert 0.5 <= float(b.abs().max()) <= 2.0  # centred, a power of two from the spread
+    ordinary = torch.randn(3, 17, 3, dtype=torch.float64)  # left as is, bit for bit
+    torch.testing.assert_close(prep(ordinary)[0][0], ordinary, rtol=0, atol=0)
+    batched, lead = prep(points.expand(2, 3, 4, 17, 3))
     assert lead == (2, 3) and batched.shape == (6, 4, 17, 3)
     one = points.clone()
     one[1] = 5.0  # one frame all at one point: missing, the others kept
-    c, _ = prepare_points(one, torch.float64)
+    c, _ = prep(one)
     assert torch.isnan(c[0, 1]).all() and torch.isfinite(c[0, 0]).all()
     conf = prepare_confidence(np.ones((2, 3, 4, 17)), batched, (2, 3))
     assert conf.shape == (6, 4, 17)

@@ -46,7 +46,7 @@ from ..keypoints.formats import (
     to_canonical,
 )
 from .initialization import analytic_init
-from .inputs import prepare_confidence, prepare_points
+from .inputs import normalize_points, prepare_confidence, prepare_points
 from .losses import motion_scale
 from .options import MODES, SOLVER_OPTIONS, FitOptions, _Options
 from .options import solver_options as make_solver_options
@@ -174,8 +174,10 @@ class KinePose(nn.Module):
     def _fit(self, points, keypoint_format, confidence, opts: FitOptions,
              solver_opts: _Options) -> FitResult:
         t0 = time.perf_counter()
-        kp, conf, lead = self.check_points(points, confidence)
+        kp, dtype, conf, lead = self._checked(points, confidence)
         kp, conf, names = self.canonical_keypoints(kp, conf, keypoint_format)
+        kp = self._finish_points(kp, dtype, lead)
+        conf = None if conf is None else conf.to(kp.dtype)
         sk = self._skeleton_for(kp.dtype, kp.device)
         targets = sk.target_indices(names)
         solve = get_solver(opts.method)
@@ -274,21 +276,33 @@ class KinePose(nn.Module):
         return torch.cat(sols, dim=1)
 
     # ------------------------------------------------------------------ input checks
+    def _checked(self, points, confidence):
+        """Keypoints ``(B, T, K, 3)`` float64 (checked:
+        :func:`~kinepose_torch.ik.inputs.prepare_points`), the working dtype, confidence
+        ``(B, T, K)`` or None, and the leading dims of the input (``()`` for ``(T, K, 3)``)."""
+        kp, dtype, lead = prepare_points(points, self.skeleton.lower.dtype)
+        conf = None if confidence is None else prepare_confidence(confidence, kp, lead)
+        return kp, dtype, conf, lead
+
     def check_points(self, points, confidence):
-        """Keypoints ``(B, T, K, 3)`` (checked, centred and scaled in float64:
-        :func:`~kinepose_torch.ik.inputs.prepare_points`), confidence ``(B, T, K)`` or None,
-        and the leading dims of the input (``()`` for ``(T, K, 3)``)."""
-        kp, lead = prepare_points(points, self.skeleton.lower.dtype)
-        finite = torch.isfinite(kp).all(-1)
-        empty = ~finite.any(-1)
+        """Checked keypoints ``(B, T, K, 3)`` and confidence ``(B, T, K)`` in the working
+        dtype (not centred or scaled; differentiable), and the input's leading dims."""
+        kp, dtype, conf, lead = self._checked(points, confidence)
+        return kp.to(dtype), None if conf is None else conf.to(dtype), lead
+
+    @staticmethod
+    def _finish_points(kp: torch.Tensor, dtype: torch.dtype, lead: tuple) -> torch.Tensor:
+        """Centred, scaled, cast (:func:`~kinepose_torch.ik.inputs.normalize_points`);
+        ``ValueError`` naming a frame with nothing to fit."""
+        kp = normalize_points(kp, dtype)
+        empty = ~torch.isfinite(kp).all(-1).any(-1)
         if bool(empty.any()):
             b, t = (int(x) for x in empty.nonzero()[0])
             where = "the sequence" if not lead else "sequence " + ", ".join(
                 str(int(i)) for i in np.unravel_index(b, lead))
             raise ValueError(f"points: frame {t} of {where} has no finite keypoint (or all "
                              "its keypoints coincide)")
-        conf = None if confidence is None else prepare_confidence(confidence, kp, lead)
-        return kp, conf, lead
+        return kp
 
 
 def _tallies(solves: list[SolverResult], B: int, dev: torch.device

@@ -6,13 +6,17 @@ the argument: complex, bool, object, sparse, half-precision tensors (the solvers
 algebra needs float32 or float64), wrong shapes, nothing finite, every frame's keypoints
 coincident (e.g. all zeros), confidences that are negative, infinite or zero everywhere.
 
-The fit compares link directions only, so it is invariant to translation and scale. The
-points are therefore centred (per sequence, at the median of their finite coordinates) and
-scaled (by their largest deviation from it) **in float64 before** the cast to the working
+The fit compares link directions only, so it is invariant to translation and scale. Badly
+conditioned points are therefore centred (per sequence, at the median of their finite
+coordinates) and scaled (by a power of two) **in float64 before** the cast to the working
 dtype: a float64 clip 10 km from the origin or at 1e±30 scale loses nothing in float32, and
-a float32 tensor of 1e30 does not overflow when squared. A coordinate that is NaN or ±inf
-makes its keypoint missing (NaN); a keypoint with zero (or NaN) confidence is missing too;
+a float32 tensor of 1e30 does not overflow when squared (:func:`normalize_points`). A
+coordinate that is NaN or ±inf makes its keypoint missing (NaN); a keypoint with zero (or
+NaN) confidence is missing too;
 a frame whose observed keypoints all coincide has nothing to fit and becomes missing.
+:meth:`KinePose.fit` checks (:func:`prepare_points`), maps the keypoints to the skeleton's
+layout in float64, then centres, scales and casts (:func:`normalize_points`), so the same
+points in two layouts give bit-identical fits.
 """
 
 from __future__ import annotations
@@ -20,9 +24,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-__all__ = ["prepare_points", "prepare_confidence"]
+__all__ = ["prepare_points", "normalize_points", "prepare_confidence"]
 
 _COINCIDENT = 1e-12  # relative spread below which a frame's keypoints count as one point
+_FAR = 16.0  # a centre this many spreads from the origin is subtracted
+_SCALE_EXP = 20  # spreads outside 2**+-20 are rescaled by a power of two
 
 
 def _as_tensor(x, name: str, default_dtype: torch.dtype) -> torch.Tensor:
@@ -46,8 +52,9 @@ def _as_tensor(x, name: str, default_dtype: torch.dtype) -> torch.Tensor:
     return x
 
 
-def prepare_points(points, dtype: torch.dtype) -> tuple[torch.Tensor, tuple[int, ...]]:
-    """Checked, centred and scaled keypoints.
+def prepare_points(points, dtype: torch.dtype
+                   ) -> tuple[torch.Tensor, torch.dtype, tuple[int, ...]]:
+    """Checked keypoints in float64 (not yet centred and scaled: :func:`normalize_points`).
 
     Args:
         points: ``(..., T, K, 3)`` array or tensor, e.g. ``(T, K, 3)`` or ``(B, T, K, 3)``
@@ -55,9 +62,9 @@ def prepare_points(points, dtype: torch.dtype) -> tuple[torch.Tensor, tuple[int,
         dtype: Working dtype for numpy and integer inputs (float tensors keep theirs).
 
     Returns:
-        ``(points (N, T, K, 3), lead)``: the working dtype, on the input's device, centred
-        and scaled per sequence (see module doc), NaN where missing; ``lead`` are the
-        input's leading dims (``()`` for ``(T, K, 3)``; ``N`` is their product).
+        ``(points (N, T, K, 3) float64, working dtype, lead)``: on the input's device, NaN
+        where a coordinate is not finite; ``lead`` are the input's leading dims (``()`` for
+        ``(T, K, 3)``; ``N`` is their product).
 
     Raises:
         ValueError: see module doc.
@@ -74,22 +81,41 @@ def prepare_points(points, dtype: torch.dtype) -> tuple[torch.Tensor, tuple[int,
     finite = torch.isfinite(x).all(-1, keepdim=True)
     if not bool(finite.any()):
         raise ValueError("points: no finite keypoint (all NaN or inf)")
-    x = torch.where(finite, x, torch.full_like(x, float("nan")))
+    return torch.where(finite, x, torch.full_like(x, float("nan"))), out_dtype, lead
+
+
+def normalize_points(x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """Centre and scale ``(N, T, K, 3)`` float64 points per sequence where needed, mark
+    frames whose keypoints coincide as missing, then cast to ``dtype`` (see module doc).
+
+    Only badly conditioned sequences are changed, so ordinary data are fitted bit for bit as
+    given: the centre (median of the finite coordinates) is subtracted when it lies more
+    than 16 spreads from the origin, and the points are divided by a power of two (exact)
+    when their spread (largest deviation from the centre) is outside ``2**+-20``.
+
+    Raises:
+        ValueError: all keypoints coincide in every frame.
+    """
     n = x.shape[0]
     flat = x.reshape(n, -1, 3)
-    centre = flat.nanmedian(dim=1).values  # (N, 3); NaN for a sequence with nothing finite
+    centre = flat.nanmedian(dim=1).values.nan_to_num(nan=0.0)  # (N, 3)
     dev = (flat - centre[:, None]).abs().nan_to_num(nan=0.0, posinf=0.0)
-    scale = dev.amax(dim=(1, 2))  # (N,)
-    scale = torch.where(scale > 0, scale, torch.ones_like(scale))
+    spread = dev.amax(dim=(1, 2))  # (N,)
+    spread = torch.where(spread > 0, spread, torch.ones_like(spread))
+    far = centre.abs().amax(-1) > _FAR * spread
+    centre = torch.where(far[:, None], centre, torch.zeros_like(centre))
+    odd = (spread < 2.0 ** -_SCALE_EXP) | (spread > 2.0 ** _SCALE_EXP)
+    scale = torch.where(odd, torch.exp2(torch.floor(torch.log2(spread))), torch.ones_like(spread))
     x = (x - centre[:, None, None]) / scale[:, None, None, None]
     # frames whose observed keypoints coincide carry no direction: missing
-    spread = (x - x.nanmean(dim=2, keepdim=True)).abs().nan_to_num(nan=0.0).amax(dim=(2, 3))
-    flat_frame = spread <= _COINCIDENT  # (N, T)
+    rel = (spread / scale)[:, None]
+    within = (x - x.nanmean(dim=2, keepdim=True)).abs().nan_to_num(nan=0.0).amax(dim=(2, 3))
+    flat_frame = within <= _COINCIDENT * rel  # (N, T)
     if bool(flat_frame.all()):
         raise ValueError("points: in every frame all keypoints coincide (e.g. all zeros): "
                          "no link direction to fit")
     x = torch.where(flat_frame[..., None, None], torch.full_like(x, float("nan")), x)
-    return x.to(out_dtype), lead
+    return x.to(dtype)
 
 
 def prepare_confidence(confidence, points: torch.Tensor, lead: tuple[int, ...]
@@ -98,7 +124,7 @@ def prepare_confidence(confidence, points: torch.Tensor, lead: tuple[int, ...]
 
     Args:
         confidence: ``lead + (T, K)`` weights >= 0 (array, tensor or bool mask).
-        points: The prepared ``(N, T, K, 3)`` points.
+        points: The ``(N, T, K, 3)`` points of :func:`prepare_points`.
         lead: The input's leading dims (from :func:`prepare_points`).
 
     Raises:
