@@ -123,6 +123,9 @@ def add_fit_parsers(sub: Any) -> None:
     f.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, mps)")
     f.add_argument("--float64", action="store_true", help="fit in float64 (default float32)")
     f.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    f.add_argument("--online", action="store_true", help="fit causally frame by frame with "
+                   "KinePoseStream (as a live stream would; --lag frames of delay)")
+    f.add_argument("--lag", type=int, default=0, help="--online: frames of delay (default 0)")
     from .fit_distributed import add_distributed_arguments
 
     add_distributed_arguments(f)
