@@ -209,7 +209,7 @@ def _case():
 
 
 # ------------------------------------------------------------------ readers
-@settings(max_examples=_n(250), **FAST)
+@settings(max_examples=_n(400), **FAST)
 @given(_case())
 def test_readers_return_arrays_or_raise_value_error(case):
     suffix, content = case
@@ -257,7 +257,7 @@ def _check_outcome(code: int, err: str, out_file: Path, folder: Path) -> None:
     assert all(ln.startswith("kinepose fit: ") for ln in lines), err
 
 
-@settings(max_examples=_n(30), **FAST)
+@settings(max_examples=_n(60), **FAST)
 @given(_case())
 def test_cli_ends_in_a_result_or_one_clear_line(case):
     suffix, content = case
@@ -272,7 +272,7 @@ def test_cli_ends_in_a_result_or_one_clear_line(case):
         _check_outcome(code, err, out, folder)
 
 
-@settings(max_examples=_n(6), **FAST)
+@settings(max_examples=_n(8), **FAST)
 @given(_case())
 def test_folder_with_a_bad_file_writes_the_good_one(case):
     suffix, content = case
