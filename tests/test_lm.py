@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -65,19 +66,21 @@ def _residuals(problem, setup, x0, z):
     root = l0.T @ torch.linalg.matrix_exp(_skew(z[:, :3])) @ l0 @ local[:, 0]
     local = torch.cat([root[:, None], local[:, 1:]], 1)
     pos = sk.forward_kinematics(local)[1]
-    pairs = setup.lay.pairs
+    pairs = setup.layout.pairs
     d = pos[:, pairs[:, 1]] - pos[:, pairs[:, 0]]
     u = d / d.norm(dim=-1, keepdim=True)
-    res = [(setup.sw[..., None] * (u - setup.tl)).reshape(-1)]
+    res = [(setup.residual_weights[..., None] * (u - setup.targets)).reshape(-1)]
     if setup.temporal:
         import roma
 
         b, m = problem.init.shape[:2]
         ang = sk.params_to_angles(rest).reshape(b, m, -1)
         ang = torch.cat([roma.rotmat_to_rotvec(root).reshape(b, m, 3), ang[..., 3:]], -1)
-        res.append((setup.c2.sqrt()[:, None, None] * (ang[:, 1:] - ang[:, :-1])).reshape(-1))
-        if setup.prev is not None:
-            res.append((setup.c2p.sqrt()[:, None] * (ang[:, 0] - setup.prev)).reshape(-1))
+        step = setup.step_coef.sqrt()[:, None, None] * (ang[:, 1:] - ang[:, :-1])
+        res.append(step.reshape(-1))
+        if setup.previous_angles is not None:
+            stitch = setup.stitch_coef.sqrt()[:, None] * (ang[:, 0] - setup.previous_angles)
+            res.append(stitch.reshape(-1))
     return torch.cat(res)
 
 
@@ -94,10 +97,10 @@ def test_frame_jacobian_matches_autograd(sk64):
                                              vectorize=True)
     jac = jac.reshape(3, -1, 3, sk64.num_params)
     for i in range(3):
-        torch.testing.assert_close(st["jac"][i].T, jac[i, :, i], rtol=1e-9, atol=1e-10)
+        torch.testing.assert_close(st.frames.jacobian_t[i].T, jac[i, :, i], rtol=1e-9, atol=1e-10)
     r = _residuals(problem, setup, x0, z0).reshape(3, -1)
-    torch.testing.assert_close(st["r"].reshape(3, -1), r)
-    torch.testing.assert_close(st["total"], (r * r).sum(-1))
+    torch.testing.assert_close(st.frames.residuals.reshape(3, -1), r)
+    torch.testing.assert_close(st.cost, (r * r).sum(-1))
 
 
 def test_temporal_normal_equations_match_autograd(sk64):
@@ -116,12 +119,12 @@ def test_temporal_normal_equations_match_autograd(sk64):
     jac = torch.autograd.functional.jacobian(lambda z: _residuals(problem, setup, x0, z), z0,
                                              vectorize=True)
     jac = jac.reshape(r.shape[0], b, m * p)
-    dense = blocktri_to_dense(st["D"], st["U"])
+    dense = blocktri_to_dense(st.hessian_diag, st.hessian_upper)
     for i in range(b):  # rows of other problems are zero in problem i's columns
         torch.testing.assert_close(dense[i], jac[:, i].T @ jac[:, i], rtol=1e-9, atol=1e-10)
-        torch.testing.assert_close(st["G"][i].reshape(-1), jac[:, i].T @ r, rtol=1e-9,
+        torch.testing.assert_close(st.gradient[i].reshape(-1), jac[:, i].T @ r, rtol=1e-9,
                                    atol=1e-10)
-    torch.testing.assert_close(st["total"].sum(), (r * r).sum())
+    torch.testing.assert_close(st.cost.sum(), (r * r).sum())
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, F64], ids=["float32", "float64"])
@@ -269,3 +272,17 @@ def test_one_frame_patches_have_huber_weights(sk64, frames, patch):
     gt = ds.gt_global_rotations[i, :frames][..., sk64.reoriented_joints, :, :]
     err = geodesic_angle(res.global_rotations[..., sk64.reoriented_joints, :, :], gt)
     assert err.mean() < 0.02
+
+
+def test_layout_built_once_per_skeleton_device_dtype(sk64):
+    """The Jacobian structure is a per-skeleton constant: cached, not rebuilt per solve."""
+    from kinepose_torch.ik.solvers.lm import LMLayout
+
+    gen = torch.Generator().manual_seed(7)
+    gt = _bent(sk64, (2, 1), gen)
+    problem = _problem(sk64, gt, gt)
+    lay = LMLayout.of(problem)
+    assert LMLayout.of(problem) is lay and LMSetup(problem).layout is lay
+    p32 = dataclasses.replace(problem, init=problem.init.float())
+    assert LMLayout.of(p32) is not lay and LMLayout.of(p32).angle_select.dtype == torch.float32
+    assert LMLayout.of(p32) is LMLayout.of(p32)

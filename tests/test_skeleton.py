@@ -147,3 +147,48 @@ def test_independent_spine_option():
     sk = Skeleton(parse_skeleton_config(d), dtype=F64)
     assert sk.num_params == 31
     assert all(len(o) == 1 for o in sk.param_owners)
+
+
+def test_euler_groups_and_index_buffers(device):
+    """Public accessors instead of privates; the index tensors are (non-persistent) buffers
+    that move with the module, so FK copies nothing host-to-device per call."""
+    from kinepose_torch.core.config import load_skeleton_config, parse_skeleton_config
+
+    cfg = load_skeleton_config("kinepose19").to_dict()
+    cfg["joints"][3]["euler"] = "ZYX"  # a second Euler order
+    sk = Skeleton(parse_skeleton_config(cfg), dtype=torch.float64).to(device)
+    groups = sk.euler_groups
+    assert [g.order for g in groups] == ["ZYX", "xyz"] and sk.rotvec_root
+    assert groups[0].joints.tolist() == [3] and groups[0].axes.tolist() == [2, 1, 0]
+    joints = sorted([0] + [j for g in groups for j in g.joints.tolist()])
+    assert joints == list(range(sk.num_joints))
+    names = dict(sk.named_buffers())
+    for t in (groups[0].joints, groups[0].axes, sk.euler_inverse, sk.param_first_joint,
+              sk.param_first_axis):
+        assert t.device.type == device.type and any(t is b for b in names.values())
+    state = sk.state_dict()
+    assert "euler_inverse" not in state and "param_first_joint" not in state
+    # the reordering is consistent: joint 3's rotation composes in its own order
+    p = torch.linspace(-0.2, 0.2, sk.num_params, dtype=torch.float64, device=device)
+    ang = sk.params_to_angles(p)
+    rot = sk.angles_to_local_rotations(ang)
+    from scipy.spatial.transform import Rotation
+
+    want = Rotation.from_euler("ZYX", ang[3].cpu().numpy()[[2, 1, 0]]).as_matrix()
+    torch.testing.assert_close(rot[3].cpu(), torch.as_tensor(want))
+    torch.testing.assert_close(sk.angles_to_params(ang), p)
+
+
+def test_cached_derived_data_cleared_on_to():
+    sk = load_skeleton("kinepose19", dtype=torch.float64)
+    calls = []
+
+    def build():
+        calls.append(1)
+        return sk.lower.clone()
+
+    a = sk.cached("probe", build)
+    assert sk.cached("probe", build) is a and len(calls) == 1
+    sk.to(torch.float32)  # a cast empties the cache: derived tensors follow the module
+    b = sk.cached("probe", build)
+    assert len(calls) == 2 and b.dtype == torch.float32

@@ -12,8 +12,10 @@ view: the root's rotation vector, then each joint's Cardan angles about its loca
 
 from __future__ import annotations
 
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 import torch
@@ -23,7 +25,9 @@ from .config import SkeletonConfig, load_skeleton_config
 from .fk import forward_kinematics, tree_levels
 from .rotations import euler_to_rotmat, rotvec_to_rotmat
 
-__all__ = ["Skeleton", "FKOutput", "load_skeleton", "clamp_box"]
+__all__ = ["Skeleton", "FKOutput", "EulerGroup", "load_skeleton", "clamp_box"]
+
+_T = TypeVar("_T")
 
 
 def clamp_box(x: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> torch.Tensor:
@@ -47,6 +51,20 @@ class FKOutput:
     local_rotations: torch.Tensor
     global_rotations: torch.Tensor
     positions: torch.Tensor
+
+
+class EulerGroup(NamedTuple):
+    """The Cardan joints that share one Euler order (see :attr:`Skeleton.euler_groups`).
+
+    Attributes:
+        order: The Euler order, scipy convention (``"xyz"`` extrinsic, upper case intrinsic).
+        joints: ``(n,)`` long, the group's joint indices (a buffer of the skeleton).
+        axes: ``(3,)`` long, for each letter of ``order`` its column in the x, y, z angles.
+    """
+
+    order: str
+    joints: torch.Tensor
+    axes: torch.Tensor
 
 
 class Skeleton(nn.Module):
@@ -76,8 +94,9 @@ class Skeleton(nn.Module):
     bfs_parent: torch.Tensor
     local_pairs: torch.Tensor
     global_pairs: torch.Tensor
-    _euler_inverse: torch.Tensor
-    _euler_perm: torch.Tensor
+    euler_inverse: torch.Tensor
+    param_first_joint: torch.Tensor
+    param_first_axis: torch.Tensor
 
     def __init__(self, config: SkeletonConfig, dtype: torch.dtype | None = None,
                  learnable_offsets: bool = False):
@@ -171,13 +190,24 @@ class Skeleton(nn.Module):
         # a first joint of type "euler"/"fixed" (not "root") is Cardan, not a rotation vector
         self._rotvec_root = self.joint_types[0] == "root"
         cardan = list(range(1 if self._rotvec_root else 0, len(joints)))
-        self._euler_groups: list[tuple[str, torch.Tensor]] = []
-        for o in sorted({self.euler_orders[j] for j in cardan}):
+        self._euler_orders = sorted({self.euler_orders[j] for j in cardan})
+        perm = [0] * self._rotvec_root
+        for i, o in enumerate(self._euler_orders):
             idx = [j for j in cardan if self.euler_orders[j] == o]
-            self._euler_groups.append((o, torch.tensor(idx, dtype=torch.long)))
-        perm = [0] * self._rotvec_root + [int(j) for _, idx in self._euler_groups for j in idx]
-        self.register_buffer("_euler_inverse", torch.tensor(np.argsort(perm), dtype=torch.long))
-        self.register_buffer("_euler_perm", torch.tensor(perm, dtype=torch.long))
+            perm += idx
+            # index buffers: derived from the config, so not part of the state dict
+            self.register_buffer(f"_euler_joints_{i}", torch.tensor(idx, dtype=torch.long),
+                                 persistent=False)
+            self.register_buffer(f"_euler_axes_{i}", torch.tensor(
+                ["xyz".index(c) for c in o.lower()], dtype=torch.long), persistent=False)
+        self.register_buffer("euler_inverse", torch.tensor(np.argsort(perm), dtype=torch.long),
+                             persistent=False)
+        # angles -> params: each param read from its first owner (joint, axis)
+        self.register_buffer("param_first_joint", torch.tensor(
+            [own[0][0] for own in owners], dtype=torch.long), persistent=False)
+        self.register_buffer("param_first_axis", torch.tensor(
+            [own[0][1] for own in owners], dtype=torch.long), persistent=False)
+        self._derived: dict[Hashable, Any] = {}
         if learnable_offsets:
             self.set_learnable_offsets(True)
 
@@ -199,6 +229,41 @@ class Skeleton(nn.Module):
         return self
 
     # ------------------------------------------------------------------ properties
+    @property
+    def rotvec_root(self) -> bool:
+        """Whether the first joint is a free ``"root"`` (a rotation vector, 3 params)."""
+        return self._rotvec_root
+
+    @property
+    def euler_groups(self) -> list[EulerGroup]:
+        """The Cardan joints grouped by Euler order (sorted by order), for batched
+        rotations per order: concatenating the root (if :attr:`rotvec_root`) and each
+        group's joints, then indexing with the buffer ``euler_inverse`` ``(J,)``, gives
+        joint order back."""
+        return [EulerGroup(o, getattr(self, f"_euler_joints_{i}"),
+                           getattr(self, f"_euler_axes_{i}"))
+                for i, o in enumerate(self._euler_orders)]
+
+    def cached(self, key: Hashable, build: Callable[[], _T]) -> _T:
+        """A structure derived from this skeleton's (constant) data, built once per ``key``.
+
+        For per-skeleton constants other modules need on every call (the analytic init's
+        per-joint plan, the LM's Jacobian layout). The cache is emptied when the module's
+        tensors are moved or cast (``.to()``, ``.cuda()``, ``.double()``), so a key need not
+        name the device or dtype unless the structure holds tensors of the caller's.
+
+        Args:
+            key: Any hashable name of the structure (include what else it depends on).
+            build: Called without arguments the first time.
+        """
+        if key not in self._derived:
+            self._derived[key] = build()
+        return self._derived[key]
+
+    def _apply(self, fn, *args, **kwargs):  # .to() / .cuda() / .double(): drop derived data
+        self._derived.clear()
+        return super()._apply(fn, *args, **kwargs)
+
     @property
     def num_joints(self) -> int:
         """Number of joints J."""
@@ -246,10 +311,8 @@ class Skeleton(nn.Module):
     def angles_to_params(self, angles: torch.Tensor) -> torch.Tensor:
         """Per-joint angles ``(..., J, 3)`` to flat parameters ``(..., P)`` (first owner wins)."""
         self.check_joint_tensor(angles, "angles", (3,))
-        first = [own[0] for own in self.param_owners]
-        j = torch.tensor([o[0] for o in first], dtype=torch.long, device=angles.device)
-        a = torch.tensor([o[1] for o in first], dtype=torch.long, device=angles.device)
-        return angles[..., j, a]
+        dev = angles.device  # .to(): a no-op on the skeleton's device
+        return angles[..., self.param_first_joint.to(dev), self.param_first_axis.to(dev)]
 
     def angles_to_local_rotations(self, angles: torch.Tensor) -> torch.Tensor:
         """Per-joint angles ``(..., J, 3)`` to local reorientations ``(..., J, 3, 3)``.
@@ -260,12 +323,12 @@ class Skeleton(nn.Module):
         """
         self.check_joint_tensor(angles, "angles", (3,))
         parts = [rotvec_to_rotmat(angles[..., 0:1, :])] if self._rotvec_root else []
-        for order, idx in self._euler_groups:
-            sel = angles.index_select(-2, idx.to(angles.device))
-            cols = torch.tensor(["xyz".index(c) for c in order.lower()], device=angles.device)
-            parts.append(euler_to_rotmat(sel.index_select(-1, cols), order))
+        dev = angles.device  # .to(): a no-op on the skeleton's device
+        for order, joints, axes in self.euler_groups:
+            sel = angles.index_select(-2, joints.to(dev)).index_select(-1, axes.to(dev))
+            parts.append(euler_to_rotmat(sel, order))
         rot = torch.cat(parts, dim=-3)
-        return rot.index_select(-3, self._euler_inverse)
+        return rot.index_select(-3, self.euler_inverse.to(dev))
 
     def params_to_local_rotations(self, params: torch.Tensor) -> torch.Tensor:
         """Flat parameters ``(..., P)`` to local reorientations ``(..., J, 3, 3)``."""

@@ -79,22 +79,22 @@ class SmoothObjective:
         self.setup = setup = LMSetup(problem)
         sk = problem.skeleton
         self.skeleton: Skeleton = sk
-        self.pairs = setup.lay.pairs
+        self.pairs = setup.layout.pairs
         b, m, p_n = problem.init.shape
         self.shape = (b, m, p_n)
-        self.nb, self.mp = setup.nb, setup.mp
+        self.nb, self.mp = setup.num_problems, setup.frames_per_problem
         idx = sk.param_index.reshape(-1)
         counts = torch.zeros(p_n + 1, dtype=problem.init.dtype, device=idx.device)
         counts.index_add_(0, idx, torch.ones_like(idx, dtype=counts.dtype))
         self.counts = counts[:p_n].to(problem.init.device)  # diag(S^T S): owners per param
-        self.c2 = setup.c2 if setup.temporal else None  # (nb,) or None
+        self.c2 = setup.step_coef if setup.temporal else None  # (nb,) or None
 
     # ------------------------------------------------------------------ value
     def residuals(self, theta: torch.Tensor, tl: torch.Tensor | None = None,
                   sw: torch.Tensor | None = None) -> torch.Tensor:
         """Weighted chordal residuals ``sw (u - t)``, ``(N, V, 3)``, at ``theta (N, P)``."""
-        tl = self.setup.tl if tl is None else tl
-        sw = self.setup.sw if sw is None else sw
+        tl = self.setup.targets if tl is None else tl
+        sw = self.setup.residual_weights if sw is None else sw
         sk = self.skeleton
         rot = sk.params_to_local_rotations(theta)
         if sk.joint_types[0] == "root":  # smooth at the identity to second order
@@ -127,7 +127,7 @@ class SmoothObjective:
         ``"gauss-newton"``: ``2 J^T J`` (``torch.func.jacrev``), which
         drops ``sum r Hess(r)`` and is exact only where the residual is zero.
         """
-        tl, sw = self.setup.tl.detach(), self.setup.sw.detach()
+        tl, sw = self.setup.targets.detach(), self.setup.residual_weights.detach()
         n, p_n = theta.shape
         if kind == "exact":
             with torch.enable_grad():
@@ -179,16 +179,16 @@ class SmoothObjective:
         b, m, p_n = self.shape
         st = self.setup.evaluate(theta.reshape(-1, p_n))
         fr = free.reshape(self.nb, self.mp, p_n).to(theta.dtype)
-        d = st["D"] * (fr[..., :, None] * fr[..., None, :])
-        u = st["U"] * (fr[:, :-1, :, None] * fr[:, 1:, None, :])
-        dg = st["D"].diagonal(dim1=-2, dim2=-1)
+        d = st.hessian_diag * (fr[..., :, None] * fr[..., None, :])
+        u = st.hessian_upper * (fr[:, :-1, :, None] * fr[:, 1:, None, :])
+        dg = st.hessian_diag.diagonal(dim1=-2, dim2=-1)
         lam = ridge * dg.mean((-1, -2), keepdim=True).detach().clamp_min(1e-30)
         d = d + torch.diag_embed(lam * fr + (1 - fr))
-        step = -blocktri_solve(d, u, st["G"] * fr).reshape(-1, p_n)
+        step = -blocktri_solve(d, u, st.gradient * fr).reshape(-1, p_n)
         x = theta.reshape(-1, p_n)
         jr = root_jinv(x[:, :3])
-        if not self.setup.lay.root_identity:
-            jr = jr @ self.setup.lay.root_rest.mT
+        if not self.setup.layout.root_identity:
+            jr = jr @ self.setup.layout.root_rest.mT
         root = x[:, :3] + (jr @ step[:, :3, None])[..., 0]
         return torch.cat([root, x[:, 3:] + step[:, 3:]], -1).reshape(b, m, p_n)
 

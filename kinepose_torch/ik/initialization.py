@@ -108,10 +108,7 @@ def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: 
     Returns:
         ``(..., P)`` parameters inside the ROM box.
     """
-    plans: list[dict] | None = getattr(skeleton, "_init_plan", None)
-    if plans is None:
-        plans = _plan(skeleton)
-        skeleton._init_plan = plans  # type: ignore[assignment]  # cached: pure function of the skeleton's data
+    plans = skeleton.cached("analytic_init_plan", lambda: _plan(skeleton))
     dt, dev = target_local.dtype, target_local.device
     batch = target_local.shape[:-2]
     J = skeleton.num_joints

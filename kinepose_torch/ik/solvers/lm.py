@@ -29,6 +29,10 @@ and are re-exported here.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+from dataclasses import dataclass
+
 import torch
 
 from ...core.rotations import rotmat_to_rotvec, rotvec_to_rotmat
@@ -39,44 +43,53 @@ from ..result import SolverResult, StopReason
 from ..threads import torch_threads
 from .blocktri import blocktri_solve
 from .lm_fused import fused_supported, solve_lm_fused
-from .lm_jacobian import LMLayout, lm_state
+from .lm_jacobian import FrameEvaluation, LMLayout, evaluate_frames, lm_state
 
-__all__ = ["solve_lm", "LMLayout", "LMSetup", "lm_state", "LMOptions"]
+__all__ = ["solve_lm", "LMLayout", "LMSetup", "LMState", "FrameEvaluation", "evaluate_frames",
+           "lm_state", "LMOptions"]
 
 
-def _temporal(lay: LMLayout, st: dict, b: int, m: int, c2: torch.Tensor, c2p: torch.Tensor,
-              prev: torch.Tensor | None, tw: torch.Tensor | None = None,
-              twp: torch.Tensor | None = None):
+def _temporal(layout: LMLayout, frames: FrameEvaluation, b: int, m: int,
+              step_coef: torch.Tensor, stitch_coef: torch.Tensor,
+              previous_angles: torch.Tensor | None, step_weights: torch.Tensor | None = None,
+              stitch_weights: torch.Tensor | None = None):
     """Temporal cost ``(B,)``, gradient ``(B, M, P)``, diagonal ``(B, M, P, P)`` and upper
     ``(B, M-1, P, P)`` contributions of the forward-difference residuals.
 
-    ``tw (B, M-1, 3J)`` / ``twp (B, 3J)``: optional per-angle weights of the differences
-    (robust reweighting), multiplying ``c2`` / ``c2p``.
+    ``step_coef``/``stitch_coef`` ``(B,)``: squared residual scales ``lambda / M'`` of the
+    steps and of the stitch to ``previous_angles (B, 3J)``; ``step_weights (B, M-1, 3J)`` /
+    ``stitch_weights (B, 3J)``: optional per-angle weights multiplying them (robust
+    reweighting, adaptive temporal weights).
     """
-    a = st["angles"].reshape(b, m, -1)
-    jr = st["jr"].reshape(b, m, 3, 3)
+    if frames.angles is None or frames.root_angle_jacobian is None:
+        raise ValueError("frames: evaluated without temporal=True (no angles)")
+    a = frames.angles.reshape(b, m, -1)
+    jr = frames.root_angle_jacobian.reshape(b, m, 3, 3)
     n_a = a.shape[-1]
     e = a[:, 1:] - a[:, :-1]
-    c2w = c2[:, None, None].expand(b, m - 1, n_a) if tw is None else c2[:, None, None] * tw
+    c2w = (step_coef[:, None, None].expand(b, m - 1, n_a) if step_weights is None
+           else step_coef[:, None, None] * step_weights)
     cost = (c2w * e * e).sum((-1, -2))
     z = a.new_zeros(b, 1, n_a)
     cnt = a.new_zeros(b, m, n_a)
     cnt[:, 1:] += c2w
     cnt[:, :-1] += c2w
-    if prev is not None:
-        e0 = (a[:, 0] - prev)[:, None]
-        c2pw = (c2p[:, None] * (1.0 if twp is None else twp)).expand(b, n_a)
+    if previous_angles is not None:
+        e0 = (a[:, 0] - previous_angles)[:, None]
+        c2pw = (stitch_coef[:, None] * (1.0 if stitch_weights is None else stitch_weights)
+                ).expand(b, n_a)
         cost = cost + (c2pw * e0[:, 0] * e0[:, 0]).sum(-1)
         cnt[:, 0] += c2pw
         before = torch.cat([c2pw[:, None] * e0, c2w * e], 1)
     else:
         before = torch.cat([z, c2w * e], 1)
     ga = before - torch.cat([c2w * e, z], 1)
-    g = ga @ lay.angle_select
+    sel = layout.angle_select
+    g = ga @ sel
     g[..., :3] += (jr.mT @ ga[..., :3, None])[..., 0]
-    diag = torch.diag_embed(cnt @ lay.angle_select)
+    diag = torch.diag_embed(cnt @ sel)
     diag[..., :3, :3] += (jr.mT * cnt[..., None, :3]) @ jr
-    upper = -torch.diag_embed(c2w @ lay.angle_select)
+    upper = -torch.diag_embed(c2w @ sel)
     upper[..., :3, :3] -= (jr[:, :-1].mT * c2w[..., None, :3]) @ jr[:, 1:]
     return cost, g, diag, upper
 
@@ -86,10 +99,11 @@ def _temporal_weights(setup: LMSetup, x: torch.Tensor, huber: float):
     differences: 1 for per-joint changes up to ``huber`` times the problem's median change,
     ``threshold / |change|`` above (jumps, e.g. a knee straightening, cost linearly)."""
     sk = setup.problem.skeleton
-    b, m = setup.nb, setup.mp
+    b, m = setup.num_problems, setup.frames_per_problem
     a = sk.params_to_angles(x).reshape(b, m, -1, 3)
     nrm = (a[:, 1:] - a[:, :-1]).norm(dim=-1)  # (B, M-1, J)
-    n0 = None if setup.prev is None else (a[:, 0] - setup.prev.reshape(b, -1, 3)).norm(dim=-1)
+    prev = setup.previous_angles
+    n0 = None if prev is None else (a[:, 0] - prev.reshape(b, -1, 3)).norm(dim=-1)
     pool = n0 if m == 1 and n0 is not None else nrm.reshape(b, -1)  # one-frame patch: stitch
     moving = torch.where(pool > 1e-9, pool, torch.nan)
     med = (torch.nan_to_num(moving.nanmedian(dim=-1).values, nan=1.0) if moving.shape[-1]
@@ -115,97 +129,189 @@ def _robust_floor(problem: IKProblem, eps: float, base: torch.Tensor) -> torch.T
     return per.clamp_min(eps)[:, None].expand(b, m, -1).reshape(base.shape)
 
 
-def _retract(lay: LMLayout, st: dict, step: torch.Tensor, lower, upper) -> torch.Tensor:
+@dataclass
+class LMState:
+    """The current iterate of the working problems and its normal equations.
+
+    ``nb`` problems of ``mp`` frames (:class:`LMSetup`); increment coordinates as in
+    :class:`~.lm_jacobian.FrameEvaluation`.
+
+    Attributes:
+        params: ``(nb * mp, P)`` parameters.
+        root_rotation: ``(nb * mp, 3, 3)`` the root's local rotation.
+        cost: ``(nb,)`` least-squares cost per problem (frame and temporal parts).
+        gradient: ``(nb, mp, P)`` ``J^T r``.
+        hessian_diag: ``(nb, mp, P, P)`` diagonal blocks of ``J^T J``.
+        hessian_upper: ``(nb, mp - 1, P, P)`` its upper off-diagonal blocks (frame ``m`` to
+            ``m + 1``; empty when the frames are independent).
+        frames: the per-frame evaluation it came from (None after :meth:`select` /
+            :meth:`merge`).
+    """
+
+    params: torch.Tensor
+    root_rotation: torch.Tensor
+    cost: torch.Tensor
+    gradient: torch.Tensor
+    hessian_diag: torch.Tensor
+    hessian_upper: torch.Tensor
+    frames: FrameEvaluation | None = None
+
+    def select(self, keep: torch.Tensor, frames_per_problem: int) -> LMState:
+        """The state of problems ``keep`` (``(k,)`` long)."""
+        f = _frame_index(keep, frames_per_problem)
+        return LMState(params=self.params.index_select(0, f),
+                       root_rotation=self.root_rotation.index_select(0, f),
+                       cost=self.cost.index_select(0, keep),
+                       gradient=self.gradient.index_select(0, keep),
+                       hessian_diag=self.hessian_diag.index_select(0, keep),
+                       hessian_upper=self.hessian_upper.index_select(0, keep))
+
+    def merge(self, new: LMState, accept: torch.Tensor, frames_per_problem: int) -> LMState:
+        """``new`` where ``accept (nb,)``, this state elsewhere."""
+        if bool(accept.all()):
+            return dataclasses.replace(new, frames=None)
+        per_frame = accept.repeat_interleave(frames_per_problem)
+
+        def pick(a: torch.Tensor, b: torch.Tensor, sel: torch.Tensor) -> torch.Tensor:
+            return torch.where(sel.reshape((-1,) + (1,) * (a.dim() - 1)), a, b)
+
+        return LMState(params=pick(new.params, self.params, per_frame),
+                       root_rotation=pick(new.root_rotation, self.root_rotation, per_frame),
+                       cost=pick(new.cost, self.cost, accept),
+                       gradient=pick(new.gradient, self.gradient, accept),
+                       hessian_diag=pick(new.hessian_diag, self.hessian_diag, accept),
+                       hessian_upper=pick(new.hessian_upper, self.hessian_upper, accept))
+
+
+def _frame_index(keep: torch.Tensor, frames_per_problem: int) -> torch.Tensor:
+    """Rows ``(k * mp,)`` of the frames of problems ``keep``."""
+    mp = frames_per_problem
+    return (keep[:, None] * mp + torch.arange(mp, device=keep.device)).reshape(-1)
+
+
+def _retract(layout: LMLayout, state: LMState, step: torch.Tensor, lower: torch.Tensor,
+             upper: torch.Tensor) -> torch.Tensor:
     """Apply a step ``(N, P)``: manifold update of the root, projected update of the rest."""
-    x = st["x"]
+    x = state.params
     delta = rotvec_to_rotmat(step[:, :3])
-    if not lay.root_identity:
-        delta = lay.root_rest.mT @ delta @ lay.root_rest
-    root = rotmat_to_rotvec(delta @ st["root"])
+    if not layout.root_identity:
+        delta = layout.root_rest.mT @ delta @ layout.root_rest
+    root = rotmat_to_rotvec(delta @ state.root_rotation)
     rest = clamp_box(x[:, 3:] + step[:, 3:], lower[3:], upper[3:])
     return torch.cat([root, rest], -1)
 
 
 class LMSetup:
-    """Per-problem constants of an LM run: targets, weights, temporal weights (see
-    :func:`solve_lm`). ``nb`` independent problems of ``mp`` frames each (``mp = 1`` when
-    the frames are independent).
+    """Per-problem constants of an LM run: targets, residual and temporal weights (see
+    :func:`solve_lm`). ``num_problems`` independent problems of ``frames_per_problem``
+    frames each (1 when the frames are independent).
+
+    Attributes:
+        problem, layout: The problem and its :class:`LMLayout`.
+        temporal: whether the frames are coupled (a temporal weight and > 1 frame or a
+            previous frame).
+        lower, upper: ``(P,)`` the ROM box.
+        num_problems, frames_per_problem: ``nb``, ``mp``.
+        targets: ``(nb * mp, V, 3)`` unit target directions (local, then global vectors).
+        residual_weights: ``(nb * mp, V)`` ``sqrt(w / (M_f * sum_group w))`` (times the
+            robust weights in the robust rounds).
+        previous_angles: ``(nb, 3J)`` angles of the frame before the patch, or None.
+        step_coef, stitch_coef: ``(nb,)`` ``lambda / M'`` of the steps and of the stitch
+            (0 where a problem has no previous frame); None unless temporal.
+        step_weights: ``(nb, mp - 1, 3J)`` per-angle weights of the steps (robust rounds,
+            adaptive temporal weights), or None; ``stitch_weights`` ``(nb, 3J)`` the
+            stitch's; ``step_weights_prior`` the problem's own ``temporal_weights``.
+        num_residuals: frame residuals per problem.
 
     Args:
         problem: The problem.
-        lay: Its :class:`LMLayout` (built if omitted).
+        layout: Its :class:`LMLayout` (default :meth:`LMLayout.of`).
     """
 
-    def __init__(self, problem: IKProblem, lay: LMLayout | None = None):
+    #: Attributes whose first dim is the problem (``nb``); :meth:`select` indexes them.
+    _PER_PROBLEM = ("previous_angles", "step_coef", "stitch_coef", "step_weights",
+                    "stitch_weights", "step_weights_prior")
+
+    def __init__(self, problem: IKProblem, layout: LMLayout | None = None):
         x0 = problem.init
         if x0.dim() != 3 or x0.shape[-1] != problem.skeleton.num_params:
             raise ValueError(f"problem.init: expected (B, M, {problem.skeleton.num_params}), "
                              f"got {tuple(x0.shape)}")
         b, m, p_n = x0.shape
-        self.problem, self.lay = problem, lay or LMLayout(problem)
+        self.problem = problem
+        self.layout = layout or LMLayout.of(problem)
         lam = problem.temporal_weight.to(x0).reshape(-1).expand(b)
         has_prev = problem.previous is not None and (
             problem.previous_mask is None or bool(problem.previous_mask.any()))
         self.temporal = temporal = bool((lam > 0).any()) and (m > 1 or has_prev)
         self.lower, self.upper = problem.lower, problem.upper
-        self.nb, self.mp = (b, m) if temporal else (b * m, 1)
+        self.num_problems, self.frames_per_problem = (b, m) if temporal else (b * m, 1)
+        mp = self.frames_per_problem
         tl = torch.cat([problem.target_local, problem.target_global], 2).to(x0)
         w = torch.nan_to_num(torch.cat([problem.weight_local, problem.weight_global], 2).to(x0),
                              nan=0.0).clamp_min(0)
-        loc = self.lay.is_local
+        loc = self.layout.is_local
         sums = torch.stack([(w * loc).sum(-1), (w * ~loc).sum(-1)], -1)
         sums = sums.index_select(-1, (~loc).long())
-        sw = torch.where(sums > 0, w / (self.mp * sums).clamp_min(torch.finfo(x0.dtype).tiny),
+        sw = torch.where(sums > 0, w / (mp * sums).clamp_min(torch.finfo(x0.dtype).tiny),
                          0).sqrt()
-        self.tl = torch.nan_to_num(tl, nan=0.0).reshape(b * m, -1, 3)
-        self.sw = sw.reshape(b * m, -1)
-        self.prev: torch.Tensor | None = None
-        self.c2 = self.c2p = self.tw = self.twp = self.tw0 = None
+        self.targets = torch.nan_to_num(tl, nan=0.0).reshape(b * m, -1, 3)
+        self.residual_weights = sw.reshape(b * m, -1)
+        self.previous_angles: torch.Tensor | None = None
+        self.step_coef: torch.Tensor | None = None
+        self.stitch_coef: torch.Tensor | None = None
+        self.step_weights: torch.Tensor | None = None
+        self.stitch_weights: torch.Tensor | None = None
+        self.step_weights_prior: torch.Tensor | None = None
         if temporal and problem.temporal_weights is not None:
             tw0 = problem.temporal_weights.to(x0)
             if tuple(tw0.shape) != (b, m - 1, problem.skeleton.num_joints):
                 raise ValueError(f"problem.temporal_weights: expected shape "
                                  f"{(b, m - 1, problem.skeleton.num_joints)}, got "
                                  f"{tuple(tw0.shape)}")
-            self.tw = self.tw0 = tw0.repeat_interleave(3, -1)
+            self.step_weights = self.step_weights_prior = tw0.repeat_interleave(3, -1)
         if temporal:
             pmask = torch.zeros(b, dtype=torch.bool, device=x0.device)
             if problem.previous is not None and has_prev:
                 pmask = (torch.ones_like(pmask) if problem.previous_mask is None
                          else problem.previous_mask.to(x0.device).bool())
                 sk = problem.skeleton
-                self.prev = sk.params_to_angles(problem.previous.to(x0)).reshape(b, -1)
-            self.c2 = lam / ((m - 1) + pmask.to(x0)).clamp_min(1)
-            self.c2p = self.c2 * pmask
-        self.n_res = 3 * self.tl.shape[1] * self.mp  # frame residuals per problem
+                self.previous_angles = sk.params_to_angles(problem.previous.to(x0)).reshape(b, -1)
+            self.step_coef = lam / ((m - 1) + pmask.to(x0)).clamp_min(1)
+            self.stitch_coef = self.step_coef * pmask
+        self.num_residuals = 3 * self.targets.shape[1] * mp
 
-    def subset(self, keep: torch.Tensor) -> LMSetup:
-        """The same setup restricted to problems ``keep`` (long indices)."""
-        new = object.__new__(LMSetup)
-        new.__dict__.update(self.__dict__)
-        f = (keep[:, None] * self.mp + torch.arange(self.mp, device=keep.device)).reshape(-1)
-        new.tl, new.sw, new.nb = self.tl.index_select(0, f), self.sw.index_select(0, f), len(keep)
-        for k in ("prev", "c2", "c2p", "tw", "twp", "tw0"):
-            if getattr(self, k) is not None:
-                setattr(new, k, getattr(self, k).index_select(0, keep))
+    def select(self, keep: torch.Tensor) -> LMSetup:
+        """The same setup restricted to problems ``keep`` (``(k,)`` long)."""
+        new = copy.copy(self)
+        f = _frame_index(keep, self.frames_per_problem)
+        new.targets = self.targets.index_select(0, f)
+        new.residual_weights = self.residual_weights.index_select(0, f)
+        new.num_problems = len(keep)
+        for name in self._PER_PROBLEM:
+            value = getattr(self, name)
+            if value is not None:
+                setattr(new, name, value.index_select(0, keep))
         return new
 
-    def evaluate(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Cost ``total (nb,)`` and normal equations ``G (nb, mp, P)``, ``D (nb, mp, P, P)``,
-        ``U (nb, mp-1, P, P)`` at ``x (nb * mp, P)`` (plus the :func:`lm_state` entries)."""
-        st = lm_state(self.problem, self.lay, x, self.tl, self.sw, self.temporal)
-        nb, mp, p_n = self.nb, self.mp, x.shape[-1]
-        st["total"] = st["cost"].reshape(nb, mp).sum(-1)
-        st["G"] = st["g"].reshape(nb, mp, p_n)
-        st["D"] = st["h"].reshape(nb, mp, p_n, p_n)
-        if self.temporal and self.c2 is not None and self.c2p is not None:
-            ct, gt, dt, ut = _temporal(self.lay, st, nb, mp, self.c2, self.c2p, self.prev,
-                                       self.tw, self.twp)
-            st["total"], st["G"], st["D"] = st["total"] + ct, st["G"] + gt, st["D"] + dt
-            st["U"] = ut
-        else:
-            st["U"] = x.new_zeros(nb, 0, p_n, p_n)
-        return st
+    def evaluate(self, x: torch.Tensor) -> LMState:
+        """The :class:`LMState` (cost and block-tridiagonal normal equations) at
+        ``x (nb * mp, P)``."""
+        frames = evaluate_frames(self.problem, self.layout, x, self.targets,
+                                 self.residual_weights, self.temporal)
+        nb, mp, p_n = self.num_problems, self.frames_per_problem, x.shape[-1]
+        state = LMState(params=x, root_rotation=frames.root_rotation,
+                        cost=frames.cost.reshape(nb, mp).sum(-1),
+                        gradient=frames.jtr.reshape(nb, mp, p_n),
+                        hessian_diag=frames.jtj.reshape(nb, mp, p_n, p_n),
+                        hessian_upper=x.new_zeros(nb, 0, p_n, p_n), frames=frames)
+        if self.temporal and self.step_coef is not None and self.stitch_coef is not None:
+            ct, gt, dt, ut = _temporal(self.layout, frames, nb, mp, self.step_coef,
+                                       self.stitch_coef, self.previous_angles,
+                                       self.step_weights, self.stitch_weights)
+            state.cost, state.gradient = state.cost + ct, state.gradient + gt
+            state.hessian_diag, state.hessian_upper = state.hessian_diag + dt, ut
+        return state
 
 
 def solve_lm(problem: IKProblem, options: LMOptions | None = None, **kwargs) -> SolverResult:
@@ -253,17 +359,19 @@ def solve_lm(problem: IKProblem, options: LMOptions | None = None, **kwargs) -> 
         setup = LMSetup(problem)
         x, iters, code, hist = _iterate(setup, max_iter, opt)
         history = [hist]
-        base = setup.sw
+        base = setup.residual_weights
         eps = _robust_floor(problem, opt.robust_eps, base)
         # IRLS rounds: chord^2 / chord -> the paper's L1 angles
         for _ in range(opt.robust if max_iter > 0 else 0):
-            st = lm_state(problem, setup.lay, x, setup.tl, base, False)
-            chord = torch.where(base > 0, st["r"].norm(dim=-1) / base.clamp_min(1e-30), 0.0)
-            setup.sw = base * torch.maximum(chord, eps).rsqrt()
+            frames = evaluate_frames(problem, setup.layout, x, setup.targets, base, False)
+            chord = torch.where(base > 0, frames.residuals.norm(dim=-1)
+                                / base.clamp_min(1e-30), 0.0)
+            setup.residual_weights = base * torch.maximum(chord, eps).rsqrt()
             if setup.temporal and opt.huber:
-                setup.tw, setup.twp = _temporal_weights(setup, x, opt.huber)
-                if setup.tw0 is not None:
-                    setup.tw = setup.tw * setup.tw0
+                setup.step_weights, setup.stitch_weights = _temporal_weights(setup, x,
+                                                                             opt.huber)
+                if setup.step_weights_prior is not None:
+                    setup.step_weights = setup.step_weights * setup.step_weights_prior
             cap = min(opt.robust_iter or max_iter, max_iter)
             x, more, code, hist = _iterate(setup, cap, opt, x0=x)
             iters = iters + more
@@ -287,48 +395,47 @@ def _iterate(setup: LMSetup, max_iter: int, opt: LMOptions, x0: torch.Tensor | N
     ``(nb, L)`` (``(nb, 0)`` unless ``opt.track_cost_history``)."""
     tol, damping = opt.tol, opt.damping
     x0 = setup.problem.init if x0 is None else x0.reshape(setup.problem.init.shape)
-    nb, mp, p_n = setup.nb, setup.mp, x0.shape[-1]
+    nb, mp, p_n = setup.num_problems, setup.frames_per_problem, x0.shape[-1]
     dev, dt = x0.device, x0.dtype
     eps, tiny = torch.finfo(dt).eps, torch.finfo(dt).tiny
-    atol = opt.atol if opt.atol is not None else 3 * setup.n_res * eps * eps
+    atol = opt.atol if opt.atol is not None else 3 * setup.num_residuals * eps * eps
     lower, upper = setup.lower, setup.upper
     x_out = clamp_box(x0.reshape(-1, p_n), lower, upper).reshape(nb, mp, p_n)
     iters = torch.zeros(nb, dtype=torch.long, device=dev)
     stop = torch.full((nb,), int(StopReason.MAX_ITER), dtype=torch.long, device=dev)
     ids = torch.arange(nb, device=dev)  # working problems -> original index
-    st = setup.evaluate(x_out.reshape(-1, p_n))
+    state = setup.evaluate(x_out.reshape(-1, p_n))
     mu = torch.full((nb,), damping, dtype=dt, device=dev)
     nu = torch.full_like(mu, 2.0)
     active = torch.ones(nb, dtype=torch.bool, device=dev)
     conv = torch.zeros_like(active)
     damped = torch.zeros_like(active)  # stopped: damping above opt.max_damping
     it = torch.zeros_like(iters)
-    keys = ("x", "root", "total", "G", "D", "U")
     track = opt.track_cost_history
-    cost = st["total"].clone()  # per original problem (for the history)
+    cost = state.cost.clone()  # per original problem (for the history)
     history = [cost.clone()] if track else []
 
     def flush(sel: torch.Tensor) -> None:  # write working problems `sel` to the outputs
-        x_out[ids[sel]] = st["x"].reshape(-1, mp, p_n)[sel]
+        x_out[ids[sel]] = state.params.reshape(-1, mp, p_n)[sel]
         iters[ids[sel]] = it[sel]
         stop[ids[sel]] = torch.where(conv[sel], int(StopReason.CONVERGED), torch.where(
             damped[sel], int(StopReason.MAX_DAMPING), int(StopReason.MAX_ITER)))
 
     for _ in range(max_iter):
-        xb, g, dmat = st["x"].reshape(-1, mp, p_n), st["G"], st["D"]
-        fr = (~(((xb <= lower) & (g > 0)) | ((xb >= upper) & (g < 0)))).to(dt)  # active set
+        xb, g, dmat = state.params.reshape(-1, mp, p_n), state.gradient, state.hessian_diag
+        free = (~(((xb <= lower) & (g > 0)) | ((xb >= upper) & (g < 0)))).to(dt)  # active set
         dg = dmat.diagonal(dim1=-2, dim2=-1)
         scale = dg + opt.diag_floor * dg.mean((-1, -2), keepdim=True).clamp_min(eps)
-        if bool(fr.all()):  # no variable on a bound: skip the masking
-            a_mat, u_mat, rhs = dmat.clone(), st["U"], g
+        if bool(free.all()):  # no variable on a bound: skip the masking
+            a_mat, u_mat, rhs = dmat.clone(), state.hessian_upper, g
         else:
-            a_mat = dmat * (fr[..., :, None] * fr[..., None, :])
-            u_mat = st["U"] * (fr[:, :-1, :, None] * fr[:, 1:, None, :])
-            rhs = g * fr
-        a_mat.diagonal(dim1=-2, dim2=-1).add_(mu[:, None, None] * scale * fr + (1 - fr))
+            a_mat = dmat * (free[..., :, None] * free[..., None, :])
+            u_mat = state.hessian_upper * (free[:, :-1, :, None] * free[:, 1:, None, :])
+            rhs = g * free
+        a_mat.diagonal(dim1=-2, dim2=-1).add_(mu[:, None, None] * scale * free + (1 - free))
         step = -blocktri_solve(a_mat, u_mat, rhs)
         pred = (-(g * step) + mu[:, None, None] * scale * step * step).sum((-1, -2))
-        done = active & (pred <= tol * st["total"] + atol)
+        done = active & (pred <= tol * state.cost + atol)
         conv |= done
         active &= ~done
         n_act = int(active.sum())
@@ -337,32 +444,24 @@ def _iterate(setup: LMSetup, max_iter: int, opt: LMOptions, x0: torch.Tensor | N
         if opt.compact and n_act <= active.shape[0] // 2:
             flush(~active)
             keep = active.nonzero()[:, 0]
-            f = (keep[:, None] * mp + torch.arange(mp, device=dev)).reshape(-1)
-            for k in keys:
-                st[k] = st[k].index_select(0, f if k in ("x", "root") else keep)
+            state = state.select(keep, mp)
             step = step.index_select(0, keep)
             pred, mu, nu, it, conv, damped, ids = (t.index_select(0, keep) for t in
                                                    (pred, mu, nu, it, conv, damped, ids))
-            setup = setup.subset(keep)
+            setup = setup.select(keep)
             active = torch.ones(n_act, dtype=torch.bool, device=dev)
         step = torch.where(active[:, None, None], step, torch.zeros_like(step))
-        new = setup.evaluate(_retract(setup.lay, st, step.reshape(-1, p_n), lower, upper))
-        gain = st["total"] - new["total"]
+        new = setup.evaluate(_retract(setup.layout, state, step.reshape(-1, p_n), lower, upper))
+        gain = state.cost - new.cost
         accept = active & (gain > opt.min_accept * pred) & (gain > 0)
         rho = gain / pred.clamp_min(tiny)
         mu = torch.where(accept, mu * torch.clamp(1 - (2 * rho - 1) ** 3, min=1 / 3),
                          torch.where(active, mu * nu, mu)).clamp_min(1e-15)
         nu = torch.where(accept, torch.full_like(nu, 2.0), torch.where(active, nu * 2, nu))
         it += active.long()
-        if bool(accept.all()):
-            st = {k: new[k] for k in keys}
-        else:
-            acc_f = accept.repeat_interleave(mp)
-            for key in keys:
-                val, sel = new[key], acc_f if key in ("x", "root") else accept
-                st[key] = torch.where(sel.reshape((-1,) + (1,) * (val.dim() - 1)), val, st[key])
+        state = state.merge(new, accept, mp)
         if track:
-            cost[ids] = st["total"]
+            cost[ids] = state.cost
             history.append(cost.clone())
         damped |= active & (mu > opt.max_damping)
         active &= ~damped

@@ -53,16 +53,8 @@ def fused_supported(problem: IKProblem) -> bool:
 
 
 def cached_lm_layout(problem: IKProblem) -> LMLayout:
-    """:class:`LMLayout` of ``problem``, cached on its skeleton (a pure function of the
-    chain, its loss vectors and the dtype / device)."""
-    sk = problem.skeleton
-    key = (problem.init.dtype, str(problem.init.device),
-           tuple(problem.local_pairs.reshape(-1).tolist()),
-           tuple(problem.global_pairs.reshape(-1).tolist()))
-    cache = sk.__dict__.setdefault("_lm_layout_cache", {})
-    if key not in cache:
-        cache[key] = LMLayout(problem)
-    return cache[key]
+    """:class:`LMLayout` of ``problem``, cached on its skeleton (:meth:`LMLayout.of`)."""
+    return LMLayout.of(problem)
 
 
 class FusedLayout:
@@ -91,11 +83,11 @@ class FusedLayout:
         for j, order in enumerate(sk.euler_orders):
             eax[j] = ["xyz".index(c) for c in order.lower()]
             intr[j] = order.isupper()
-        kv = arr(lay.kv, dtype=np.int64)
+        kv = arr(lay.pair_vector, dtype=np.int64)
         if np.any(np.diff(kv) < 0):
             raise ValueError("solve_lm_fused: Jacobian pairs must be grouped by loss vector")
-        vs = np.searchsorted(kv, np.arange(lay.n_vec + 1)).astype(np.int64)
-        kcol = arr(lay.kcol, dtype=np.int64)
+        vs = np.searchsorted(kv, np.arange(lay.num_vectors + 1)).astype(np.int64)
+        kcol = arr(lay.pair_axis, dtype=np.int64)
         kj, ka = kcol // 3, kcol % 3
         kpar = np.where(kj == 0, ka, pidx[kj, ka]).astype(np.int64)
         apar = pidx.reshape(-1).copy()
@@ -108,7 +100,7 @@ class FusedLayout:
         self.tables = (parents, rest, arr(sk.rest_offsets.double(), **f64), pidx,
                        arr(sk.fixed_values.double(), **f64), eax, intr,
                        arr(lay.pairs, dtype=np.int64), vs, kcol, kpar,
-                       arr(lay.ia, dtype=np.int64), arr(lay.ib, dtype=np.int64),
+                       arr(lay.pair_from, dtype=np.int64), arr(lay.pair_to, dtype=np.int64),
                        np.ascontiguousarray(rest[0]), bool(lay.root_identity), dn_floor,
                        kind)
         self.apar = apar
@@ -161,25 +153,27 @@ def solve_lm_fused(problem: IKProblem, options: LMOptions | None = None, *,
         setup = LMSetup(problem, cached_lm_layout(problem))
         fl = FusedLayout.of(problem)
         b, m, p_n = problem.init.shape
-        nb, mp = setup.nb, setup.mp
+        nb, mp = setup.num_problems, setup.frames_per_problem
         dt = problem.init.dtype
         eps, tiny = torch.finfo(dt).eps, torch.finfo(dt).tiny
-        v_n = setup.tl.shape[1]
+        v_n = setup.targets.shape[1]
         a_n = 3 * problem.skeleton.num_joints
         x = _np(problem.skeleton.clamp_params(problem.init), (nb, mp, p_n)).copy()
         lower, upper = _np(setup.lower, (p_n,)), _np(setup.upper, (p_n,))
-        tl, sw = _np(setup.tl, (nb, mp, v_n, 3)), _np(setup.sw, (nb, mp, v_n))
+        tl = _np(setup.targets, (nb, mp, v_n, 3))
+        sw = _np(setup.residual_weights, (nb, mp, v_n))
         temporal = bool(setup.temporal)
-        c2 = _np(setup.c2, (nb,)) if temporal else np.zeros(nb)
-        c2p = _np(setup.c2p, (nb,)) if temporal else np.zeros(nb)
-        prev = _np(setup.prev, (nb, a_n))
-        hasp = (c2p > 0) if setup.prev is not None else np.zeros(nb, dtype=np.bool_)
+        c2 = _np(setup.step_coef, (nb,)) if temporal else np.zeros(nb)
+        c2p = _np(setup.stitch_coef, (nb,)) if temporal else np.zeros(nb)
+        prev = _np(setup.previous_angles, (nb, a_n))
+        hasp = (c2p > 0) if setup.previous_angles is not None else np.zeros(nb, dtype=np.bool_)
         mt = max(mp - 1, 1)
-        tw0 = (_np(setup.tw0, (nb, mt, a_n)) if temporal and setup.tw0 is not None and mp > 1
+        prior = setup.step_weights_prior
+        tw0 = (_np(prior, (nb, mt, a_n)) if temporal and prior is not None and mp > 1
                else np.ones((nb, mt, a_n)))
-        floor = _robust_floor(problem, float(opt.robust_eps), setup.sw)
-        reps = _np(floor.expand(setup.sw.shape), (nb, mp, v_n))
-        atol = opt.atol if opt.atol is not None else 3 * setup.n_res * eps * eps
+        floor = _robust_floor(problem, float(opt.robust_eps), setup.residual_weights)
+        reps = _np(floor.expand(setup.residual_weights.shape), (nb, mp, v_n))
+        atol = opt.atol if opt.atol is not None else 3 * setup.num_residuals * eps * eps
         cap = int(opt.robust_iter or max_iter)
         o = (int(max_iter), float(opt.tol), float(opt.damping), float(atol),
              float(opt.diag_floor), float(opt.max_damping), float(opt.min_accept), float(eps),

@@ -2,32 +2,63 @@
 
 :class:`LMLayout` holds the constant sparsity structure of a chain and its loss vectors (which
 ``(loss vector, Jacobian column)`` pairs are nonzero, gathers into a dense ``J^T``, the angle
-selection of the temporal residuals); :func:`lm_state` evaluates FK, the weighted chordal
-residuals ``r (N, V, 3)``, the geometric Jacobian (columns: global-frame root increment, then
-the Euler parameters) and the per-frame normal equations ``J^T J``, ``J^T r`` for ``N`` frames
-at once, without autograd. Re-exported by :mod:`.lm`.
+selection of the temporal residuals), built once per skeleton, device and dtype
+(:meth:`LMLayout.of`); :func:`evaluate_frames` evaluates FK, the weighted chordal residuals
+``(N, V, 3)``, the geometric Jacobian (columns: global-frame root increment, then the Euler
+parameters) and the per-frame normal equations ``J^T J``, ``J^T r`` for ``N`` frames at once,
+without autograd, into a :class:`FrameEvaluation`. Re-exported by :mod:`.lm`.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import torch
 
 from ...core.rotations import euler_axis_frames, rotvec_to_rotmat
 from ..problem import IKProblem
 
-__all__ = ["LMLayout", "lm_state", "root_jinv"]
+__all__ = ["LMLayout", "FrameEvaluation", "evaluate_frames", "lm_state", "root_jinv"]
 
 
 class LMLayout:
     """Constant Jacobian structure of a problem's chain and loss vectors.
 
-    Jacobian columns ``c``: the 3 root axes (global frame), then one per owner ``(joint,
-    axis)`` of every Euler parameter (shared DOF groups have several). Only the ``K`` pairs
-    (loss vector, column) whose joint moves the vector are computed.
+    Jacobian columns: the 3 root axes (global frame), then one per owner ``(joint, axis)`` of
+    every Euler parameter (shared DOF groups have several). Only the ``K`` pairs (loss
+    vector, column) whose joint moves the vector are computed: pair ``k`` differentiates
+    vector ``pair_vector[k]`` by the angular axis ``pair_axis[k]`` (row ``3 * joint +
+    axis``), whose lever is ``positions[pair_to[k]] - positions[pair_from[k]]``.
+
+    Attributes:
+        pairs: ``(V, 2)`` joint pairs of the loss vectors (local, then global).
+        num_local, num_vectors, num_pairs: ``L``, ``V`` and ``K``.
+        pair_vector, pair_axis, pair_from, pair_to: ``(K,)`` long, see above.
+        column_gather: ``(P * V,)`` long, pair (or ``K`` = a zero row) of each entry of the
+            dense ``J^T``; ``shared_column_gather`` the second owner's (shared DOF groups),
+            or None.
+        is_local: ``(V,)`` bool, local (Eq. 6) or global (Eq. 7) vector.
+        angle_select: ``(3J, P)`` 0/1, per-joint angle rows to parameters (root rows zero:
+            the root's temporal Jacobian is :attr:`FrameEvaluation.root_angle_jacobian`).
+        root_rest: ``(3, 3)`` the root's rest rotation; ``root_identity`` whether it is I.
+        euler_groups: per Euler order ``(order, joints, axes, back)``, ``back`` the inverse
+            of ``axes`` (see :attr:`~kinepose_torch.core.skeleton.Skeleton.euler_groups`).
+        all_xyz: every Euler joint uses ``"xyz"`` (the fast rotation path).
+        euler_inverse: ``(J,)`` grouped order back to joint order.
 
     Args:
-        problem: Any :class:`IKProblem` of the chain (only its skeleton and pairs are used).
+        problem: Any :class:`IKProblem` of the chain (only its skeleton, pairs, device and
+            dtype are used).
     """
+
+    @classmethod
+    def of(cls, problem: IKProblem) -> LMLayout:
+        """The layout of ``problem``, built once per skeleton, pairs, device and dtype
+        (cached with :meth:`~kinepose_torch.core.skeleton.Skeleton.cached`)."""
+        pairs = torch.cat([problem.local_pairs, problem.global_pairs]).tolist()
+        key = ("lm_layout", str(problem.init.device), problem.init.dtype,
+               int(problem.local_pairs.shape[0]), tuple(map(tuple, pairs)))
+        return problem.skeleton.cached(key, lambda: cls(problem))
 
     def __init__(self, problem: IKProblem):
         sk = problem.skeleton
@@ -37,8 +68,8 @@ class LMLayout:
                              "method='lbfgs' or 'slsqp' for chains with a constrained root")
         dev = problem.init.device
         pairs = torch.cat([problem.local_pairs, problem.global_pairs]).long().cpu()
-        self.n_local = int(problem.local_pairs.shape[0])
-        self.n_vec = v_n = int(pairs.shape[0])
+        self.num_local = int(problem.local_pairs.shape[0])
+        self.num_vectors = v_n = int(pairs.shape[0])
         j_n, p_n = sk.num_joints, sk.num_params
         anc: list[set[int]] = [set() for _ in range(j_n)]  # strict ancestors
         for j in range(j_n):
@@ -48,10 +79,10 @@ class LMLayout:
                 k = sk.parents[k]
         cols = [(0, a, a) for a in range(3)] + [
             (j, a, p) for p, own in enumerate(sk.param_owners) if p >= 3 for j, a in own]
-        kv: list[int] = []
-        kcol: list[int] = []
-        ia: list[int] = []
-        ib: list[int] = []
+        vec: list[int] = []
+        axis: list[int] = []
+        frm: list[int] = []
+        to: list[int] = []
         slot_of: dict[int, list[int]] = {}
         for v in range(v_n):
             a, b = int(pairs[v, 0]), int(pairs[v, 1])
@@ -59,13 +90,13 @@ class LMLayout:
                 sa, sb = j in anc[a], j in anc[b]
                 if not (sa or sb):
                     continue
-                # q = p_b - p_a (both move or j == a), p_b - p_j, or p_j - p_a
-                slot_of.setdefault(p * v_n + v, []).append(len(kv))
-                kv.append(v)
-                kcol.append(3 * j + ax)
-                ib.append(b if sb else j)
-                ia.append(a if sa or j == a else j)
-        self.n_pairs = k_n = len(kv)
+                # lever = p_b - p_a (both move or j == a), p_b - p_j, or p_j - p_a
+                slot_of.setdefault(p * v_n + v, []).append(len(vec))
+                vec.append(v)
+                axis.append(3 * j + ax)
+                to.append(b if sb else j)
+                frm.append(a if sa or j == a else j)
+        self.num_pairs = k_n = len(vec)
         # dense J^T (N, P, V, 3) = gather of du padded with a zero row (index k_n); shared
         # DOF groups: a second gather for their second owner
         g1, g2 = [k_n] * (p_n * v_n), [k_n] * (p_n * v_n)
@@ -75,34 +106,60 @@ class LMLayout:
                 g2[slot] = ks[1]
             if len(ks) > 2:
                 raise ValueError("dof groups of more than two joints are not supported by solve_lm")
+
+        def long(x: list[int]) -> torch.Tensor:
+            return torch.tensor(x, dtype=torch.long, device=dev)
+
         self.pairs = pairs.to(dev)
-        self.kv = torch.tensor(kv, dtype=torch.long, device=dev)
-        self.kcol = torch.tensor(kcol, dtype=torch.long, device=dev)
-        self.ia = torch.tensor(ia, dtype=torch.long, device=dev)
-        self.ib = torch.tensor(ib, dtype=torch.long, device=dev)
-        self.gather1 = torch.tensor(g1, dtype=torch.long, device=dev)
-        self.gather2 = torch.tensor(g2, dtype=torch.long, device=dev) if any(
-            i < k_n for i in g2) else None
-        self.is_local = (torch.arange(v_n, device=dev) < self.n_local)
+        self.pair_vector, self.pair_axis = long(vec), long(axis)
+        self.pair_from, self.pair_to = long(frm), long(to)
+        self.column_gather = long(g1)
+        self.shared_column_gather = long(g2) if any(i < k_n for i in g2) else None
+        self.is_local = (torch.arange(v_n, device=dev) < self.num_local)
         # angle rows -> params (temporal residuals); root rows handled by the root Jacobian
         pidx = sk.param_index.reshape(-1).clone().cpu()
         pidx[:3] = p_n
         sel = torch.zeros(3 * j_n, p_n + 1, dtype=torch.float64)
         sel[torch.arange(3 * j_n), pidx] = 1.0
-        self.angle_select = sel[:, :p_n].to(device=dev, dtype=problem.init.dtype)
-        self.angle_counts = self.angle_select.sum(0)
         dt = problem.init.dtype
+        self.angle_select = sel[:, :p_n].to(device=dev, dtype=dt)
         self.root_rest = sk.rest_local_rotations[0].to(device=dev, dtype=dt)
         self.root_identity = bool(torch.equal(self.root_rest, torch.eye(3, dtype=dt, device=dev)))
-        groups = []
-        for order, idx in sk._euler_groups:
-            letters = order.lower()
-            groups.append((order, idx.to(dev),
-                           torch.tensor(["xyz".index(c) for c in letters], device=dev),
-                           torch.tensor([letters.index(c) for c in "xyz"], device=dev)))
-        self.euler_groups = groups
-        self.all_xyz = [o for o, *_ in groups] == ["xyz"]
-        self.euler_inverse = sk._euler_inverse.to(dev)
+        self.euler_groups = [
+            (g.order, g.joints.to(dev), g.axes.to(dev),
+             long([g.order.lower().index(c) for c in "xyz"])) for g in sk.euler_groups]
+        self.all_xyz = [g[0] for g in self.euler_groups] == ["xyz"]
+        self.euler_inverse = sk.euler_inverse.to(dev)
+
+
+@dataclass
+class FrameEvaluation:
+    """FK, residuals and per-frame normal equations at ``N`` frames' parameters
+    (:func:`evaluate_frames`). Jacobian columns are increment coordinates: the global-frame
+    root rotation, then the Euler params.
+
+    Attributes:
+        params: ``(N, P)`` the parameters evaluated.
+        root_rotation: ``(N, 3, 3)`` the root's local rotation.
+        cost: ``(N,)`` frame part of the cost, ``sum(residuals ** 2)``.
+        jtj: ``(N, P, P)`` Gauss-Newton matrix ``J^T J``.
+        jtr: ``(N, P)`` gradient ``J^T r``.
+        residuals: ``(N, V, 3)`` weighted chordal residuals.
+        jacobian_t: ``(N, P, 3V)`` ``J^T``.
+        angles: ``(N, 3J)`` per-joint angles (temporal problems only, else None).
+        root_angle_jacobian: ``(N, 3, 3)`` derivative of the root's rotation vector by the
+            root increment (temporal problems only, else None).
+    """
+
+    params: torch.Tensor
+    root_rotation: torch.Tensor
+    cost: torch.Tensor
+    jtj: torch.Tensor
+    jtr: torch.Tensor
+    residuals: torch.Tensor
+    jacobian_t: torch.Tensor
+    angles: torch.Tensor | None = None
+    root_angle_jacobian: torch.Tensor | None = None
 
 
 def root_jinv(phi: torch.Tensor) -> torch.Tensor:
@@ -149,25 +206,22 @@ def _cross(a: torch.Tensor, b: torch.Tensor, dim: int = -1) -> torch.Tensor:
     return torch.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], dim)
 
 
-def lm_state(problem: IKProblem, lay: LMLayout, x: torch.Tensor, tl: torch.Tensor,
-             sw: torch.Tensor, temporal: bool) -> dict[str, torch.Tensor]:
-    """FK, residuals and per-frame normal equations at parameters ``x (N, P)``.
+def evaluate_frames(problem: IKProblem, layout: LMLayout, params: torch.Tensor,
+                    targets: torch.Tensor, residual_weights: torch.Tensor, temporal: bool
+                    ) -> FrameEvaluation:
+    """FK, residuals and per-frame normal equations at parameters ``params (N, P)``.
 
     Args:
         problem: The problem (for its skeleton).
-        lay: :class:`LMLayout`.
-        x: ``(N, P)`` parameters of ``N`` frames.
-        tl: ``(N, V, 3)`` unit targets (local then global vectors).
-        sw: ``(N, V)`` residual weights ``sqrt(w / (M_f sum w))``.
+        layout: :class:`LMLayout`.
+        params: ``(N, P)`` parameters of ``N`` frames.
+        targets: ``(N, V, 3)`` unit targets (local then global vectors).
+        residual_weights: ``(N, V)`` residual weights ``sqrt(w / (M_f sum w))``.
         temporal: also return the per-joint angles and the root's angle Jacobian.
     Returns:
-        dict with ``x``, ``cost (N,)`` (frame part), ``h (N, P, P)`` = ``J^T J``, ``g (N, P)``
-        = ``J^T r``, ``r (N, V, 3)``, ``jac (N, P, 3V)`` (``J^T``, columns in increment
-        coordinates: global-frame root rotation, then the Euler params), ``root (N, 3, 3)``
-        local root rotation, and with ``temporal`` ``angles (N, 3J)`` and ``jr (N, 3, 3)``
-        (derivative of the root's rotation vector by the root increment).
+        :class:`FrameEvaluation`.
     """
-    sk = problem.skeleton
+    sk, lay, x = problem.skeleton, layout, params
     n, j_n = x.shape[0], sk.num_joints
     angles = sk.params_to_angles(x)
     if lay.all_xyz:
@@ -185,25 +239,30 @@ def lm_state(problem: IKProblem, lay: LMLayout, x: torch.Tensor, tl: torch.Tenso
     d = pos.index_select(1, lay.pairs[:, 1]) - pos.index_select(1, lay.pairs[:, 0])
     dn = d.norm(dim=-1).clamp_min(torch.finfo(x.dtype).tiny ** 0.25)
     u = d / dn[..., None]
-    r = sw[..., None] * (u - tl)
-    # dd/dtheta = omega x q with q = p_b - p_joint (etc.), then du = (I - u u^T) dd / |d|.
+    sw = residual_weights
+    r = sw[..., None] * (u - targets)
+    # dd/dtheta = omega x lever, then du = (I - u u^T) dd / |d|.
     # Frames-last layout (K, 3, N): every gather below copies whole rows of N frames.
     pos_t = pos.permute(1, 2, 0).contiguous()
-    q = pos_t.index_select(0, lay.ib) - pos_t.index_select(0, lay.ia)
-    dd = _cross(omega.permute(1, 2, 0).contiguous().index_select(0, lay.kcol), q, 1)
-    uk = u.permute(1, 2, 0).contiguous().index_select(0, lay.kv)
-    coef = (sw / dn).T.contiguous().index_select(0, lay.kv)
+    lever = pos_t.index_select(0, lay.pair_to) - pos_t.index_select(0, lay.pair_from)
+    dd = _cross(omega.permute(1, 2, 0).contiguous().index_select(0, lay.pair_axis), lever, 1)
+    uk = u.permute(1, 2, 0).contiguous().index_select(0, lay.pair_vector)
+    coef = (sw / dn).T.contiguous().index_select(0, lay.pair_vector)
     du = (dd - uk * (uk * dd).sum(1, keepdim=True)) * coef[:, None]
     du = torch.cat([du, du.new_zeros(1, 3, n)], 0)
-    jac = du.index_select(0, lay.gather1)
-    if lay.gather2 is not None:
-        jac = jac + du.index_select(0, lay.gather2)
-    jac = jac.view(x.shape[1], 3 * lay.n_vec, n).permute(2, 0, 1).contiguous()
+    jac = du.index_select(0, lay.column_gather)
+    if lay.shared_column_gather is not None:
+        jac = jac + du.index_select(0, lay.shared_column_gather)
+    jac = jac.view(x.shape[1], 3 * lay.num_vectors, n).permute(2, 0, 1).contiguous()
     rf = r.reshape(n, -1, 1)
-    out = dict(x=x, cost=(r * r).sum((-1, -2)), h=jac @ jac.mT, g=(jac @ rf)[..., 0],
-               root=rot[:, 0], r=r, jac=jac)
+    out = FrameEvaluation(params=x, root_rotation=rot[:, 0], cost=(r * r).sum((-1, -2)),
+                          jtj=jac @ jac.mT, jtr=(jac @ rf)[..., 0], residuals=r, jacobian_t=jac)
     if temporal:
-        out["angles"] = angles.reshape(n, -1)
+        out.angles = angles.reshape(n, -1)
         jr = root_jinv(x[:, :3])
-        out["jr"] = jr if lay.root_identity else jr @ lay.root_rest.mT
+        out.root_angle_jacobian = jr if lay.root_identity else jr @ lay.root_rest.mT
     return out
+
+
+#: Former name of :func:`evaluate_frames`.
+lm_state = evaluate_frames
