@@ -9,14 +9,17 @@ import torch
 
 from kinepose_torch import load_skeleton
 from kinepose_torch.eval.synthetic import paper_sequences
+from kinepose_torch.ik.fitter import REFERENCE_SPEED
+from kinepose_torch.ik.initialization import analytic_init
 from kinepose_torch.ik.losses import motion_scale
 from kinepose_torch.ik.problem import build_problem
 from kinepose_torch.ik.solvers.lm import solve_lm
 from kinepose_torch.ik.temporal_weights import (
+    angle_variance,
     crossing_vectors,
     direction_noise,
     lag_motion_scale,
-    temporal_joint_weights,
+    temporal_angle_weights,
 )
 
 F64 = torch.float64
@@ -98,19 +101,42 @@ def test_crossing_vectors_kinepose19(sk):
                                                 "ShoulderL", "ElbowL"}
 
 
-def test_weights_strong_where_missing_or_noisy_weak_at_jumps(sk, clip):
+def _init(sk, prob):
+    b, m = prob.init.shape[:2]
+    fp = prob.as_frames()
+    return analytic_init(sk, fp.target_local, fp.weight_local, fp.target_global,
+                         fp.weight_global).reshape(b, m, -1)
+
+
+def test_angle_variance_large_where_unobservable(sk, clip):
+    """Straight elbows hide the upper arm's twist; a missing keypoint hides its joint."""
+    kp = clip.keypoints[1:2].clone()  # extended & bent: frames 0-2 straight, 3-11 bent
+    kp[0, 20, 12] = float("nan")  # left elbow keypoint lost in frame 20 (bent)
+    _, _, prob, _ = _dirs(sk, kp)
+    x = clip.gt_params[1:2]
+    var = angle_variance(prob, x, torch.full((1, 19), 0.01, dtype=F64))
+    assert var.shape == (1, 30, 3 * sk.num_joints) and bool((var >= 0).all())
+    for joint in ("ShoulderL", "HipR"):  # straight in frames 0-2, 12-17, 27-29
+        i = 3 * sk.index(joint)
+        tot = var[0, :, i:i + 3].sum(-1)
+        straight, bent = tot[[0, 1, 2, 12, 15, 17, 27, 29]], tot[[3, 6, 11, 18, 22, 26]]
+        assert float(straight.min()) > 20 * float(bent.max()), joint
+    el = 3 * sk.index("ElbowL") + 2
+    assert float(var[0, 20, el]) > 100 * float(var[0, 19, el])  # gap
+    assert float(var[0, 6, 3 * sk.index("AnkleL")]) == 0.0  # not a DOF
+
+
+def test_weights_strong_where_missing_weak_at_jumps(sk, clip):
     kp = clip.keypoints[1:2].clone()  # extended & bent: knees straighten within a frame
     kp[0, 14:16, 5] = float("nan")  # left knee keypoint lost for frames 14, 15
-    u, w, _, _ = _dirs(sk, kp)
-    pairs = torch.cat([sk.local_pairs, sk.global_pairs])
-    tw, s, noise = temporal_joint_weights(sk, u, w, pairs)
-    assert tw.shape == (1, 29, sk.num_joints) and s.shape == (1,) and noise.shape == (1, 19)
+    _, _, prob, _ = _dirs(sk, kp)
+    tw, s, noise = temporal_angle_weights(prob, _init(sk, prob), kappa=1.0, cap=100.0)
+    assert tw.shape == (1, 29, 3 * sk.num_joints) and s.shape == (1,)
+    assert noise.shape == (1, 19)
     assert bool(torch.isfinite(tw).all()) and bool((tw >= 0).all())
-    knee_l, knee_r = sk.index("KneeL"), sk.index("KneeR")
-    # the gap: steps into and out of the missing frames get the cap's strength
-    assert float(tw[0, 14, knee_l]) > 100 * float(tw[0, 5, knee_l])
-    # the prescribed jumps of the right knee (phase edges at frames 3, 12, 18, 27)
-    for t in (2, 11, 17, 26):
+    knee_l, knee_r = 3 * sk.index("KneeL") + 1, 3 * sk.index("KneeR") + 1
+    assert float(tw[0, 14, knee_l]) > 10 * float(tw[0, 5, knee_l])  # the gap: strong
+    for t in (2, 11, 17, 26):  # the prescribed jumps of the right knee: weak
         assert float(tw[0, t, knee_r]) < 0.5
     assert float(tw[0, 6, knee_r]) >= 1.0
 
@@ -145,22 +171,17 @@ def test_adaptive_weights_denoise_better_than_uniform(sk, clip):
     """10 mm noise (one extended & bent sequence, 20 frames): with the weights and noise
     floors the fit beats the uniform term."""
     from kinepose_torch.eval.metrics import mpjas
-    from kinepose_torch.ik.fitter import REFERENCE_SPEED
-    from kinepose_torch.ik.initialization import analytic_init
 
     kp = clip.keypoints[1:, :20]
     noisy = kp + 0.01 * torch.randn(kp.shape, generator=torch.Generator().manual_seed(2),
                                     dtype=F64)
-    u, w, prob, _ = _dirs(sk, noisy)
-    fp = prob.as_frames()
-    prob.init = analytic_init(sk, fp.target_local, fp.weight_local, fp.target_global,
-                              fp.weight_global).reshape(1, 20, -1)
-    pairs = torch.cat([sk.local_pairs, sk.global_pairs])
+    _, _, prob, _ = _dirs(sk, noisy)
+    prob.init = _init(sk, prob)
     prob.temporal_weight = 0.5 * REFERENCE_SPEED / motion_scale(prob.target_local)
     uniform = solve_lm(prob).params
-    tw, s, noise = temporal_joint_weights(sk, u, w, pairs)
+    tw, s, noise = temporal_angle_weights(prob, prob.init, kappa=1.0, cap=100.0)
     prob.temporal_weight = 0.5 * REFERENCE_SPEED / s
-    prob.temporal_weights, prob.robust_eps = tw, 3 * noise
+    prob.temporal_weights, prob.robust_eps = tw, 4 * noise
     adaptive = solve_lm(prob).params
 
     def err(p):

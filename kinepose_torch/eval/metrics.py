@@ -7,7 +7,8 @@
 * :func:`link_direction_error`: degrees between chain links and keypoint links (for real data,
   where no GT orientation exists); :func:`fit_quality` / :func:`quality_line`: the one quality
   figure the command line reports (its mean over frames).
-* :func:`rom_violations`, :func:`frames_on_bound`: ROM box checks.
+* :func:`rom_violations`, :func:`frames_on_bound`, :func:`rom_report`: ROM
+  box checks.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ __all__ = [
     "rom_violations",
     "frames_on_bound",
     "on_bound",
+    "rom_report",
 ]
 
 
@@ -263,6 +265,38 @@ def rom_violations(params: torch.Tensor, skeleton: Skeleton, tol: float = 1e-6) 
                          f"got {tuple(params.shape)}")
     lo, hi = skeleton.lower.to(params), skeleton.upper.to(params)
     return torch.clamp_min(torch.maximum(lo - params, params - hi) - tol, 0.0)
+
+
+def rom_report(params: torch.Tensor, skeleton: Skeleton, tol: float = 1e-4) -> list[dict]:
+    """Per DOF, how far outside its ROM a motion goes (for soft-ROM fits, how far the data
+    wanted to go past the walls).
+
+    Args:
+        params: ``(..., P)`` (all leading dims are frames).
+        skeleton: The chain whose ROMs are the reference.
+        tol: excesses up to this count as inside, radians.
+    Returns:
+        One dict per bounded DOF that leaves its ROM in some frame, largest excess first:
+        ``name``, ``lower``, ``upper`` (radians), ``frames_outside`` (fraction),
+        ``max_below`` / ``max_above`` (radians past the lower / upper bound, >= 0).
+    """
+    from ..ik.problem import rom_excess
+
+    if params.shape[-1] != skeleton.num_params:
+        raise ValueError(f"params: last dim must be {skeleton.num_params}, "
+                         f"got {tuple(params.shape)}")
+    ex = rom_excess(params, skeleton).reshape(-1, params.shape[-1])
+    out = ex.abs() > tol
+    rows = []
+    for p, name in enumerate(skeleton.param_names):
+        if not bool(out[:, p].any()):
+            continue
+        rows.append({"name": name, "lower": float(skeleton.lower[p]),
+                     "upper": float(skeleton.upper[p]),
+                     "frames_outside": float(out[:, p].to(torch.float64).mean()),
+                     "max_below": float((-ex[:, p]).clamp_min(0).max()),
+                     "max_above": float(ex[:, p].clamp_min(0).max())})
+    return sorted(rows, key=lambda r: -max(r["max_below"], r["max_above"]))
 
 
 def frames_on_bound(params: torch.Tensor, skeleton: Skeleton, tol: float = 1e-4

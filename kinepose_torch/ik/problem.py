@@ -11,6 +11,7 @@ problems, a window of its frames, its frames as independent problems) come from 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import torch
@@ -20,7 +21,7 @@ from .losses import keypoint_directions, link_direction_loss, temporal_energy
 from .result import SolverOutput, SolverResult
 
 __all__ = ["IKProblem", "SolverResult", "SolverOutput", "problem_loss", "frame_losses",
-           "build_problem", "keypoint_directions", "link_direction_loss"]
+           "build_problem", "keypoint_directions", "link_direction_loss", "rom_excess"]
 
 #: Fields of :class:`IKProblem` whose first dim is the problem index ``B``.
 _BATCH_FIELDS = ("target_local", "target_global", "weight_local", "weight_global", "init",
@@ -48,11 +49,17 @@ class IKProblem:
         previous: optional ``(B, P)`` fixed parameters of the frame before the patch (patch
             stitching, paper Fig. 5).
         previous_mask: optional ``(B,)`` bool, which problems have a ``previous`` frame.
-        temporal_weights: optional ``(B, M-1, J)`` non-negative multipliers of the temporal
-            term per frame step and joint (:mod:`~kinepose_torch.ik.temporal_weights`);
+        temporal_weights: optional ``(B, M-1, J)`` or ``(B, M-1, 3J)`` non-negative
+            multipliers of the temporal term per frame step and joint (or per-joint angle,
+            :mod:`~kinepose_torch.ik.temporal_weights`);
             None = 1 everywhere (the paper's uniform term).
         robust_eps: optional ``(B, V)`` per-vector floor of the chord in the LM's robust
             rounds (local then global vectors; e.g. the vector's noise), radians.
+        soft_rom: weight of the soft-ROM penalty, per rad^2 of excess per frame (0 = hard
+            walls). With ``soft_rom > 0`` the box the solver enforces is the ROM widened by
+            ``soft_rom_margin`` on each side, and ``soft_rom * mean_m sum_p excess^2`` is
+            added to the objective (only ``lm`` supports it).
+        soft_rom_margin: how far past the ROM the soft mode may go at most, radians.
     """
 
     skeleton: Skeleton
@@ -68,6 +75,8 @@ class IKProblem:
     previous_mask: torch.Tensor | None = None
     temporal_weights: torch.Tensor | None = None
     robust_eps: torch.Tensor | None = None
+    soft_rom: float = 0.0
+    soft_rom_margin: float = math.pi / 4
 
     @property
     def batch(self) -> int:
@@ -79,11 +88,15 @@ class IKProblem:
 
     @property
     def lower(self) -> torch.Tensor:
-        return self.skeleton.lower.to(self.init)
+        """``(P,)`` the box the solver enforces (the ROM, widened in the soft mode)."""
+        lo = self.skeleton.lower.to(self.init)
+        return lo - self.soft_rom_margin if self.soft_rom > 0 else lo
 
     @property
     def upper(self) -> torch.Tensor:
-        return self.skeleton.upper.to(self.init)
+        """``(P,)`` see :attr:`lower`."""
+        hi = self.skeleton.upper.to(self.init)
+        return hi + self.soft_rom_margin if self.soft_rom > 0 else hi
 
     def select(self, index: torch.Tensor) -> IKProblem:
         """The sub-batch of problems ``index`` (``(k,)`` long), sharing the skeleton."""
@@ -153,6 +166,8 @@ def problem_loss(problem: IKProblem, params: torch.Tensor, squared: bool = False
         frame_loss: ``(B, M)`` :func:`frame_losses` of ``params`` when already computed.
     """
     fl = (frame_losses(problem, params, squared) if frame_loss is None else frame_loss).mean(-1)
+    if problem.soft_rom > 0:
+        fl = fl + problem.soft_rom * rom_excess(params, problem.skeleton).pow(2).sum(-1).mean(-1)
     lam = problem.temporal_weight.to(params)
     if not bool((lam > 0).any()):
         return fl
@@ -166,6 +181,13 @@ def problem_loss(problem: IKProblem, params: torch.Tensor, squared: bool = False
             params.shape[0], dtype=torch.bool, device=params.device)
         energy = torch.where(mask, stitched, energy)
     return fl + lam * energy
+
+
+def rom_excess(params: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:
+    """Signed distance of each parameter past its ROM, ``(..., P)`` radians: positive above
+    the upper bound, negative below the lower, 0 inside (and for the unbounded root)."""
+    lo, hi = skeleton.lower.to(params), skeleton.upper.to(params)
+    return (params - hi).clamp_min(0) - (lo - params).clamp_min(0)
 
 
 def build_problem(skeleton: Skeleton, keypoints: torch.Tensor, targets: torch.Tensor,

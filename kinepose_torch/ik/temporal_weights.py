@@ -37,13 +37,15 @@ import math
 import torch
 
 from ..core.skeleton import Skeleton
+from .problem import IKProblem
 
 __all__ = [
     "direction_noise",
     "noise_free_speed",
     "robust_motion_scale",
     "crossing_vectors",
-    "temporal_joint_weights",
+    "angle_variance",
+    "temporal_angle_weights",
     "TemporalWeighting",
 ]
 
@@ -156,8 +158,7 @@ def crossing_vectors(skeleton: Skeleton, pairs: torch.Tensor) -> torch.Tensor:
     out = torch.zeros(j_n, pairs.shape[0], dtype=torch.bool)
     for v, (a, b) in enumerate(pairs.tolist()):
         for j in range(j_n):
-            # j rotates b's side iff j is an ancestor-or-self of b's parent side ... strictly:
-            # j moves b (j is a strict ancestor of b) but not a (j not a strict ancestor of a)
+            # j moves b (a strict ancestor of b) but not a, or the other way round
             moves_b = anc[b][j] and j != b
             moves_a = anc[a][j] and j != a
             out[j, v] = moves_b != moves_a
@@ -185,50 +186,94 @@ def lag_motion_scale(directions: torch.Tensor, noise: torch.Tensor,
     return robust_motion_scale(sq, floor)
 
 
-def temporal_joint_weights(skeleton: Skeleton, directions: torch.Tensor,
-                           weights: torch.Tensor, pairs: torch.Tensor, kappa: float = 3.0,
-                           tau: float = 4.0, jump_sigmas: float = 3.0, cap: float = 1e3
-                           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Per-step, per-joint multipliers of the temporal term, the motion scale and the noise.
+def angle_variance(problem: IKProblem, params: torch.Tensor, noise: torch.Tensor,
+                   ridge: float = 1e-9) -> torch.Tensor:
+    """Per frame, the variance of each per-joint angle that the data alone leave, rad^2.
 
-    Per frame ``t`` and joint ``j``: ``m = min(1 + kappa / (I_j(t) s^2), cap)`` with ``I_j(t) =
-    sum_v w_v(t) / sigma_v^2`` over the loss vectors crossing ``j`` (its data information);
-    per step and joint a data-driven Huber factor ``h = min(1, thr_v / |u_v[t+1] - u_v[t]|)``,
-    ``thr_v = tau * s + jump_sigmas * 2 sigma_v``, the lower median over the crossing
-    vectors (a genuine jump, e.g. a knee straightening within a frame, is not smoothed
-    away). Step multiplier ``(m(t) + m(t+1)) / 2`` where ``h = 1``, else ``h`` (a detected
-    jump is genuine motion, not noise to smooth).
+    The diagonal of ``(J^T S J)^-1`` per frame: ``J`` the Jacobian of the unit chain vectors
+    by the parameters at ``params`` (:func:`~kinepose_torch.ik.solvers.lm_jacobian.lm_state`),
+    ``S = diag(w_v / sigma_v^2)`` the vectors' confidence over their noise variance. A
+    direction the data cannot see (the twist of a straight limb, a joint whose keypoints
+    are missing or of no confidence) gets its ROM's variance (a uniform prior on the box,
+    ``width^2 / 12``; ``1 / (ridge * mean diag)`` for the unbounded root); short, noisy links
+    large values; long, clean ones small.
 
     Args:
-        skeleton: The chain.
-        directions: ``(B, M, V, 3)`` unit target directions (local then global vectors).
-        weights: ``(B, M, V)`` their confidence weights (0 = missing).
-        pairs: ``(V, 2)`` joint pairs of the vectors.
-        kappa: weight of the noise-to-motion variance ratio (0: no noise adaptation).
+        problem: ``B`` problems of ``M`` frames.
+        params: ``(B, M, P)``.
+        noise: ``(B, V)`` direction noise per vector (:func:`direction_noise`).
+        ridge: relative regulariser of the inversion.
+    Returns:
+        ``(B, M, 3J)`` variances in the layout of ``params_to_angles(...).flatten(-2)``
+        (root rows: the rotation increments; rows that are not DOFs: 0).
+    """
+    from .solvers.lm_jacobian import LMLayout, lm_state
+
+    b, m, p_n = params.shape
+    lay = LMLayout(problem)
+    tl = torch.cat([problem.target_local, problem.target_global], 2).to(params)
+    w = torch.cat([problem.weight_local, problem.weight_global], 2).to(params)
+    sw = torch.nan_to_num(w, nan=0.0).clamp_min(0).sqrt() / noise[:, None, :].to(params)
+    st = lm_state(problem, lay, params.reshape(-1, p_n), tl.reshape(b * m, -1, 3),
+                  sw.reshape(b * m, -1), False)
+    h = st["h"].to(torch.float64)
+    eye = torch.eye(p_n, dtype=h.dtype, device=h.device)
+    # the ROM as prior information: a uniform box of width d has variance d^2 / 12
+    width = (problem.upper - problem.lower).to(h)
+    prior = torch.where(torch.isfinite(width), 12.0 / width.clamp_min(1e-6) ** 2, 0.0)
+    dg = h.diagonal(dim1=-2, dim2=-1)
+    reg = ridge * dg.mean(-1).clamp_min(1e-300)[:, None] + prior
+    var_p = torch.linalg.solve(h + torch.diag_embed(reg), eye.expand_as(h))
+    var_p = var_p.diagonal(dim1=-2, dim2=-1).clamp_min(0).to(params.dtype)
+    var = var_p @ lay.angle_select.T  # (N, 3J): each Euler angle row its parameter
+    var = torch.cat([var_p[:, :3], var[:, 3:]], -1)
+    return var.reshape(b, m, -1)
+
+
+def temporal_angle_weights(problem: IKProblem, params: torch.Tensor, kappa: float = 0.3,
+                           tau: float = 4.0, jump_sigmas: float = 3.0, cap: float = 1e3
+                           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per-step, per-angle multipliers of the temporal term, the motion scale and the noise.
+
+    Per frame ``t`` and angle ``a``: ``m = min(1 + kappa * var_a(t) / s^2, cap)`` with
+    ``var`` from :func:`angle_variance` at ``params`` and ``s`` :func:`lag_motion_scale` (a
+    Bayesian smoother's ratio of the data's variance to the motion's). Per step and joint, a
+    data-driven Huber factor ``h = min(1, thr_v / |u_v[t+1] - u_v[t]|)``, ``thr_v = tau * s +
+    jump_sigmas * 2 sigma_v``, the lower median over the vectors that cross the joint
+    (:func:`crossing_vectors`): a genuine jump (a knee straightening within a frame, a
+    swing) is not smoothed away. Step multiplier ``(m(t) + m(t+1)) / 2`` where ``h = 1``, else
+    ``h`` (a detected jump is motion, not noise to smooth).
+
+    Args:
+        problem: ``B`` problems of ``M >= 2`` frames (targets, weights, skeleton).
+        params: ``(B, M, P)`` a first estimate (e.g. the analytic initialisation).
+        kappa: weight of the variance ratio (0: no noise adaptation).
         tau: steps faster than ``tau * s`` (plus the noise band) weaken the term.
         jump_sigmas: width of the noise band of the jump test.
-        cap: largest noise multiplier (frames without data).
+        cap: largest multiplier.
     Returns:
-        ``(B, M-1, J)`` multipliers (>= 0), ``(B,)`` motion scale ``s`` (rad/frame) and
+        ``(B, M-1, 3J)`` multipliers (>= 0), ``(B,)`` motion scale ``s`` (rad/frame) and
         ``(B, V)`` direction noise ``sigma_v`` (rad).
     """
-    noise = direction_noise(directions, weights)  # (B, V)
-    scale = lag_motion_scale(directions, noise, weights)  # (B,)
-    cross = crossing_vectors(skeleton, pairs).to(directions)  # (J, V)
-    w = torch.nan_to_num(weights.to(directions), nan=0.0).clamp_min(0)
-    info = (w / noise[:, None, :] ** 2) @ cross.T  # (B, M, J)
-    mult = (1.0 + kappa / (info.clamp_min(1e-30) * scale[:, None, None] ** 2)).clamp(max=cap)
+    sk = problem.skeleton
+    u = torch.cat([problem.target_local, problem.target_global], 2).to(params)
+    w = torch.cat([problem.weight_local, problem.weight_global], 2).to(params)
+    pairs = torch.cat([problem.local_pairs, problem.global_pairs])
+    noise = direction_noise(u, w)  # (B, V)
+    scale = lag_motion_scale(u, noise, w)  # (B,)
+    var = angle_variance(problem, params, noise)  # (B, M, 3J)
+    mult = (1.0 + kappa * var / scale[:, None, None] ** 2).clamp(max=cap)
     step = 0.5 * (mult[:, 1:] + mult[:, :-1])
     if math.isfinite(tau):
-        jump = (directions[:, 1:] - directions[:, :-1]).norm(dim=-1)  # (B, M-1, V)
-        ok = _valid(weights)
+        cross = crossing_vectors(sk, pairs).to(u.device)  # (J, V)
+        jump = (u[:, 1:] - u[:, :-1]).norm(dim=-1)  # (B, M-1, V)
+        ok = _valid(w)
         thr = tau * scale[:, None, None] + jump_sigmas * 2 * noise[:, None, :]
         h = (thr / jump.clamp_min(1e-12)).clamp(max=1.0)
         h = torch.where(ok[:, 1:] & ok[:, :-1], h, torch.ones_like(h))
-        # lower median over each joint's crossing vectors (non-crossing entries ignored)
-        hj = torch.where(cross.bool()[None, None], h[:, :, None, :], torch.nan)
+        hj = torch.where(cross[None, None], h[:, :, None, :], torch.nan)
         hj = torch.nan_to_num(hj.nanmedian(dim=-1).values, nan=1.0)  # (B, M-1, J)
-        # a detected jump is genuine motion: the noise multiplier does not apply there
+        hj = hj.repeat_interleave(3, -1)
         step = torch.where(hj < 1, hj, step)
     return step, scale, noise
 

@@ -38,7 +38,7 @@ import torch
 from ...core.rotations import rotmat_to_rotvec, rotvec_to_rotmat
 from ...core.skeleton import clamp_box
 from ..options import LMOptions
-from ..problem import IKProblem, problem_loss
+from ..problem import IKProblem, problem_loss, rom_excess
 from ..result import SolverResult, StopReason
 from ..threads import torch_threads
 from .blocktri import blocktri_solve
@@ -265,11 +265,14 @@ class LMSetup:
         self.step_weights_prior: torch.Tensor | None = None
         if temporal and problem.temporal_weights is not None:
             tw0 = problem.temporal_weights.to(x0)
-            if tuple(tw0.shape) != (b, m - 1, problem.skeleton.num_joints):
+            j_n = problem.skeleton.num_joints
+            if tw0.dim() != 3 or tuple(tw0.shape[:2]) != (b, m - 1) or \
+                    tw0.shape[2] not in (j_n, 3 * j_n):
                 raise ValueError(f"problem.temporal_weights: expected shape "
-                                 f"{(b, m - 1, problem.skeleton.num_joints)}, got "
+                                 f"{(b, m - 1, j_n)} or {(b, m - 1, 3 * j_n)}, got "
                                  f"{tuple(tw0.shape)}")
-            self.step_weights = self.step_weights_prior = tw0.repeat_interleave(3, -1)
+            self.step_weights = self.step_weights_prior = (
+                tw0 if tw0.shape[2] == 3 * j_n else tw0.repeat_interleave(3, -1))
         if temporal:
             pmask = torch.zeros(b, dtype=torch.bool, device=x0.device)
             if problem.previous is not None and has_prev:
@@ -305,6 +308,12 @@ class LMSetup:
                         gradient=frames.jtr.reshape(nb, mp, p_n),
                         hessian_diag=frames.jtj.reshape(nb, mp, p_n, p_n),
                         hessian_upper=x.new_zeros(nb, 0, p_n, p_n), frames=frames)
+        if self.problem.soft_rom > 0:  # residuals sqrt(c) * excess, c = soft_rom / M
+            c = self.problem.soft_rom / mp
+            ex = rom_excess(x, self.problem.skeleton).reshape(nb, mp, p_n)
+            state.cost = state.cost + c * (ex * ex).sum((-1, -2))
+            state.gradient = state.gradient + c * ex
+            state.hessian_diag = state.hessian_diag + torch.diag_embed(c * (ex != 0).to(x))
         if self.temporal and self.step_coef is not None and self.stitch_coef is not None:
             ct, gt, dt, ut = _temporal(self.layout, frames, nb, mp, self.step_coef,
                                        self.stitch_coef, self.previous_angles,
