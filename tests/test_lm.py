@@ -75,12 +75,15 @@ def _residuals(problem, setup, x0, z):
 
         b, m = problem.init.shape[:2]
         ang = sk.params_to_angles(rest).reshape(b, m, -1)
-        ang = torch.cat([roma.rotmat_to_rotvec(root).reshape(b, m, 3), ang[..., 3:]], -1)
-        step = setup.step_coef.sqrt()[:, None, None] * (ang[:, 1:] - ang[:, :-1])
-        res.append(step.reshape(-1))
+        rr = root.reshape(b, m, 3, 3)  # root: the relative rotation log(L_{t+1} L_t^T)
+        step = torch.cat([roma.rotmat_to_rotvec(rr[:, 1:] @ rr[:, :-1].mT),
+                          ang[:, 1:, 3:] - ang[:, :-1, 3:]], -1)
+        res.append((setup.step_coef.sqrt()[:, None, None] * step).reshape(-1))
         if setup.previous_angles is not None:
-            stitch = setup.stitch_coef.sqrt()[:, None] * (ang[:, 0] - setup.previous_angles)
-            res.append(stitch.reshape(-1))
+            lp = roma.rotvec_to_rotmat(setup.previous_angles[:, :3])
+            first = torch.cat([roma.rotmat_to_rotvec(rr[:, 0] @ lp.mT),
+                               ang[:, 0, 3:] - setup.previous_angles[:, 3:]], -1)
+            res.append((setup.stitch_coef.sqrt()[:, None] * first).reshape(-1))
     return torch.cat(res)
 
 

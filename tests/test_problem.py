@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
-from kinepose_torch.ik.losses import KinePoseLoss, temporal_energy
+from kinepose_torch.ik.losses import KinePoseLoss, temporal_delta
 from kinepose_torch.ik.problem import (
     IKProblem,
     SolverOutput,
@@ -20,6 +21,44 @@ F64 = torch.float64
 @pytest.fixture
 def targets(skeleton, h36m_names) -> torch.Tensor:
     return skeleton.target_indices(list(h36m_names))
+
+
+def temporal_energy(angles, previous=None):
+    """Eq. 8 with the root's change as a relative rotation (scipy), the reference."""
+    from scipy.spatial.transform import Rotation
+
+    d = temporal_delta(angles, previous)
+    root = angles[..., 0, :] if previous is None else torch.cat(
+        [previous[..., None, 0, :], angles[..., 0, :]], -2)
+    rv = root.detach().cpu().numpy()
+    out = torch.zeros(root.shape, dtype=F64)
+    for i in range(rv.shape[0]):
+        r = Rotation.from_rotvec(rv[i])
+        m = len(r)
+        if m < 2:
+            continue
+        steps = [(r[1] * r[0].inv()).as_rotvec()]
+        steps += [0.5 * (r[k + 1] * r[k - 1].inv()).as_rotvec() for k in range(1, m - 1)]
+        steps += [(r[m - 1] * r[m - 2].inv()).as_rotvec()]
+        out[i] = torch.as_tensor(np.array(steps), dtype=F64)
+    d = torch.cat([out.to(d)[..., None, :], d[..., 1:, :]], -2)
+    return d.norm(dim=-1).sum(-1).mean(-1)
+
+
+def test_root_change_does_not_wrap(skeleton, targets, make_params, make_keypoints, gen):
+    """A pelvis turning through pi: its rotation vector flips sign, the energy does not jump."""
+    from kinepose_torch.core.rotations import rotvec_to_rotmat
+    from kinepose_torch.ik.problem import root_delta
+
+    x = skeleton.rest_params((1, 5), dtype=F64).clone()
+    ang = torch.tensor([3.10, 3.13, -3.13, -3.10, -3.07], dtype=F64)  # about z, wraps at pi
+    x[0, :, 2] = ang  # norms <= pi: the rotation vector flips sign at the wrap
+    d = root_delta(rotvec_to_rotmat(x[0, :, :3]))
+    assert float(d.norm(dim=-1).max()) < 0.05
+    kp = make_keypoints(skeleton, x)
+    prob = build_problem(skeleton, kp, targets, temporal_weight=1.0)
+    e = problem_loss(prob, x) - frame_losses(prob, x).mean(-1)
+    assert float(e) < 0.05  # a rotation-vector difference would give ~2 pi / 5 ~ 1.25
 
 
 def _gt(skeleton, make_params, make_keypoints, gen, b=3, m=4, dtype=F64):
@@ -118,7 +157,12 @@ def test_previous_stitching(skeleton, targets, make_params, make_keypoints, gen)
     # M = 1 with a previous frame: the energy is the change from it
     one = build_problem(skeleton, kp[:, :1], targets, temporal_weight=1.0, previous=prev)
     e1 = temporal_energy(ang[:, :1], skeleton.params_to_angles(prev))
-    d = (ang[:, 0] - skeleton.params_to_angles(prev)).norm(dim=-1).sum(-1)
+    from scipy.spatial.transform import Rotation
+
+    diff = ang[:, 0] - skeleton.params_to_angles(prev)
+    diff[:, 0] = torch.tensor((Rotation.from_rotvec(x[:, 0, :3].numpy()) * Rotation.from_rotvec(
+        prev[:, :3].numpy()).inv()).as_rotvec(), dtype=F64)
+    d = diff.norm(dim=-1).sum(-1)
     torch.testing.assert_close(e1, d)
     torch.testing.assert_close(problem_loss(one, x[:, :1]), frame_losses(one, x[:, :1])[:, 0] + d)
 

@@ -11,7 +11,7 @@ from kinepose_torch import load_skeleton
 from kinepose_torch.core.rotations import angle_between
 from kinepose_torch.eval.metrics import rom_report
 from kinepose_torch.ik.problem import build_problem, problem_loss, rom_excess
-from kinepose_torch.ik.solvers.lm import lm_normal_equations, solve_lm
+from kinepose_torch.ik.solvers.lm import LMSetup, solve_lm
 from kinepose_torch.keypoints.formats import load_keypoint_format
 
 F64 = torch.float64
@@ -92,6 +92,12 @@ def test_rom_bounds_are_the_published_motions(adult):
     trunk = _link(_pose(adult, spine_x=lo["spine.x"]), adult, "SpineUp", "Neck")
     assert float(angle_between(trunk, up)) == pytest.approx(80 * DEG, abs=0.2 * DEG)
     assert float(trunk[0]) > 0  # forward
+
+
+def lm_normal_equations(problem, params):
+    """The LM's cost and normal equations at ``params (B, M, P)``."""
+    with torch.no_grad():
+        return LMSetup(problem).evaluate(params.reshape(-1, params.shape[-1]))
 
 
 def _hyperextended(sk):

@@ -16,12 +16,14 @@ from dataclasses import dataclass
 
 import torch
 
+from ..core.rotations import rotmat_to_rotvec, rotvec_to_rotmat, safe_norm
 from ..core.skeleton import Skeleton
-from .losses import keypoint_directions, link_direction_loss, temporal_energy
+from .losses import keypoint_directions, link_direction_loss, temporal_delta
 from .result import SolverOutput, SolverResult
 
 __all__ = ["IKProblem", "SolverResult", "SolverOutput", "problem_loss", "frame_losses",
-           "build_problem", "keypoint_directions", "link_direction_loss", "rom_excess"]
+           "build_problem", "keypoint_directions", "link_direction_loss", "rom_excess",
+           "root_delta"]
 
 #: Fields of :class:`IKProblem` whose first dim is the problem index ``B``.
 _BATCH_FIELDS = ("target_local", "target_global", "weight_local", "weight_global", "init",
@@ -171,16 +173,57 @@ def problem_loss(problem: IKProblem, params: torch.Tensor, squared: bool = False
     lam = problem.temporal_weight.to(params)
     if not bool((lam > 0).any()):
         return fl
-    sk = problem.skeleton
-    angles = sk.params_to_angles(params)
-    energy = temporal_energy(angles)
+    energy = _energy(problem, params, None)
     if problem.previous is not None:
-        prev = sk.params_to_angles(problem.previous.to(params))
-        stitched = temporal_energy(angles, prev)
+        stitched = _energy(problem, params, problem.previous.to(params))
         mask = problem.previous_mask if problem.previous_mask is not None else torch.ones(
             params.shape[0], dtype=torch.bool, device=params.device)
         energy = torch.where(mask, stitched, energy)
     return fl + lam * energy
+
+
+def _energy(problem: IKProblem, params: torch.Tensor, previous: torch.Tensor | None
+            ) -> torch.Tensor:
+    """``E_dTheta`` (Eq. 8) per problem, ``(B,)``: the root's change is its relative rotation
+    (:func:`root_delta`), each step's changes weighted by ``problem.temporal_weights``."""
+    sk = problem.skeleton
+    angles = sk.params_to_angles(params)
+    prev = None if previous is None else sk.params_to_angles(previous)
+    d = temporal_delta(angles, prev)  # (B, M(+1), J, 3)
+    if sk.joint_types[0] == "root":
+        rot = rotvec_to_rotmat(angles[..., 0, :])
+        if prev is not None:
+            rot = torch.cat([rotvec_to_rotmat(prev[..., 0, :])[:, None], rot], 1)
+        d = torch.cat([root_delta(rot)[..., None, :], d[..., 1:, :]], -2)
+    tw = problem.temporal_weights
+    if tw is not None and params.shape[1] > 1:
+        tw = tw.to(params)
+        tw = tw.reshape(tw.shape[:2] + (-1, 3)) if tw.shape[-1] == 3 * sk.num_joints else \
+            tw[..., None].expand(tw.shape + (3,))
+        w = torch.cat([tw[:, :1], 0.5 * (tw[:, 1:] + tw[:, :-1]), tw[:, -1:]], 1)  # per frame
+        if prev is not None:
+            w = torch.cat([torch.ones_like(w[:, :1]), w], 1)
+        d = d * w.sqrt()
+    return safe_norm(d).sum(-1).mean(-1)
+
+
+def root_delta(rotations: torch.Tensor) -> torch.Tensor:
+    """Per-frame change of a rotation sequence as in :func:`~.losses.temporal_delta`, on
+    SO(3): ``log(R[m+1] R[m]^T)`` at the first frame, ``log(R[m+1] R[m-1]^T) / 2`` inside,
+    ``log(R[m] R[m-1]^T)`` at the last (never a rotation-vector difference, which jumps by
+    about 2 pi where the vector wraps).
+
+    Args:
+        rotations: ``(..., M, 3, 3)``.
+    Returns:
+        ``(..., M, 3)`` radians (zeros for ``M < 2``).
+    """
+    if rotations.shape[-3] < 2:
+        return rotations.new_zeros(rotations.shape[:-1])
+    first = rotmat_to_rotvec(rotations[..., 1:2, :, :] @ rotations[..., 0:1, :, :].mT)
+    last = rotmat_to_rotvec(rotations[..., -1:, :, :] @ rotations[..., -2:-1, :, :].mT)
+    mid = 0.5 * rotmat_to_rotvec(rotations[..., 2:, :, :] @ rotations[..., :-2, :, :].mT)
+    return torch.cat([first, mid, last], -2)
 
 
 def rom_excess(params: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:

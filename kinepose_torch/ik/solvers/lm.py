@@ -13,6 +13,8 @@ equations are block-tridiagonal), on the per-joint angles of
 
     r_m = sqrt(lambda / M') * (angles[m+1] - angles[m]),   m = 0 .. M-2
 
+for the Euler angles, and ``sqrt(lambda / M') * log(L_{m+1} L_m^T)`` for the root (its
+relative rotation, :func:`root_steps`: no jump where a rotation vector wraps at pi),
 plus ``sqrt(lambda / M') * (angles[0] - angles(previous))`` where a previous frame is given
 (patch stitching); ``M'`` is the number of differences. The cost is the sum of squares.
 
@@ -43,19 +45,41 @@ from ..result import SolverResult, StopReason
 from ..threads import torch_threads
 from .blocktri import blocktri_solve
 from .lm_fused import fused_supported, solve_lm_fused
-from .lm_jacobian import FrameEvaluation, LMLayout, evaluate_frames, lm_state
+from .lm_jacobian import FrameEvaluation, LMLayout, evaluate_frames, lm_state, root_jinv
 
 __all__ = ["solve_lm", "LMLayout", "LMSetup", "LMState", "FrameEvaluation", "evaluate_frames",
-           "lm_state", "LMOptions"]
+           "lm_state", "LMOptions", "root_steps"]
+
+
+def root_steps(root: torch.Tensor, previous: torch.Tensor | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Frame-to-frame changes of the root as relative rotations, never rotation-vector
+    differences (which jump by ~2 pi where a rotation vector wraps).
+
+    Args:
+        root: ``(B, M, 3, 3)`` local root rotations ``L_t``.
+        previous: optional ``(B, 3, 3)`` the root of the frame before the patch.
+    Returns:
+        ``(B, M-1, 3)`` ``log(L_{t+1} L_t^T)`` and ``(B, 3)`` ``log(L_0 L_prev^T)`` (or None);
+        their norms are the angles of ``L_t^T L_{t+1}``.
+    """
+    steps = rotmat_to_rotvec(root[:, 1:] @ root[:, :-1].mT)
+    first = None if previous is None else rotmat_to_rotvec(root[:, 0] @ previous.mT)
+    return steps, first
 
 
 def _temporal(layout: LMLayout, frames: FrameEvaluation, b: int, m: int,
               step_coef: torch.Tensor, stitch_coef: torch.Tensor,
               previous_angles: torch.Tensor | None, step_weights: torch.Tensor | None = None,
-              stitch_weights: torch.Tensor | None = None):
+              stitch_weights: torch.Tensor | None = None, relative: bool = True):
     """Temporal cost ``(B,)``, gradient ``(B, M, P)``, diagonal ``(B, M, P, P)`` and upper
     ``(B, M-1, P, P)`` contributions of the forward-difference residuals.
 
+    Euler angles: ``angles[t+1] - angles[t]``. Root (``relative``): the relative rotation
+    ``log(L_{t+1} L_t^T)`` (:func:`root_steps`), whose Jacobians by the global-frame
+    increments of frames ``t+1`` and ``t`` are ``Jl^-1(phi) R^T`` and ``-Jl^-1(phi)^T R^T``
+    (``Jl`` the left Jacobian of SO(3), ``R`` the root's rest rotation); else the
+    rotation-vector difference (``problem.root_temporal == "vector"``).
     ``step_coef``/``stitch_coef`` ``(B,)``: squared residual scales ``lambda / M'`` of the
     steps and of the stitch to ``previous_angles (B, 3J)``; ``step_weights (B, M-1, 3J)`` /
     ``stitch_weights (B, 3J)``: optional per-angle weights multiplying them (robust
@@ -64,9 +88,22 @@ def _temporal(layout: LMLayout, frames: FrameEvaluation, b: int, m: int,
     if frames.angles is None or frames.root_angle_jacobian is None:
         raise ValueError("frames: evaluated without temporal=True (no angles)")
     a = frames.angles.reshape(b, m, -1)
-    jr = frames.root_angle_jacobian.reshape(b, m, 3, 3)
     n_a = a.shape[-1]
-    e = a[:, 1:] - a[:, :-1]
+    prev = previous_angles
+    rt = layout.root_rest.mT
+    if relative:
+        lp = None if prev is None else rotvec_to_rotmat(prev[:, :3])
+        phi, phi0 = root_steps(frames.root_rotation.reshape(b, m, 3, 3), lp)
+        jl = root_jinv(phi)
+        jb, ja = jl @ rt, -(jl.mT @ rt)  # by frame t+1, by frame t
+        j0 = None if phi0 is None else root_jinv(phi0) @ rt
+    else:
+        jr = frames.root_angle_jacobian.reshape(b, m, 3, 3)
+        phi = a[:, 1:, :3] - a[:, :-1, :3]
+        jb, ja = jr[:, 1:], -jr[:, :-1]
+        phi0 = None if prev is None else a[:, 0, :3] - prev[:, :3]
+        j0 = jr[:, 0]
+    e = torch.cat([phi, a[:, 1:, 3:] - a[:, :-1, 3:]], -1)
     c2w = (step_coef[:, None, None].expand(b, m - 1, n_a) if step_weights is None
            else step_coef[:, None, None] * step_weights)
     cost = (c2w * e * e).sum((-1, -2))
@@ -74,8 +111,9 @@ def _temporal(layout: LMLayout, frames: FrameEvaluation, b: int, m: int,
     cnt = a.new_zeros(b, m, n_a)
     cnt[:, 1:] += c2w
     cnt[:, :-1] += c2w
-    if previous_angles is not None:
-        e0 = (a[:, 0] - previous_angles)[:, None]
+    c2pw = None
+    if prev is not None and phi0 is not None:
+        e0 = torch.cat([phi0, a[:, 0, 3:] - prev[:, 3:]], -1)[:, None]
         c2pw = (stitch_coef[:, None] * (1.0 if stitch_weights is None else stitch_weights)
                 ).expand(b, n_a)
         cost = cost + (c2pw * e0[:, 0] * e0[:, 0]).sum(-1)
@@ -85,12 +123,20 @@ def _temporal(layout: LMLayout, frames: FrameEvaluation, b: int, m: int,
         before = torch.cat([z, c2w * e], 1)
     ga = before - torch.cat([c2w * e, z], 1)
     sel = layout.angle_select
-    g = ga @ sel
-    g[..., :3] += (jr.mT @ ga[..., :3, None])[..., 0]
+    g = ga @ sel  # Euler rows (the root rows of angle_select are zero)
     diag = torch.diag_embed(cnt @ sel)
-    diag[..., :3, :3] += (jr.mT * cnt[..., None, :3]) @ jr
     upper = -torch.diag_embed(c2w @ sel)
-    upper[..., :3, :3] -= (jr[:, :-1].mT * c2w[..., None, :3]) @ jr[:, 1:]
+    w = c2w[..., :3]
+    we = (w * phi)[..., None]
+    g[:, :-1, :3] += (ja.mT @ we)[..., 0]
+    g[:, 1:, :3] += (jb.mT @ we)[..., 0]
+    diag[:, :-1, :3, :3] += ja.mT @ (w[..., None] * ja)
+    diag[:, 1:, :3, :3] += jb.mT @ (w[..., None] * jb)
+    upper[..., :3, :3] += ja.mT @ (w[..., None] * jb)
+    if phi0 is not None and c2pw is not None and j0 is not None:
+        w0 = c2pw[:, :3]
+        g[:, 0, :3] += (j0.mT @ (w0 * phi0)[..., None])[..., 0]
+        diag[:, 0, :3, :3] += j0.mT @ (w0[..., None] * j0)
     return cost, g, diag, upper
 
 
@@ -104,6 +150,12 @@ def _temporal_weights(setup: LMSetup, x: torch.Tensor, huber: float):
     nrm = (a[:, 1:] - a[:, :-1]).norm(dim=-1)  # (B, M-1, J)
     prev = setup.previous_angles
     n0 = None if prev is None else (a[:, 0] - prev.reshape(b, -1, 3)).norm(dim=-1)
+    if setup.problem.root_temporal == "relative":
+        lp = None if prev is None else rotvec_to_rotmat(prev[:, :3])
+        phi, phi0 = root_steps(rotvec_to_rotmat(a[..., 0, :]), lp)
+        nrm[..., 0] = phi.norm(dim=-1)  # the root: angle of the relative rotation
+        if n0 is not None and phi0 is not None:
+            n0[..., 0] = phi0.norm(dim=-1)
     pool = n0 if m == 1 and n0 is not None else nrm.reshape(b, -1)  # one-frame patch: stitch
     moving = torch.where(pool > 1e-9, pool, torch.nan)
     med = (torch.nan_to_num(moving.nanmedian(dim=-1).values, nan=1.0) if moving.shape[-1]
@@ -317,7 +369,8 @@ class LMSetup:
         if self.temporal and self.step_coef is not None and self.stitch_coef is not None:
             ct, gt, dt, ut = _temporal(self.layout, frames, nb, mp, self.step_coef,
                                        self.stitch_coef, self.previous_angles,
-                                       self.step_weights, self.stitch_weights)
+                                       self.step_weights, self.stitch_weights,
+                                       relative=self.problem.root_temporal == "relative")
             state.cost, state.gradient = state.cost + ct, state.gradient + gt
             state.hessian_diag, state.hessian_upper = state.hessian_diag + dt, ut
         return state
@@ -358,8 +411,16 @@ def solve_lm(problem: IKProblem, options: LMOptions | None = None, **kwargs) -> 
     """
     warm_chain = int(kwargs.pop("warm_chain", 0))
     opt = LMOptions.from_kwargs(options, where="solve_lm", **kwargs)
+    # the fused kernels implement neither soft ROMs nor the root's relative-rotation
+    # temporal term: problems that use them run here
+    temporal = bool((problem.temporal_weight > 0).any()) and (
+        problem.frames > 1 or problem.previous is not None)
+    torch_only = problem.soft_rom > 0 or (temporal and problem.root_temporal == "relative")
+    if opt.backend == "fused" and torch_only:
+        raise ValueError("solve_lm: backend='fused' supports neither soft_rom nor "
+                         "root_temporal='relative' with a temporal term; use backend='auto'")
     if opt.backend == "fused" or (opt.backend == "auto" and fused_supported(problem)
-                                  and not opt.track_cost_history):
+                                  and not opt.track_cost_history and not torch_only):
         return solve_lm_fused(problem, opt, warm_chain=warm_chain)
     if warm_chain:
         raise ValueError("solve_lm: warm_chain needs the fused backend (numba, CPU)")
