@@ -10,7 +10,8 @@ Per clip and configuration (chain, temporal weighting, hard / soft ROMs), whole-
 * on bound: share of frames with a DOF on a ROM bound (hard ROMs), per DOF the worst;
 * far jumps: joint-steps whose global rotation turns > 90 deg between two frames while the
   joint's keypoint links move < 45 deg (:func:`kinepose_torch.eval.metrics.far_jumps`);
-* soft ROMs: how far outside its ROM each DOF went (:func:`~kinepose_torch.eval.metrics.rom_report`).
+* soft ROMs: how far outside its ROM each DOF went
+  (:func:`~kinepose_torch.eval.metrics.rom_report`).
 
 Gaps (VideoPose3D): single NaN frames, a run of 10, 5 frames at each end and 10 % of the
 keypoints at random removed; the fit bridges them (``observed`` mask) and is compared with the
@@ -31,8 +32,13 @@ import numpy as np
 import torch
 
 import kinepose_torch as kp
-from kinepose_torch.eval.metrics import far_jumps, frames_on_bound, link_direction_error, mpjas
-from kinepose_torch.eval.metrics import rom_report
+from kinepose_torch.eval.metrics import (
+    far_jumps,
+    frames_on_bound,
+    link_direction_error,
+    mpjas,
+    rom_report,
+)
 from kinepose_torch.keypoints.formats import CANONICAL_NAMES, to_canonical
 from kinepose_torch.keypoints.reference_frames import to_skeleton_frame
 from kinepose_torch.keypoints.scaling import scale_skeleton

@@ -157,3 +157,28 @@ def test_rom_checks(skeleton64):
     assert float(f[:3].abs().sum()) == 0.0
     with pytest.raises(ValueError, match="params"):
         rom_violations(p[:, :5], skeleton64)
+
+
+def test_far_jumps_flags_a_flip_not_genuine_motion(skeleton, h36m_names):
+    from kinepose_torch.eval.metrics import far_jumps
+    from kinepose_torch.eval.synthetic_keypoints import keypoints_from_fk
+
+    sk = skeleton
+    p = sk.rest_params((4,), dtype=torch.float64).clone()
+    e = sk.param_names.index("ElbowR.z")
+    s = sk.param_names.index("ShoulderR.x")
+    p[:, e] = 1.0
+    p[2:, s] = -1.2  # frames 2, 3: the upper arm swings 69 deg: genuine
+    fk = sk(p)
+    kp = keypoints_from_fk(sk, fk.global_rotations, fk.positions, h36m_names)
+    g = fk.global_rotations.clone()
+    wrist = sk.index("ElbowR")
+    flip = torch.tensor([[-1.0, 0, 0], [0, -1.0, 0], [0, 0, 1.0]], dtype=torch.float64)
+    g[1, wrist] = g[1, wrist] @ flip  # frame 1: the elbow frame turned 180 deg, keypoints still
+    targets = sk.target_indices(list(h36m_names))
+    jumps = far_jumps(g, kp, sk, targets)
+    assert jumps.shape == (3, sk.num_joints)
+    assert bool(jumps[0, wrist]) and bool(jumps[1, wrist])  # into and out of the flip
+    assert int(jumps.sum()) == 2  # the genuine swing (step 1 -> 2) is not a jump
+    kp[1, 15] = float("nan")  # an unobserved link: no verdict
+    assert not bool(far_jumps(g, kp, sk, targets)[0, wrist])

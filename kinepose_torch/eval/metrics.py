@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
@@ -20,6 +21,7 @@ import torch
 from ..core.rotations import angle_between, geodesic_angle, safe_norm
 from ..core.skeleton import Skeleton
 from ..ik.losses import link_vectors
+from ..ik.problem import rom_excess
 
 __all__ = [
     "mpjas",
@@ -34,6 +36,7 @@ __all__ = [
     "frames_on_bound",
     "on_bound",
     "rom_report",
+    "far_jumps",
 ]
 
 
@@ -280,8 +283,6 @@ def rom_report(params: torch.Tensor, skeleton: Skeleton, tol: float = 1e-4) -> l
         ``name``, ``lower``, ``upper`` (radians), ``frames_outside`` (fraction),
         ``max_below`` / ``max_above`` (radians past the lower / upper bound, >= 0).
     """
-    from ..ik.problem import rom_excess
-
     if params.shape[-1] != skeleton.num_params:
         raise ValueError(f"params: last dim must be {skeleton.num_params}, "
                          f"got {tuple(params.shape)}")
@@ -328,3 +329,36 @@ def on_bound(params: torch.Tensor, skeleton: Skeleton, tol: float = 1e-4) -> tor
                          f"got {tuple(params.shape)}")
     lo, hi = skeleton.lower.to(params), skeleton.upper.to(params)
     return ((params - lo).abs() <= tol) | ((hi - params).abs() <= tol)
+
+
+def far_jumps(global_rotations: torch.Tensor, keypoints: torch.Tensor, skeleton: Skeleton,
+              targets: torch.Tensor, rotation_deg: float = 90.0, link_deg: float = 45.0
+              ) -> torch.Tensor:
+    """Flips: steps where a joint's global rotation turns far while its links barely move.
+
+    A joint's links are the local loss vectors that start at it. A step ``t -> t+1`` of
+    joint ``j`` is a far jump when ``angle(G_j(t)^T G_j(t+1)) > rotation_deg`` while each of
+    its keypoint links is observed in both frames and turns by less than ``link_deg``.
+
+    Args:
+        global_rotations: ``(..., T, J, 3, 3)`` fitted joint frames.
+        keypoints: ``(..., T, K, 3)`` the keypoints (NaN = missing).
+        skeleton: The chain.
+        targets: ``(J,)`` keypoint index per joint (:meth:`Skeleton.target_indices`).
+        rotation_deg, link_deg: the two thresholds, degrees.
+    Returns:
+        ``(..., T-1, J)`` bool (False for joints without a link).
+    """
+    pairs = skeleton.local_pairs.to(keypoints.device)
+    kp_pairs = targets.to(keypoints.device)[pairs]
+    tv = link_vectors(keypoints, kp_pairs)
+    ok = torch.isfinite(tv).all(-1)
+    tv = torch.nan_to_num(tv)
+    move = angle_between(tv[..., 1:, :, :], tv[..., :-1, :, :])  # (..., T-1, L)
+    calm_link = ok[..., 1:, :] & ok[..., :-1, :] & (move < math.radians(link_deg))
+    owner = pairs[:, 0][None, :] == torch.arange(skeleton.num_joints,
+                                                 device=pairs.device)[:, None]  # (J, L)
+    calm = ~((~calm_link)[..., None, :] & owner).any(-1) & owner.any(-1)  # (..., T-1, J)
+    turn = geodesic_angle(global_rotations[..., 1:, :, :, :],
+                          global_rotations[..., :-1, :, :, :].to(global_rotations))
+    return calm & (turn > math.radians(rotation_deg))
