@@ -132,11 +132,13 @@ def test_bad_options_raise(data, kw, match):
         kp.KinePose(sk).fit(ds.keypoints[0, :3], **kw)
 
 
-def test_nan_frame_raises_with_its_index(data):
+def test_only_a_sequence_without_any_finite_keypoint_raises(data):
     sk, ds = data
-    pts = ds.keypoints[0, :4].clone()
-    pts[2] = float("nan")
-    with pytest.raises(ValueError, match="frame 2"):
+    pts = ds.keypoints[:2, :4].clone()
+    pts[0, 2] = float("nan")  # one empty frame: bridged (tests/test_gaps.py)
+    kp.KinePose(sk).fit(pts)
+    pts[1] = float("nan")
+    with pytest.raises(ValueError, match="sequence 1 has no finite keypoint"):
         kp.KinePose(sk).fit(pts)
 
 

@@ -178,8 +178,8 @@ def test_fit_restores_threads_on_error_and_success(points, monkeypatch):
     before = torch.get_num_threads()
     other = 1 if before != 1 else 2
     bad = pts.clone()
-    bad[0, 1] = float("nan")  # raises inside the fit, under num_threads=other
-    with pytest.raises(ValueError, match="frame 1"):
+    bad[0] = float("nan")  # raises inside the fit, under num_threads=other
+    with pytest.raises(ValueError, match="sequence 0 has no finite keypoint"):
         model.fit(bad, num_threads=other)
     assert torch.get_num_threads() == before
     model.fit(pts[:1, :2], mode="frame", num_threads=other, max_iter=2)

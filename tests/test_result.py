@@ -54,9 +54,9 @@ def test_any_leading_dims(data):
     assert len(nested.stop_reason) == 2 and len(nested.stop_reason[0]) == 2
     with pytest.raises(ValueError, match="confidence"):
         model.fit(x.reshape(2, 2, 3, 17, 3), confidence=torch.ones(4, 3, 17))
-    with pytest.raises(ValueError, match="frame 1 of sequence 1, 0"):
+    with pytest.raises(ValueError, match="sequence 1, 0 has no finite keypoint"):
         bad = x.reshape(2, 2, 3, 17, 3).clone()
-        bad[1, 0, 1] = float("nan")
+        bad[1, 0] = float("nan")  # a whole sequence (an empty frame is bridged)
         model.fit(bad)
 
 

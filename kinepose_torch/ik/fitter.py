@@ -45,6 +45,7 @@ from ..keypoints.formats import (
     missing_for,
     to_canonical,
 )
+from .gaps import fill_gaps, observed_joints, observed_params
 from .initialization import analytic_init
 from .inputs import normalize_points, prepare_confidence, prepare_points
 from .losses import motion_scale
@@ -54,6 +55,7 @@ from .problem import IKProblem, build_problem, frame_losses, problem_loss
 from .result import FitResult, SolverResult
 from .solvers import get_solver
 from .solvers.lm_fused import fused_supported
+from .temporal_weights import ROBUST_NOISE, temporal_angle_weights
 from .threads import torch_threads
 
 __all__ = ["KinePose", "FitResult", "FitOptions", "MODES", "REFERENCE_SPEED",
@@ -121,7 +123,9 @@ class KinePose(nn.Module):
             warm_start: bool | None = None, patch_size: int | None = None,
             temporal_weight: float | None = None, preoptimize: bool | None = None,
             init: str | None = None, num_threads: int | None = _UNSET,
-            max_iter: int | None = None, **solver_kwargs: Any) -> FitResult:
+            max_iter: int | None = None, temporal: str | None = None,
+            soft_rom: float | None = None, min_confidence: float | None = None,
+            root_temporal: str | None = None, **solver_kwargs: Any) -> FitResult:
         """Fit the skeleton to keypoint sequences.
 
         Options come as objects or as the loose keywords of earlier versions; a loose keyword
@@ -132,7 +136,9 @@ class KinePose(nn.Module):
             points: ``(..., T, K, 3)`` keypoints (tensor or array): ``(T, K, 3)`` one
                 sequence, ``(B, T, K, 3)`` a batch, or any leading dims (flattened into one
                 batch and restored in the result). Any scale and units, skeleton's axes —
-                Z up for kinepose19; NaN = missing.
+                Z up for kinepose19; NaN = missing (single keypoints, whole frames, runs of
+                frames, the clip's ends: bridged, see ``FitResult.observed``).
+                ``(..., T, K, 4)``: the 4th column is the confidence.
             keypoint_format: Layout of the ``K`` keypoints (name, format or list of names).
             confidence: optional ``(..., T, K)`` weights in [0, 1].
             options: :class:`~kinepose_torch.ik.options.FitOptions` (default: its defaults).
@@ -141,7 +147,8 @@ class KinePose(nn.Module):
                 ``SLSQPOptions``; its type sets the method when ``method`` is not given) or
                 a mapping of option names.
             mode, method, warm_start, patch_size, temporal_weight, preoptimize, init,
-                num_threads: Fields of :class:`~kinepose_torch.ik.options.FitOptions`.
+                num_threads, temporal, soft_rom, min_confidence, root_temporal: Fields of
+                :class:`~kinepose_torch.ik.options.FitOptions`.
             max_iter: The solver's iteration cap (solver default if None).
             **solver_kwargs: Further fields of the method's options class (e.g.
                 ``robust=0`` for ``"lm"``); an unknown name raises ``ValueError`` listing
@@ -149,10 +156,13 @@ class KinePose(nn.Module):
         Returns:
             :class:`~kinepose_torch.ik.result.FitResult` with leading dims ``...``.
         Raises:
-            ValueError: bad shapes, no finite keypoint, unknown or invalid option.
+            ValueError: bad shapes, a sequence without any finite keypoint, unknown or
+                invalid option.
         """
         given = dict(mode=mode, method=method, warm_start=warm_start, patch_size=patch_size,
-                     temporal_weight=temporal_weight, preoptimize=preoptimize, init=init)
+                     temporal_weight=temporal_weight, preoptimize=preoptimize, init=init,
+                     temporal=temporal, soft_rom=soft_rom, min_confidence=min_confidence,
+                     root_temporal=root_temporal)
         changes: dict[str, Any] = {k: v for k, v in given.items() if v is not None}
         if num_threads is not _UNSET:
             changes["num_threads"] = num_threads
@@ -175,15 +185,22 @@ class KinePose(nn.Module):
              solver_opts: _Options) -> FitResult:
         t0 = time.perf_counter()
         kp, dtype, conf, lead = self._checked(points, confidence)
+        if opts.min_confidence > 0 and conf is not None:
+            low = conf < opts.min_confidence
+            kp = torch.where(low[..., None], torch.full_like(kp, float("nan")), kp)
         kp, conf, names = self.canonical_keypoints(kp, conf, keypoint_format)
         kp = self._finish_points(kp, dtype, lead)
         conf = None if conf is None else conf.to(kp.dtype)
         sk = self._skeleton_for(kp.dtype, kp.device)
         targets = sk.target_indices(names)
         solve = get_solver(opts.method)
-        full = build_problem(sk, kp, targets, conf)
-        lam = opts.resolved_temporal_weight * REFERENCE_SPEED / motion_scale(full.target_local)
+        full = dataclasses.replace(build_problem(sk, kp, targets, conf), soft_rom=opts.soft_rom,
+                                   root_temporal=opts.root_temporal)
+        observed = observed_joints(full)
+        obs_p = observed_params(sk, observed)
         B, T = kp.shape[:2]
+        temporal = opts.mode in ("patch", "sequence")
+        lam = opts.resolved_temporal_weight * REFERENCE_SPEED / motion_scale(full.target_local)
         solves: list[SolverResult] = []
 
         def start(prob: IKProblem) -> torch.Tensor:
@@ -202,24 +219,30 @@ class KinePose(nn.Module):
         if opts.mode == "frame" and not opts.resolved_warm_start:
             prob = full.as_frames()
             params = run(dataclasses.replace(prob, init=start(prob))).reshape(B, T, -1)
+            params = fill_gaps(sk, params, obs_p)
         elif opts.mode == "frame":
             chain = (opts.method == "lm" and getattr(solver_opts, "backend", "") != "torch"
                      and not getattr(solver_opts, "track_cost_history", True)
-                     and fused_supported(full))
-            params = self._warm_frames(full, start, run, T, chain)
+                     and fused_supported(full) and opts.soft_rom == 0)
+            params = fill_gaps(sk, self._warm_frames(full, start, run, T, chain), obs_p)
         else:
             frame_prob = full.as_frames()
-            frame_prob = dataclasses.replace(frame_prob, init=start(frame_prob))
+            first = fill_gaps(sk, start(frame_prob).reshape(B, T, -1), obs_p)
+            frame_prob = dataclasses.replace(frame_prob, init=first.reshape(B * T, 1, -1))
             if not opts.resolved_preoptimize:
-                pre = frame_prob.init.reshape(B, T, -1)
+                pre = first
             else:
-                pre = run(frame_prob).reshape(B, T, -1)
+                pre = fill_gaps(sk, run(frame_prob).reshape(B, T, -1), obs_p)
+            if opts.temporal == "adaptive" and T >= 3:
+                tw, scale, noise = temporal_angle_weights(full, pre)
+                lam = opts.resolved_temporal_weight * REFERENCE_SPEED / scale
+                full = dataclasses.replace(full, temporal_weights=tw,
+                                           robust_eps=ROBUST_NOISE * noise)
             if opts.mode == "sequence":
                 params = run(dataclasses.replace(full, init=pre, temporal_weight=lam))
             else:
                 params = self._patches(full, pre, lam, opts.patch_size, run, T)
 
-        temporal = opts.mode in ("patch", "sequence")
         with torch.no_grad():
             out = sk(params)
             fl = frame_losses(full, params, positions=out.positions)
@@ -239,7 +262,8 @@ class KinePose(nn.Module):
                          converged=shaped(conv, 0), stop_code=shaped(code, 0),
                          time_s=time.perf_counter() - t0, method=opts.method, mode=opts.mode,
                          joint_names=list(sk.joint_names), skeleton=sk, options=opts,
-                         solver_options=solver_opts, solves=tuple(solves))
+                         solver_options=solver_opts, solves=tuple(solves),
+                         observed=shaped(observed, 2))
 
     # ------------------------------------------------------------------ algorithms
     def _warm_frames(self, full: IKProblem, start: Callable, run: Callable, T: int,
@@ -280,6 +304,15 @@ class KinePose(nn.Module):
         """Keypoints ``(B, T, K, 3)`` float64 (checked:
         :func:`~kinepose_torch.ik.inputs.prepare_points`), the working dtype, confidence
         ``(B, T, K)`` or None, and the leading dims of the input (``()`` for ``(T, K, 3)``)."""
+        shape = getattr(points, "shape", ())
+        if len(shape) >= 3 and shape[-1] == 4:  # (..., T, K, 4): the 4th column is confidence
+            if confidence is not None:
+                raise ValueError("confidence: given twice (points has a 4th column and "
+                                 "confidence= was passed); pass one of them")
+            col = points[..., 3]
+            confidence = (np.nan_to_num(col, nan=0.0) if isinstance(col, np.ndarray)
+                          else torch.nan_to_num(col, nan=0.0))
+            points = points[..., :3]
         kp, dtype, lead = prepare_points(points, self.skeleton.lower.dtype)
         conf = None if confidence is None else prepare_confidence(confidence, kp, lead)
         return kp, dtype, conf, lead
@@ -295,12 +328,12 @@ class KinePose(nn.Module):
         """Centred, scaled, cast (:func:`~kinepose_torch.ik.inputs.normalize_points`);
         ``ValueError`` naming a frame with nothing to fit."""
         kp = normalize_points(kp, dtype)
-        empty = ~torch.isfinite(kp).all(-1).any(-1)
+        empty = ~torch.isfinite(kp).all(-1).flatten(1).any(-1)  # empty frames are bridged
         if bool(empty.any()):
-            b, t = (int(x) for x in empty.nonzero()[0])
+            b = int(empty.nonzero()[0, 0])
             where = "the sequence" if not lead else "sequence " + ", ".join(
                 str(int(i)) for i in np.unravel_index(b, lead))
-            raise ValueError(f"points: frame {t} of {where} has no finite keypoint (or all "
+            raise ValueError(f"points: {where} has no finite keypoint in any frame (or all "
                              "its keypoints coincide)")
         return kp
 

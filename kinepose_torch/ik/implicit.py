@@ -209,6 +209,7 @@ def smooth_objective(skeleton: Skeleton, keypoints: torch.Tensor, targets: torch
             (``lambda * (pi / 200) / motion_scale(targets)``), differentiably.
     """
     prob = build_problem(skeleton, keypoints, targets, confidence, init=params.detach())
+    prob.root_temporal = "vector"  # f is quadratic in the parameter differences (see above)
     if temporal_weight > 0 and keypoints.shape[1] > 1:
         prob.temporal_weight = temporal_weight * REFERENCE_SPEED / motion_scale(
             prob.target_local)

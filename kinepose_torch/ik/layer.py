@@ -206,7 +206,8 @@ class KinePoseLayer(nn.Module):
                              temporal_weight=self.temporal_weight, method="lm", init=self.init,
                              confidence=None if conf4 is None else conf4.detach(),
                              max_iter=self.max_iter, num_threads=self.num_threads, robust=0,
-                             tol=tol, preoptimize=False)
+                             tol=tol, preoptimize=False, temporal="paper",
+                             root_temporal="vector")  # the smooth objective's terms
         theta_star = res.params.detach()
         with torch.no_grad():
             plain = self._objective(kp4.detach(), None if conf4 is None else conf4.detach(),

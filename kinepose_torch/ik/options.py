@@ -164,6 +164,16 @@ class FitOptions(_Options):
             (:func:`kinepose_torch.ik.threads.torch_threads`); ``None`` keeps the caller's.
             Default 1: the solvers run many small batched ops, where more threads mostly add
             synchronisation (timings: README, "Speed").
+        temporal: Temporal weighting of the temporal modes: ``"adaptive"`` (per frame and
+            angle, from the data's noise and observability,
+            :mod:`kinepose_torch.ik.temporal_weights`) or ``"paper"`` (Eq. 8/10 uniform,
+            lambda over the clip's median link-direction step).
+        soft_rom: Soft ROMs (``lm`` only): weight of a penalty per rad^2 past a ROM bound
+            instead of the wall (0 = hard walls); see ``metrics.rom_report``.
+        min_confidence: Keypoints of lower confidence count as missing.
+        root_temporal: The root's change in the temporal term: ``"relative"`` (the relative
+            rotation, no flip where the rotation vector wraps) or ``"vector"`` (the
+            rotation-vector difference, quadratic in the parameters).
     """
 
     mode: str = "sequence"
@@ -174,8 +184,16 @@ class FitOptions(_Options):
     preoptimize: bool | None = None
     init: str = "analytic"
     num_threads: int | None = 1
+    temporal: str = "adaptive"
+    soft_rom: float = 0.0
+    min_confidence: float = 0.0
+    root_temporal: str = "relative"
 
     _spec: ClassVar[dict[str, tuple]] = {
+        "temporal": ("choice", ("adaptive", "paper")),
+        "soft_rom": _num("float", 0),
+        "min_confidence": _num("float", 0),
+        "root_temporal": ("choice", ("relative", "vector")),
         "mode": ("choice", MODES),
         "warm_start": ("bool",),
         "patch_size": _num("int", 1),
@@ -190,6 +208,9 @@ class FitOptions(_Options):
     def __post_init__(self) -> None:
         super().__post_init__()
         _choice("FitOptions", "method", self.method, tuple(SOLVER_OPTIONS))
+        if self.soft_rom > 0 and self.method != "lm":
+            raise ValueError(f"FitOptions.soft_rom: soft ROMs need method='lm', got "
+                             f"method={self.method!r}")
         if self.preoptimize is not None:
             _flag("FitOptions", "preoptimize", self.preoptimize)
 

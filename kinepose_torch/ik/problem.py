@@ -62,6 +62,10 @@ class IKProblem:
             ``soft_rom_margin`` on each side, and ``soft_rom * mean_m sum_p excess^2`` is
             added to the objective (only ``lm`` supports it).
         soft_rom_margin: how far past the ROM the soft mode may go at most, radians.
+        root_temporal: the root's frame-to-frame change in the temporal term: ``"relative"``
+            (``log(L_{t+1} L_t^T)``, no jump where a rotation vector wraps) or ``"vector"``
+            (the rotation-vector difference, quadratic in the parameters: the smooth
+            objective of :mod:`~kinepose_torch.ik.implicit`).
     """
 
     skeleton: Skeleton
@@ -79,6 +83,7 @@ class IKProblem:
     robust_eps: torch.Tensor | None = None
     soft_rom: float = 0.0
     soft_rom_margin: float = math.pi / 4
+    root_temporal: str = "relative"
 
     @property
     def batch(self) -> int:
@@ -190,7 +195,7 @@ def _energy(problem: IKProblem, params: torch.Tensor, previous: torch.Tensor | N
     angles = sk.params_to_angles(params)
     prev = None if previous is None else sk.params_to_angles(previous)
     d = temporal_delta(angles, prev)  # (B, M(+1), J, 3)
-    if sk.joint_types[0] == "root":
+    if sk.joint_types[0] == "root" and problem.root_temporal == "relative":
         rot = rotvec_to_rotmat(angles[..., 0, :])
         if prev is not None:
             rot = torch.cat([rotvec_to_rotmat(prev[..., 0, :])[:, None], rot], 1)

@@ -128,6 +128,9 @@ class FitResult:
         solves: The :class:`SolverResult` of every solver call, in order (frame pre-fit,
             patches, frames of a warm start, ...), in the solvers' flattened ``(B, M, P)``
             shapes with ``B`` the product of ``...`` (or ``B * T`` for frame problems).
+        observed: ``(..., T, J)`` bool, joints the keypoints observe in each frame (the
+            others were bridged by the temporal term, or filled from the nearest observed
+            frames in frame mode; :mod:`~kinepose_torch.ik.gaps`).
     """
 
     params: torch.Tensor
@@ -148,6 +151,7 @@ class FitResult:
     options: Any = None
     solver_options: Any = None
     solves: tuple[SolverResult, ...] = field(default=(), repr=False)
+    observed: torch.Tensor | None = field(default=None, repr=False)
 
     @property
     def batch_shape(self) -> tuple[int, ...]:

@@ -46,10 +46,17 @@ __all__ = [
     "crossing_vectors",
     "angle_variance",
     "temporal_angle_weights",
-    "TemporalWeighting",
+    "KAPPA",
+    "CAP",
+    "ROBUST_NOISE",
 ]
 
 _RAYLEIGH_MEDIAN = math.sqrt(2 * math.log(2))  # median of |x|, x ~ N(0, I_2)
+#: Defaults measured with experiments/noise_benchmark.py (README, "Real data"): the weight of
+#: the data-to-motion variance ratio, the largest multiplier, and the robust rounds' chord
+#: floor in units of a vector's estimated noise (a Huber data term).
+KAPPA, CAP, ROBUST_NOISE = 1.0, 100.0, 4.0
+_VAR_FLOOR = 1e-6  # rad^-2 of information every parameter has (a variance cap of 1e6 rad^2)
 
 
 def _valid(weights: torch.Tensor) -> torch.Tensor:
@@ -222,16 +229,17 @@ def angle_variance(problem: IKProblem, params: torch.Tensor, noise: torch.Tensor
     width = (problem.upper - problem.lower).to(h)
     prior = torch.where(torch.isfinite(width), 12.0 / width.clamp_min(1e-6) ** 2, 0.0)
     dg = h.diagonal(dim1=-2, dim2=-1)
-    reg = ridge * dg.mean(-1).clamp_min(1e-300)[:, None] + prior
+    reg = ridge * dg.mean(-1)[:, None] + prior + _VAR_FLOOR  # no data: variance <= 1e6
     var_p = torch.linalg.solve(h + torch.diag_embed(reg), eye.expand_as(h))
-    var_p = var_p.diagonal(dim1=-2, dim2=-1).clamp_min(0).to(params.dtype)
+    var_p = torch.nan_to_num(var_p.diagonal(dim1=-2, dim2=-1), nan=1 / _VAR_FLOOR,
+                             posinf=1 / _VAR_FLOOR).clamp(0, 1 / _VAR_FLOOR).to(params.dtype)
     var = var_p @ lay.angle_select.T  # (N, 3J): each Euler angle row its parameter
     var = torch.cat([var_p[:, :3], var[:, 3:]], -1)
     return var.reshape(b, m, -1)
 
 
-def temporal_angle_weights(problem: IKProblem, params: torch.Tensor, kappa: float = 0.3,
-                           tau: float = 4.0, jump_sigmas: float = 3.0, cap: float = 1e3
+def temporal_angle_weights(problem: IKProblem, params: torch.Tensor, kappa: float = KAPPA,
+                           tau: float = 4.0, jump_sigmas: float = 3.0, cap: float = CAP
                            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Per-step, per-angle multipliers of the temporal term, the motion scale and the noise.
 
@@ -276,25 +284,3 @@ def temporal_angle_weights(problem: IKProblem, params: torch.Tensor, kappa: floa
         hj = hj.repeat_interleave(3, -1)
         step = torch.where(hj < 1, hj, step)
     return step, scale, noise
-
-
-class TemporalWeighting:
-    """Options of the adaptive temporal weighting (the default of ``KinePose.fit``).
-
-    Args:
-        kappa: see :func:`temporal_joint_weights` (0 with ``tau=inf``: uniform weights with
-            the noise-free motion scale).
-        tau: see :func:`temporal_joint_weights`.
-        cap: see :func:`temporal_joint_weights`.
-        robust_noise: the robust rounds' per-vector floor ``robust_eps`` becomes this many
-            times the vector's estimated noise chord (a Huber data term: quadratic inside
-            the noise, linear outside); 0 keeps the solver's fixed floor.
-    """
-
-    def __init__(self, kappa: float = 0.3, tau: float = 4.0, cap: float = 1e3,
-                 robust_noise: float = 2.0):
-        for name, v in (("kappa", kappa), ("tau", tau), ("cap", cap),
-                        ("robust_noise", robust_noise)):
-            if not (isinstance(v, (int, float)) and v >= 0):
-                raise ValueError(f"TemporalWeighting.{name}: a number >= 0, got {v!r}")
-        self.kappa, self.tau, self.cap, self.robust_noise = kappa, tau, cap, robust_noise
