@@ -89,7 +89,8 @@ def evaluate(sk, res, kpt, fmt) -> dict:
 
 
 def configurations() -> list[tuple[str, str, dict]]:
-    return [("before: kinepose19, paper weighting", "kinepose19", {"temporal": "paper"}),
+    return [("before: kinepose19, paper weighting", "kinepose19",
+             {"temporal": "paper", "root_temporal": "vector"}),
             ("kinepose19, adaptive (default)", "kinepose19", {}),
             ("kinepose19_adult, adaptive", "kinepose19_adult", {}),
             ("kinepose19_adult, adaptive, soft ROMs", "kinepose19_adult", {"soft_rom": 0.1})]

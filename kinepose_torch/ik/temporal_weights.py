@@ -10,24 +10,19 @@ estimates, from the target directions alone:
   from the high-frequency residual: for a smooth motion the second difference
   ``u[t+1] - 2 u[t] + u[t-1]`` is pure noise (variance ``6 sigma^2`` per component), and its
   median is robust to the occasional genuine jump (:func:`direction_noise`);
-* a **motion scale** noise does not inflate: the per-frame speed of each link from a local
-  line fit over ``2h + 1`` frames, its noise bias ``2 sigma^2 / sum k^2`` removed
-  (:func:`noise_free_speed`, :func:`robust_motion_scale`);
-* per frame and joint, the **information** the data carry about that joint: the loss vectors
-  that cross it (the joint lies on the chain path between their two ends), each weighted by
-  its confidence over its noise variance. A joint whose vectors are short (noisy), of low
-  confidence or missing gets ``sigma_j(t)`` large.
+* a **motion scale** noise does not inflate: lag-2 differences of the directions with their
+  noise bias ``4 sigma^2`` removed, median over frames (:func:`lag_motion_scale`);
+* per frame and angle, the **variance** the data leave (:func:`angle_variance`), from the
+  Jacobian of the loss vectors, their confidence over their noise variance, and the ROM;
 
-and turns them into multipliers ``(B, M-1, J)`` of the temporal term per frame step and joint
-(:func:`temporal_joint_weights`):
-
-    m(t, j) = min(1 + kappa * (sigma_j(t) / s)^2, cap) * min(1, tau * s / v_j(t))
-
-``s`` the motion scale, ``v_j(t)`` the noise-free speed of joint ``j``'s links: strong where
-the data cannot tell (noisy, low-confidence or missing keypoints: a Bayesian smoother's
-noise-to-motion variance ratio), weak where a joint genuinely moves fast (the linear, Huber
-regime of the robust rounds from the start). The twist of a straight limb needs no special
-case: its data term is flat in that direction, so the temporal term alone decides it.
+and turns them into multipliers ``(B, M-1, 3J)`` of the temporal term per frame step and
+per-joint angle (:func:`temporal_angle_weights`): ``1 + kappa * var / s^2`` with ``var`` the
+variance the data alone leave for the angle (:func:`angle_variance`; the ROM as a prior) —
+strong where the data cannot tell (a straight limb's twist, noisy short links, low
+confidence, gaps), 1 where they can — and a data-driven Huber factor where a link genuinely
+jumps (a knee straightening within a frame, a swing), where the noise multiplier is dropped.
+The defaults (:data:`KAPPA`, :data:`CAP`, :data:`ROBUST_NOISE`) are those measured by
+``experiments/noise_benchmark.py``.
 """
 
 from __future__ import annotations
@@ -41,7 +36,6 @@ from .problem import IKProblem
 
 __all__ = [
     "direction_noise",
-    "noise_free_speed",
     "robust_motion_scale",
     "crossing_vectors",
     "angle_variance",
@@ -92,55 +86,11 @@ def direction_noise(directions: torch.Tensor, weights: torch.Tensor | None = Non
     return torch.where(torch.isnan(sig), fill.expand_as(sig), sig).clamp_min(floor)
 
 
-def noise_free_speed(directions: torch.Tensor, noise: torch.Tensor,
-                     weights: torch.Tensor | None = None, half_window: int = 3) -> torch.Tensor:
-    """Per-frame angular speed of unit directions with the noise bias removed, rad/frame.
-
-    Slope of a least-squares line through ``u[t-h .. t+h]`` (``h = half_window``, shrunk at
-    the clip's ends), ``|slope|^2 - 2 sigma^2 / sum k^2`` clamped at 0, square root.
-
-    Args:
-        directions: ``(..., T, V, 3)`` unit vectors.
-        noise: ``(..., V)`` from :func:`direction_noise`.
-        weights: optional ``(..., T, V)``; frames with weight 0 are left out of the fits.
-        half_window: ``h``.
-    Returns:
-        ``(..., T, V)`` speed (NaN where fewer than 2 frames of a window are observed).
-    """
-    t_n = directions.shape[-3]
-    ok = torch.ones(directions.shape[:-1], dtype=directions.dtype, device=directions.device) \
-        if weights is None else _valid(weights).to(directions.dtype)
-    u = directions * ok[..., None]
-    t = torch.arange(t_n, dtype=directions.dtype, device=directions.device)
-    # weighted line fit per window: slope = sum w (k - kbar) u / sum w (k - kbar)^2
-    h = max(1, min(int(half_window), t_n - 1))
-    s0 = torch.zeros_like(ok)
-    s1 = torch.zeros_like(ok)
-    s2 = torch.zeros_like(ok)
-    su = torch.zeros_like(u)
-    sku = torch.zeros_like(u)
-    for k in range(-h, h + 1):  # 2h + 1 shifted adds over the whole clip (h is small)
-        lo, hi = max(0, -k), min(t_n, t_n - k)
-        w = ok[..., lo + k:hi + k, :]
-        uu = u[..., lo + k:hi + k, :, :]
-        s0[..., lo:hi, :] += w
-        s1[..., lo:hi, :] += k * w
-        s2[..., lo:hi, :] += k * k * w
-        su[..., lo:hi, :, :] += uu
-        sku[..., lo:hi, :, :] += k * uu
-    del t
-    var = s2 - s1 * s1 / s0.clamp_min(1)
-    slope = (sku - (s1 / s0.clamp_min(1))[..., None] * su) / var.clamp_min(1e-12)[..., None]
-    sp2 = (slope * slope).sum(-1) - 2 * noise[..., None, :] ** 2 / var.clamp_min(1e-12)
-    out = sp2.clamp_min(0).sqrt()
-    return torch.where((s0 >= 2) & (var > 0), out, torch.nan)
-
-
 def robust_motion_scale(speed: torch.Tensor, floor: float = 2e-3) -> torch.Tensor:
     """Typical per-frame speed ``(...,)``: median over frames of the mean over vectors.
 
     Args:
-        speed: ``(..., T, V)`` from :func:`noise_free_speed` (NaN = unknown).
+        speed: ``(..., T, V)`` per-frame speeds (NaN = unknown).
         floor: lower bound, rad/frame (as :func:`~kinepose_torch.ik.losses.motion_scale`).
     """
     per_frame = speed.nanmean(dim=-1)
