@@ -46,6 +46,8 @@ def _problem(sk, gt, init, lam=0.0, nan=(), noise=0.0, gen=None, **kw):
 
 
 def _same(problem, **opts):
+    # the fused kernels implement the root's rotation-vector temporal difference only
+    problem.root_temporal = "vector"
     ref = solve_lm(problem, backend="torch", **opts)
     fus = solve_lm(problem, backend="fused", **opts)
     torch.testing.assert_close(fus.params, ref.params, rtol=0, atol=1e-9)
