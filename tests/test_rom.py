@@ -150,13 +150,13 @@ def test_soft_rom_in_objective_and_normal_equations(paper):
     prob.soft_rom = 2.0
     soft = lm_normal_equations(prob, x)
     # no temporal term: three one-frame problems, each with the full weight
-    assert torch.allclose(soft["total"] - base["total"], 2.0 * ex[0, :, e] ** 2)
-    g = (soft["G"] - base["G"]).reshape(3, -1)
+    assert torch.allclose(soft.cost - base.cost, 2.0 * ex[0, :, e] ** 2)
+    g = (soft.gradient - base.gradient).reshape(3, -1)
     assert torch.allclose(g[:, e], 2.0 * ex[0, :, e])
     prob.temporal_weight = torch.tensor([0.1], dtype=F64)  # one 3-frame problem: / M
     b2 = lm_normal_equations(prob, x)
     prob.soft_rom = 0.0
-    assert float(b2["total"] - lm_normal_equations(prob, x)["total"]) == pytest.approx(
+    assert float(b2.cost - lm_normal_equations(prob, x).cost) == pytest.approx(
         2.0 / 3 * 0.08, rel=1e-9)
     prob.soft_rom, prob.temporal_weight = 2.0, torch.tensor([0.0], dtype=F64)
     assert float(problem_loss(prob, x) - l0) == pytest.approx(2.0 * 0.08 / 3, rel=1e-9)

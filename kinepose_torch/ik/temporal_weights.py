@@ -173,7 +173,7 @@ def angle_variance(problem: IKProblem, params: torch.Tensor, noise: torch.Tensor
     sw = torch.nan_to_num(w, nan=0.0).clamp_min(0).sqrt() / noise[:, None, :].to(params)
     st = lm_state(problem, lay, params.reshape(-1, p_n), tl.reshape(b * m, -1, 3),
                   sw.reshape(b * m, -1), False)
-    h = st["h"].to(torch.float64)
+    h = st.jtj.to(torch.float64)
     eye = torch.eye(p_n, dtype=h.dtype, device=h.device)
     # the ROM as prior information: a uniform box of width d has variance d^2 / 12
     width = (problem.upper - problem.lower).to(h)
