@@ -44,15 +44,13 @@ from common import (  # noqa: E402
 
 from kinepose_torch import KinePose, load_skeleton  # noqa: E402
 from kinepose_torch.eval.metrics import link_twist_axes, mpjas, swing_twist_error  # noqa: E402
-from kinepose_torch.eval.synthetic import ablation_sequences, paper_sequences  # noqa: E402
+from kinepose_torch.eval.synthetic import (  # noqa: E402
+    PAPER_ALGORITHMS,
+    ablation_sequences,
+    paper_sequences,
+)
 
-ALGORITHMS: dict[str, dict] = {
-    "1a": {"mode": "frame", "warm_start": False},
-    "1b": {"mode": "frame", "warm_start": True},
-    "2_3": {"mode": "patch", "patch_size": 3},
-    "2_5": {"mode": "patch", "patch_size": 5},
-    "seq": {"mode": "sequence"},
-}
+ALGORITHMS = PAPER_ALGORITHMS
 SPEED_LABELS = ("a", "b", "c")
 
 # Paper numbers (../shared/reference/kinepose19.md): (fps, E) per speed a, b, c, and the mean.

@@ -48,7 +48,18 @@ from ..core.skeleton import Skeleton
 from ..keypoints.formats import load_keypoint_format
 from .synthetic_keypoints import keypoints_from_fk, realistic_keypoints
 
+#: The paper's algorithms by name -> :meth:`~kinepose_torch.KinePose.fit` keywords (1a, 1b:
+#: frame mode cold / warm; 2_M: patches of M frames; seq: the whole clip).
+PAPER_ALGORITHMS: dict[str, dict] = {
+    "1a": {"mode": "frame", "warm_start": False},
+    "1b": {"mode": "frame", "warm_start": True},
+    "2_3": {"mode": "patch", "patch_size": 3},
+    "2_5": {"mode": "patch", "patch_size": 5},
+    "seq": {"mode": "sequence"},
+}
+
 __all__ = [
+    "PAPER_ALGORITHMS",
     "SPEEDS",
     "EXTENDED_PHASES",
     "SyntheticSet",

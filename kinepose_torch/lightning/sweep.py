@@ -29,20 +29,15 @@ from typing import Any
 import optuna
 import torch
 
+from ..eval.synthetic import PAPER_ALGORITHMS
 from ..io.atomic import atomic_write
 from .sweep_config import SweepConfig, load_sweep_config
 
 __all__ = ["run_sweep", "make_objective", "write_results", "open_study", "ALGORITHMS",
            "load_sweep_config"]
 
-#: The paper's algorithm names -> ``KinePose.fit`` options (as experiments/paper_tables.py).
-ALGORITHMS: dict[str, dict] = {
-    "1a": {"mode": "frame", "warm_start": False},
-    "1b": {"mode": "frame", "warm_start": True},
-    "2_3": {"mode": "patch", "patch_size": 3},
-    "2_5": {"mode": "patch", "patch_size": 5},
-    "seq": {"mode": "sequence"},
-}
+#: The paper's algorithm names -> ``KinePose.fit`` options.
+ALGORITHMS = PAPER_ALGORITHMS
 
 
 def _suggest(trial: optuna.Trial, cfg: SweepConfig) -> dict[str, Any]:
