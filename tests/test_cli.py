@@ -314,3 +314,23 @@ def test_units_checked_against_the_subject(clip, tmp_path, capsys):
     err = _err(capsys)
     assert "pass --up-axis x" in err or "pass --up-axis -x" in err
     assert "up_axis=" not in err  # CLI spelling, not Python's
+
+
+def test_min_confidence_bridges_frames_and_reports_them(clip, tmp_path, capsys):
+    """Issue 11.4 in the CLI: a (T, K, 4) clip whose 4th column is a confidence; frames 3-4
+    below --min-confidence count as missing, are bridged, and the summary line says so."""
+    pts = np.load(clip, allow_pickle=False)
+    conf = np.ones(pts.shape[:2] + (1,))
+    conf[3:5] = 0.2
+    src = tmp_path / "scored.npy"
+    np.save(src, np.concatenate([pts, conf], -1))
+    argv = ["fit", str(src), "--fps", "25", "--out"]
+    assert main(argv + [str(tmp_path / "all.npz")]) == 0
+    assert "bridged" not in capsys.readouterr().out  # 0.2 > 0: every frame is observed
+    assert main(argv + [str(tmp_path / "cut.npz"), "--min-confidence", "0.5"]) == 0
+    assert "2 frames bridged (no keypoint observed)" in capsys.readouterr().out
+    cut = read_npz(tmp_path / "cut.npz")
+    assert np.isfinite(cut["params"]).all() and cut["params"].shape[0] == pts.shape[0]
+    with pytest.raises(SystemExit) as e:  # argparse: usage error, exit code 2
+        main(argv + [str(tmp_path / "x.npz"), "--min-confidence", "-1"])
+    assert e.value.code == 2

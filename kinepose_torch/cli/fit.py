@@ -262,13 +262,23 @@ def fit_file(path: Path, outputs: list[Path] | Path, args: argparse.Namespace,
                        f"{', '.join(str(o) for o in outputs)} in {summary['wall_s']:.2f} s "
                        f"(fit {res.time_s:.2f} s, {res.fps:,.0f} frames/s, {summary['mode']}/"
                        f"{args.method}{fps_note}); {summary['quality']}; "
-                       f"{summary['frames_on_bound']} frames with a DOF on a ROM bound")
+                       f"{summary['frames_on_bound']} frames with a DOF on a ROM bound"
+                       + (f"; {summary['frames_bridged']} frames bridged (no keypoint observed)"
+                          if summary.get("frames_bridged") else ""))
     if not quiet:
         echo(summary["line"])
         top = sorted(summary["frames_on_bound_per_dof"].items(), key=lambda kv: -kv[1])[:5]
         if top:
             echo("  frames on a bound per DOF (top 5): " + ", ".join(f"{n} {c}" for n, c in top))
     return summary
+
+
+def bridged_frames(observed: Any) -> int:
+    """Frames in which no joint is observed (filled by the temporal term), from
+    :attr:`FitResult.observed` ``(T, J)`` bool tensor; 0 when the result carries no mask."""
+    if observed is None:
+        return 0
+    return int((~observed.reshape(-1, observed.shape[-1]).any(-1)).sum())
 
 
 def fit_path(path: Path, args: argparse.Namespace, notes: list[str] | None = None
@@ -312,6 +322,10 @@ def fit_path(path: Path, args: argparse.Namespace, notes: list[str] | None = Non
     if getattr(args, "online", False):
         from ..ik.stream import KinePoseStream
 
+        if args.min_confidence and conf_t is not None:  # the stream takes no threshold
+            low = conf_t.to(kpt.device) < args.min_confidence
+            kpt = torch.where(low[..., None], torch.full_like(kpt, math.nan), kpt)
+
         res = KinePoseStream(sk, lag=args.lag, keypoint_format=fmt,
                              **({} if args.lam is None else {"temporal_weight": args.lam})
                              ).run(kpt, conf_t)
@@ -319,7 +333,7 @@ def fit_path(path: Path, args: argparse.Namespace, notes: list[str] | None = Non
     else:
         res = KinePose(sk).fit(kpt, keypoint_format=fmt, mode=mode, warm_start=args.warm_start,
                                patch_size=patch, temporal_weight=args.lam, method=args.method,
-                               confidence=conf_t)
+                               confidence=conf_t, min_confidence=args.min_confidence)
     if not bool(torch.isfinite(res.params).all()):
         raise ValueError(f"{path}: the fit gave non-finite angles (nothing written); check the "
                          "keypoints for extreme values")
@@ -333,6 +347,7 @@ def fit_path(path: Path, args: argparse.Namespace, notes: list[str] | None = Non
                "link_error_deg": float(q.mean()) if q.numel() else math.nan,
                "quality": quality_line(quality),
                "frames_on_bound": int(at.any(-1).sum()),
+               "frames_bridged": bridged_frames(res.observed),
                "frames_on_bound_per_dof": {n: int(c) for n, c in
                                            zip(sk.param_names, at.sum(0).tolist(), strict=True)
                                            if c},

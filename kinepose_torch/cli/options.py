@@ -98,6 +98,10 @@ def add_fit_parsers(sub: Any) -> None:
                    help="temporal weight lambda, motion-scaled (default 0.5 sequence, 0.1 patch)")
     f.add_argument("--method", default="lm", choices=METHODS,
                    help="solver (default lm)")
+    f.add_argument("--min-confidence", dest="min_confidence", type=nonnegative_float,
+                   default=None, help="keypoints whose confidence (from the file: MediaPipe "
+                   "visibility, COCO/OpenPose scores, a 4th column) is below this count as "
+                   "missing; the temporal term bridges them")
     f.add_argument("--fps", type=positive_float, default=None,
                    help="frame rate (default: from the file or its time column, else 50)")
     f.add_argument("--up-axis", choices=AXES, default=None,
