@@ -45,140 +45,11 @@ from ..result import SolverResult, StopReason
 from ..threads import torch_threads
 from .blocktri import blocktri_solve
 from .lm_fused import fused_supported, solve_lm_fused
-from .lm_jacobian import FrameEvaluation, LMLayout, evaluate_frames, lm_state, root_jinv
+from .lm_jacobian import FrameEvaluation, LMLayout, evaluate_frames, lm_state
+from .lm_temporal import robust_floor, root_steps, temporal_huber_weights, temporal_terms
 
 __all__ = ["solve_lm", "LMLayout", "LMSetup", "LMState", "FrameEvaluation", "evaluate_frames",
            "lm_state", "LMOptions", "root_steps"]
-
-
-def root_steps(root: torch.Tensor, previous: torch.Tensor | None = None
-               ) -> tuple[torch.Tensor, torch.Tensor | None]:
-    """Frame-to-frame changes of the root as relative rotations, never rotation-vector
-    differences (which jump by ~2 pi where a rotation vector wraps).
-
-    Args:
-        root: ``(B, M, 3, 3)`` local root rotations ``L_t``.
-        previous: optional ``(B, 3, 3)`` the root of the frame before the patch.
-    Returns:
-        ``(B, M-1, 3)`` ``log(L_{t+1} L_t^T)`` and ``(B, 3)`` ``log(L_0 L_prev^T)`` (or None);
-        their norms are the angles of ``L_t^T L_{t+1}``.
-    """
-    steps = rotmat_to_rotvec(root[:, 1:] @ root[:, :-1].mT)
-    first = None if previous is None else rotmat_to_rotvec(root[:, 0] @ previous.mT)
-    return steps, first
-
-
-def _temporal(layout: LMLayout, frames: FrameEvaluation, b: int, m: int,
-              step_coef: torch.Tensor, stitch_coef: torch.Tensor,
-              previous_angles: torch.Tensor | None, step_weights: torch.Tensor | None = None,
-              stitch_weights: torch.Tensor | None = None, relative: bool = True):
-    """Temporal cost ``(B,)``, gradient ``(B, M, P)``, diagonal ``(B, M, P, P)`` and upper
-    ``(B, M-1, P, P)`` contributions of the forward-difference residuals.
-
-    Euler angles: ``angles[t+1] - angles[t]``. Root (``relative``): the relative rotation
-    ``log(L_{t+1} L_t^T)`` (:func:`root_steps`), whose Jacobians by the global-frame
-    increments of frames ``t+1`` and ``t`` are ``Jl^-1(phi) R^T`` and ``-Jl^-1(phi)^T R^T``
-    (``Jl`` the left Jacobian of SO(3), ``R`` the root's rest rotation); else the
-    rotation-vector difference (``problem.root_temporal == "vector"``).
-    ``step_coef``/``stitch_coef`` ``(B,)``: squared residual scales ``lambda / M'`` of the
-    steps and of the stitch to ``previous_angles (B, 3J)``; ``step_weights (B, M-1, 3J)`` /
-    ``stitch_weights (B, 3J)``: optional per-angle weights multiplying them (robust
-    reweighting, adaptive temporal weights).
-    """
-    if frames.angles is None or frames.root_angle_jacobian is None:
-        raise ValueError("frames: evaluated without temporal=True (no angles)")
-    a = frames.angles.reshape(b, m, -1)
-    n_a = a.shape[-1]
-    prev = previous_angles
-    rt = layout.root_rest.mT
-    if relative:
-        lp = None if prev is None else rotvec_to_rotmat(prev[:, :3])
-        phi, phi0 = root_steps(frames.root_rotation.reshape(b, m, 3, 3), lp)
-        jl = root_jinv(phi)
-        jb, ja = jl @ rt, -(jl.mT @ rt)  # by frame t+1, by frame t
-        j0 = None if phi0 is None else root_jinv(phi0) @ rt
-    else:
-        jr = frames.root_angle_jacobian.reshape(b, m, 3, 3)
-        phi = a[:, 1:, :3] - a[:, :-1, :3]
-        jb, ja = jr[:, 1:], -jr[:, :-1]
-        phi0 = None if prev is None else a[:, 0, :3] - prev[:, :3]
-        j0 = jr[:, 0]
-    e = torch.cat([phi, a[:, 1:, 3:] - a[:, :-1, 3:]], -1)
-    c2w = (step_coef[:, None, None].expand(b, m - 1, n_a) if step_weights is None
-           else step_coef[:, None, None] * step_weights)
-    cost = (c2w * e * e).sum((-1, -2))
-    z = a.new_zeros(b, 1, n_a)
-    cnt = a.new_zeros(b, m, n_a)
-    cnt[:, 1:] += c2w
-    cnt[:, :-1] += c2w
-    c2pw = None
-    if prev is not None and phi0 is not None:
-        e0 = torch.cat([phi0, a[:, 0, 3:] - prev[:, 3:]], -1)[:, None]
-        c2pw = (stitch_coef[:, None] * (1.0 if stitch_weights is None else stitch_weights)
-                ).expand(b, n_a)
-        cost = cost + (c2pw * e0[:, 0] * e0[:, 0]).sum(-1)
-        cnt[:, 0] += c2pw
-        before = torch.cat([c2pw[:, None] * e0, c2w * e], 1)
-    else:
-        before = torch.cat([z, c2w * e], 1)
-    ga = before - torch.cat([c2w * e, z], 1)
-    sel = layout.angle_select
-    g = ga @ sel  # Euler rows (the root rows of angle_select are zero)
-    diag = torch.diag_embed(cnt @ sel)
-    upper = -torch.diag_embed(c2w @ sel)
-    w = c2w[..., :3]
-    we = (w * phi)[..., None]
-    g[:, :-1, :3] += (ja.mT @ we)[..., 0]
-    g[:, 1:, :3] += (jb.mT @ we)[..., 0]
-    diag[:, :-1, :3, :3] += ja.mT @ (w[..., None] * ja)
-    diag[:, 1:, :3, :3] += jb.mT @ (w[..., None] * jb)
-    upper[..., :3, :3] += ja.mT @ (w[..., None] * jb)
-    if phi0 is not None and c2pw is not None and j0 is not None:
-        w0 = c2pw[:, :3]
-        g[:, 0, :3] += (j0.mT @ (w0 * phi0)[..., None])[..., 0]
-        diag[:, 0, :3, :3] += j0.mT @ (w0[..., None] * j0)
-    return cost, g, diag, upper
-
-
-def _temporal_weights(setup: LMSetup, x: torch.Tensor, huber: float):
-    """Huber weights ``(B, M-1, 3J)`` (and ``(B, 3J)`` for the stitch) of the temporal
-    differences: 1 for per-joint changes up to ``huber`` times the problem's median change,
-    ``threshold / |change|`` above (jumps, e.g. a knee straightening, cost linearly)."""
-    sk = setup.problem.skeleton
-    b, m = setup.num_problems, setup.frames_per_problem
-    a = sk.params_to_angles(x).reshape(b, m, -1, 3)
-    nrm = (a[:, 1:] - a[:, :-1]).norm(dim=-1)  # (B, M-1, J)
-    prev = setup.previous_angles
-    n0 = None if prev is None else (a[:, 0] - prev.reshape(b, -1, 3)).norm(dim=-1)
-    if setup.problem.root_temporal == "relative":
-        lp = None if prev is None else rotvec_to_rotmat(prev[:, :3])
-        phi, phi0 = root_steps(rotvec_to_rotmat(a[..., 0, :]), lp)
-        nrm[..., 0] = phi.norm(dim=-1)  # the root: angle of the relative rotation
-        if n0 is not None and phi0 is not None:
-            n0[..., 0] = phi0.norm(dim=-1)
-    pool = n0 if m == 1 and n0 is not None else nrm.reshape(b, -1)  # one-frame patch: stitch
-    moving = torch.where(pool > 1e-9, pool, torch.nan)
-    med = (torch.nan_to_num(moving.nanmedian(dim=-1).values, nan=1.0) if moving.shape[-1]
-           else moving.new_ones(b))  # 1 if nothing moves
-    thr = (huber * med).clamp_min(1e-6)[:, None, None]
-    tw = (thr / nrm.clamp_min(1e-12)).clamp(max=1.0).repeat_interleave(3, -1)
-    twp = None
-    if n0 is not None:
-        twp = (thr[:, 0] / n0.clamp_min(1e-12)).clamp(max=1.0).repeat_interleave(3, -1)
-    return tw, twp
-
-
-def _robust_floor(problem: IKProblem, eps: float, base: torch.Tensor) -> torch.Tensor:
-    """Chord floor of the robust rounds, ``(N, V)`` or a scalar tensor: ``eps``, raised per
-    vector to ``problem.robust_eps (B, V)`` where given."""
-    if problem.robust_eps is None:
-        return base.new_tensor(eps)
-    b, m = problem.init.shape[:2]
-    per = problem.robust_eps.to(base)
-    if tuple(per.shape) != (b, base.shape[-1]):
-        raise ValueError(f"problem.robust_eps: expected shape {(b, base.shape[-1])}, got "
-                         f"{tuple(per.shape)}")
-    return per.clamp_min(eps)[:, None].expand(b, m, -1).reshape(base.shape)
 
 
 @dataclass
@@ -367,7 +238,7 @@ class LMSetup:
             state.gradient = state.gradient + c * ex
             state.hessian_diag = state.hessian_diag + torch.diag_embed(c * (ex != 0).to(x))
         if self.temporal and self.step_coef is not None and self.stitch_coef is not None:
-            ct, gt, dt, ut = _temporal(self.layout, frames, nb, mp, self.step_coef,
+            ct, gt, dt, ut = temporal_terms(self.layout, frames, nb, mp, self.step_coef,
                                        self.stitch_coef, self.previous_angles,
                                        self.step_weights, self.stitch_weights,
                                        relative=self.problem.root_temporal == "relative")
@@ -430,7 +301,7 @@ def solve_lm(problem: IKProblem, options: LMOptions | None = None, **kwargs) -> 
         x, iters, code, hist = _iterate(setup, max_iter, opt)
         history = [hist]
         base = setup.residual_weights
-        eps = _robust_floor(problem, opt.robust_eps, base)
+        eps = robust_floor(problem, opt.robust_eps, base)
         # IRLS rounds: chord^2 / chord -> the paper's L1 angles
         for _ in range(opt.robust if max_iter > 0 else 0):
             frames = evaluate_frames(problem, setup.layout, x, setup.targets, base, False)
@@ -438,7 +309,7 @@ def solve_lm(problem: IKProblem, options: LMOptions | None = None, **kwargs) -> 
                                 / base.clamp_min(1e-30), 0.0)
             setup.residual_weights = base * torch.maximum(chord, eps).rsqrt()
             if setup.temporal and opt.huber:
-                setup.step_weights, setup.stitch_weights = _temporal_weights(setup, x,
+                setup.step_weights, setup.stitch_weights = temporal_huber_weights(setup, x,
                                                                              opt.huber)
                 if setup.step_weights_prior is not None:
                     setup.step_weights = setup.step_weights * setup.step_weights_prior

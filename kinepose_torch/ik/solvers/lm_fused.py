@@ -138,7 +138,8 @@ def solve_lm_fused(problem: IKProblem, options: LMOptions | None = None, *,
         ValueError: unknown option or invalid value, a CUDA problem, numba missing,
             ``track_cost_history`` requested.
     """
-    from .lm import LMSetup, _robust_floor
+    from .lm import LMSetup
+    from .lm_temporal import robust_floor
 
     opt = LMOptions.from_kwargs(options, where="solve_lm", **kwargs)
     if not fused_supported(problem):
@@ -171,7 +172,7 @@ def solve_lm_fused(problem: IKProblem, options: LMOptions | None = None, *,
         prior = setup.step_weights_prior
         tw0 = (_np(prior, (nb, mt, a_n)) if temporal and prior is not None and mp > 1
                else np.ones((nb, mt, a_n)))
-        floor = _robust_floor(problem, float(opt.robust_eps), setup.residual_weights)
+        floor = robust_floor(problem, float(opt.robust_eps), setup.residual_weights)
         reps = _np(floor.expand(setup.residual_weights.shape), (nb, mp, v_n))
         atol = opt.atol if opt.atol is not None else 3 * setup.num_residuals * eps * eps
         cap = int(opt.robust_iter or max_iter)

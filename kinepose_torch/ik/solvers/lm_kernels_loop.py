@@ -282,7 +282,7 @@ def lm_run(x, tl, sw, tem, lay, bounds, opt, st, stn, ws, lin):
 
 @_jit
 def huber_weights(ang, prev, has_prev, huber, tw, twp):
-    """Huber weights of the temporal differences (as ``lm._temporal_weights``)."""
+    """Huber weights of the temporal differences (as ``lm_temporal.temporal_huber_weights``)."""
     m_n, a_n = ang.shape
     j_n = a_n // 3
     nrm = np.empty((m_n - 1, j_n))
