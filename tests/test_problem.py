@@ -280,3 +280,20 @@ def test_kinepose_loss_equals_frame_losses(skeleton, targets, make_params, make_
     loss_fn = KinePoseLoss(skeleton.local_pairs, skeleton.global_pairs, targets)
     prob = build_problem(skeleton, kp, targets, confidence=conf)
     torch.testing.assert_close(loss_fn(skeleton(x).positions, kp, conf), frame_losses(prob, x))
+
+
+@pytest.mark.parametrize("method", ["lm", "lbfgs", "slsqp"])
+def test_every_solver_checks_init_the_same_way(skeleton, targets, make_params, make_keypoints,
+                                               gen, method):
+    """One entry check (IKProblem.check_init) for every solver: integer init or a wrong
+    parameter count is a ValueError naming problem.init, before any work."""
+    import dataclasses
+
+    from kinepose_torch.ik.solvers import get_solver
+
+    _, kp = _gt(skeleton, make_params, make_keypoints, gen)
+    problem = build_problem(skeleton, kp, targets)
+    solve = get_solver(method)
+    for bad in (problem.init.long(), problem.init[..., :-1]):
+        with pytest.raises(ValueError, match=r"problem\.init: expected a float \(B, M, "):
+            solve(dataclasses.replace(problem, init=bad))

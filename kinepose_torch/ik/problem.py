@@ -85,6 +85,14 @@ class IKProblem:
     soft_rom_margin: float = math.pi / 4
     root_temporal: str = "relative"
 
+    def check_init(self) -> None:
+        """``ValueError`` unless ``init`` is a float ``(B, M, P)`` tensor (every solver's entry
+        check)."""
+        x0, p = self.init, self.skeleton.num_params
+        if not x0.is_floating_point() or x0.dim() != 3 or x0.shape[-1] != p:
+            raise ValueError(f"problem.init: expected a float (B, M, {p}) tensor, got "
+                             f"{tuple(x0.shape)} {x0.dtype}")
+
     @property
     def batch(self) -> int:
         return self.init.shape[0]

@@ -272,9 +272,7 @@ def solve_lbfgs(problem: IKProblem, options: LBFGSOptions | None = None, *,
         ValueError: unknown option (listing the valid ones), invalid value, bad problem.
     """
     opt = LBFGSOptions.from_kwargs(options, where="solve_lbfgs", **kwargs)
-    if not problem.init.is_floating_point() or problem.init.dim() != 3:
-        raise ValueError(f"problem.init: expected a float (B, M, P) tensor, got "
-                         f"{tuple(problem.init.shape)} {problem.init.dtype}")
+    problem.check_init()
     tol = opt.tol
     if tol is None:
         tol = 1e-10 if problem.init.dtype == torch.float64 else 1e-6

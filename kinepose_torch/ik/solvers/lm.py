@@ -156,10 +156,8 @@ class LMSetup:
                     "stitch_weights", "step_weights_prior")
 
     def __init__(self, problem: IKProblem, layout: LMLayout | None = None):
+        problem.check_init()
         x0 = problem.init
-        if x0.dim() != 3 or x0.shape[-1] != problem.skeleton.num_params:
-            raise ValueError(f"problem.init: expected (B, M, {problem.skeleton.num_params}), "
-                             f"got {tuple(x0.shape)}")
         b, m, p_n = x0.shape
         self.problem = problem
         self.layout = layout or LMLayout.of(problem)

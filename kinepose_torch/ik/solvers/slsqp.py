@@ -62,9 +62,7 @@ def solve_slsqp(problem: IKProblem, options: SLSQPOptions | None = None,
     from scipy.optimize import minimize
 
     opt = SLSQPOptions.from_kwargs(options, where="solve_slsqp", **kwargs)
-    if not problem.init.is_floating_point() or problem.init.dim() != 3:
-        raise ValueError(f"problem.init: expected a float (B, M, P) tensor, got "
-                         f"{tuple(problem.init.shape)} {problem.init.dtype}")
+    problem.check_init()
     p64 = _as_float64(problem)
     b, m, p = p64.init.shape
     lo, hi = p64.lower.cpu().numpy(), p64.upper.cpu().numpy()
