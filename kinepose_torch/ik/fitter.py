@@ -49,7 +49,7 @@ from .gaps import fill_gaps, observed_joints, observed_params
 from .initialization import analytic_init
 from .inputs import normalize_points, prepare_confidence, prepare_points
 from .losses import motion_scale
-from .options import MODES, SOLVER_OPTIONS, FitOptions, _Options
+from .options import MODES, SOLVER_OPTIONS, FitOptions, OptionsBase
 from .options import solver_options as make_solver_options
 from .problem import IKProblem, build_problem, frame_losses, problem_loss
 from .result import FitResult, SolverResult
@@ -84,7 +84,9 @@ class KinePose(nn.Module):
         self.keypoint_format = keypoint_format or skeleton.config.keypoint_format or "h36m17"
         self._cast: dict[tuple, Skeleton] = {}
 
-    def _skeleton_for(self, dtype: torch.dtype, device: torch.device) -> Skeleton:
+    def skeleton_for(self, dtype: torch.dtype, device: torch.device) -> Skeleton:
+        """The skeleton on ``device`` in ``dtype``: itself when it already is, else a cached
+        copy (one per dtype/device), so a fit follows its input without moving the module."""
         sk = self.skeleton
         if sk.lower.dtype == dtype and sk.lower.device == device:
             return sk
@@ -118,7 +120,7 @@ class KinePose(nn.Module):
 
     def fit(self, points, *, keypoint_format: str | KeypointFormat | list[str] | None = None,
             confidence=None, options: FitOptions | None = None,
-            solver_options: _Options | Mapping[str, Any] | None = None,
+            solver_options: OptionsBase | Mapping[str, Any] | None = None,
             mode: str | None = None, method: str | None = None,
             warm_start: bool | None = None, patch_size: int | None = None,
             temporal_weight: float | None = None, preoptimize: bool | None = None,
@@ -182,7 +184,7 @@ class KinePose(nn.Module):
             return self._fit(points, keypoint_format, confidence, fit_opts, solver_opts)
 
     def _fit(self, points, keypoint_format, confidence, opts: FitOptions,
-             solver_opts: _Options) -> FitResult:
+             solver_opts: OptionsBase) -> FitResult:
         t0 = time.perf_counter()
         kp, dtype, conf, lead = self._checked(points, confidence)
         if opts.min_confidence > 0 and conf is not None:
@@ -191,7 +193,7 @@ class KinePose(nn.Module):
         kp, conf, names = self.canonical_keypoints(kp, conf, keypoint_format)
         kp = self._finish_points(kp, dtype, lead)
         conf = None if conf is None else conf.to(kp.dtype)
-        sk = self._skeleton_for(kp.dtype, kp.device)
+        sk = self.skeleton_for(kp.dtype, kp.device)
         targets = sk.target_indices(names)
         solve = get_solver(opts.method)
         full = dataclasses.replace(build_problem(sk, kp, targets, conf), soft_rom=opts.soft_rom,

@@ -26,6 +26,7 @@ from typing import Any, ClassVar, TypeVar
 
 __all__ = [
     "MODES",
+    "OptionsBase",
     "INITS",
     "FitOptions",
     "LMOptions",
@@ -41,7 +42,7 @@ MODES = ("frame", "patch", "sequence")
 #: Starts of a fit (:class:`FitOptions.init`).
 INITS = ("analytic", "rest", "previous")
 
-_T = TypeVar("_T", bound="_Options")
+_T = TypeVar("_T", bound="OptionsBase")
 
 
 def _number(owner: str, name: str, value: Any, *, integer: bool = False,
@@ -77,8 +78,9 @@ def _choice(owner: str, name: str, value: Any, choices: tuple[str, ...]) -> str:
     return value
 
 
-class _Options:
-    """Shared construction helpers of the options dataclasses."""
+class OptionsBase:
+    """Base of the options dataclasses (FitOptions and the per-solver options): validation
+    from ``_spec``, ``from_kwargs`` with one error for unknown names."""
 
     #: ``{field: spec}`` with spec ``("int" | "float" | "bool", minimum, strict, optional)``
     #: or ``("choice", choices)``.
@@ -143,7 +145,7 @@ def _num(kind: str, minimum: float | None = None, strict: bool = False,
 
 
 @dataclass(frozen=True)
-class FitOptions(_Options):
+class FitOptions(OptionsBase):
     """How :meth:`~kinepose_torch.ik.fitter.KinePose.fit` fits (the algorithm, not the solver).
 
     Attributes:
@@ -233,7 +235,7 @@ class FitOptions(_Options):
 
 
 @dataclass(frozen=True)
-class LMOptions(_Options):
+class LMOptions(OptionsBase):
     """Options of :func:`~kinepose_torch.ik.solvers.lm.solve_lm` (batched projected LM).
 
     Attributes:
@@ -306,7 +308,7 @@ class LMOptions(_Options):
 
 
 @dataclass(frozen=True)
-class LBFGSOptions(_Options):
+class LBFGSOptions(OptionsBase):
     """Options of :func:`~kinepose_torch.ik.solvers.lbfgs.solve_lbfgs` (sigmoid-box L-BFGS).
 
     Attributes:
@@ -357,7 +359,7 @@ class LBFGSOptions(_Options):
 
 
 @dataclass(frozen=True)
-class SLSQPOptions(_Options):
+class SLSQPOptions(OptionsBase):
     """Options of :func:`~kinepose_torch.ik.solvers.slsqp.solve_slsqp` (SciPy, per problem).
 
     Attributes:
@@ -383,14 +385,14 @@ class SLSQPOptions(_Options):
 SolverOptions = LMOptions | LBFGSOptions | SLSQPOptions
 
 #: Options class per solver method: the solver registry's names (``METHODS``) in order.
-SOLVER_OPTIONS: dict[str, type[_Options]] = {
+SOLVER_OPTIONS: dict[str, type[OptionsBase]] = {
     "lm": LMOptions,
     "lbfgs": LBFGSOptions,
     "slsqp": SLSQPOptions,
 }
 
 
-def solver_options(method: str, options: _Options | Mapping[str, Any] | None = None,
+def solver_options(method: str, options: OptionsBase | Mapping[str, Any] | None = None,
                    **kwargs: Any) -> Any:
     """The options object of ``method`` from an options object and/or keywords.
 

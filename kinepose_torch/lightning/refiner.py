@@ -242,7 +242,7 @@ class RefinerModule(L.LightningModule):
                         skeleton=self.fitter.skeleton, keep_dims=2)  # (G, W)
             m = mask[gt].to(per.dtype)
             out["mpjas"] = (per * m).sum() / m.sum().clamp_min(1.0)
-        sk = self.fitter._skeleton_for(points.dtype, points.device)
+        sk = self.fitter.skeleton_for(points.dtype, points.device)
         err = link_direction_error(fit.positions, batch["clean"], sk,
                                    sk.target_indices(list(CANONICAL_NAMES)))
         m = mask.to(err.dtype)
