@@ -46,13 +46,18 @@ def _problem(sk, gt, init, lam=0.0, nan=(), noise=0.0, gen=None, **kw):
 
 
 def _same(problem, **opts):
-    # the fused kernels implement the root's rotation-vector temporal difference only
-    problem.root_temporal = "vector"
-    ref = solve_lm(problem, backend="torch", **opts)
-    fus = solve_lm(problem, backend="fused", **opts)
-    torch.testing.assert_close(fus.params, ref.params, rtol=0, atol=1e-9)
-    torch.testing.assert_close(fus.loss, ref.loss, rtol=0, atol=1e-10)
-    return ref, fus
+    """Both root temporal terms (relative rotations, the default; rotation-vector
+    differences): fused == torch. Returns the default's pair."""
+    out = None
+    for root in ("vector", "relative"):
+        problem.root_temporal = root
+        ref = solve_lm(problem, backend="torch", **opts)
+        fus = solve_lm(problem, backend="fused", **opts)
+        torch.testing.assert_close(fus.params, ref.params, rtol=0, atol=1e-9)
+        torch.testing.assert_close(fus.loss, ref.loss, rtol=0, atol=1e-10)
+        out = (ref, fus)
+    assert out is not None
+    return out
 
 
 def test_frame_mode_matches_reference(sk64):
@@ -84,6 +89,28 @@ def test_temporal_and_stitched_match_reference(sk64):
     _same(problem, huber=0.0)
     one = _problem(sk64, gt[:, :1], init[:, :1], lam=0.5, previous=prev)  # stitch only
     _same(one)
+
+
+def test_soft_rom_and_root_near_pi_match_reference(sk64):
+    """Soft ROMs (frame and temporal) and a root whose rotation vector crosses pi (the
+    relative root term's reason to be): fused == torch."""
+    gen = torch.Generator().manual_seed(7)
+    gt = _bent(sk64, (2, 1), gen) + 0.05 * torch.arange(6, dtype=F64)[None, :, None]
+    gt = sk64.clamp_params(gt)
+    axis = torch.tensor([0.0, 0.0, 1.0], dtype=F64)
+    gt[..., :3] = axis * (math.pi - 0.15 + 0.06 * torch.arange(6, dtype=F64))[None, :, None]
+    gt[..., :3] = torch.where(gt[..., :3].norm(dim=-1, keepdim=True) > math.pi,
+                              gt[..., :3] - 2 * math.pi * axis, gt[..., :3])  # wrapped
+    wide = gt.clone()
+    wide[..., 3:] = wide[..., 3:] * 1.6  # some DOFs past their ROM: the soft term is active
+    init = gt + 0.1 * (2 * torch.rand(gt.shape, generator=gen, dtype=F64) - 1)
+    problem = _problem(sk64, wide, init, lam=0.4, noise=0.005, gen=gen)
+    problem.soft_rom = 0.2
+    _same(problem)
+    frames = _problem(sk64, wide, init)
+    frames.soft_rom = 0.5
+    _same(frames)
+    _same(frames, robust=0)
 
 
 def _odd_chain() -> Skeleton:

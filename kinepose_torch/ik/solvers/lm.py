@@ -280,16 +280,8 @@ def solve_lm(problem: IKProblem, options: LMOptions | None = None, **kwargs) -> 
     """
     warm_chain = int(kwargs.pop("warm_chain", 0))
     opt = LMOptions.from_kwargs(options, where="solve_lm", **kwargs)
-    # the fused kernels implement neither soft ROMs nor the root's relative-rotation
-    # temporal term: problems that use them run here
-    temporal = bool((problem.temporal_weight > 0).any()) and (
-        problem.frames > 1 or problem.previous is not None)
-    torch_only = problem.soft_rom > 0 or (temporal and problem.root_temporal == "relative")
-    if opt.backend == "fused" and torch_only:
-        raise ValueError("solve_lm: backend='fused' supports neither soft_rom nor "
-                         "root_temporal='relative' with a temporal term; use backend='auto'")
     if opt.backend == "fused" or (opt.backend == "auto" and fused_supported(problem)
-                                  and not opt.track_cost_history and not torch_only):
+                                  and not opt.track_cost_history):
         return solve_lm_fused(problem, opt, warm_chain=warm_chain)
     if warm_chain:
         raise ValueError("solve_lm: warm_chain needs the fused backend (numba, CPU)")

@@ -181,9 +181,13 @@ def solve_lm_fused(problem: IKProblem, options: LMOptions | None = None, *,
              float(tiny))
         iters = np.zeros(nb, dtype=np.int64)
         codes = np.ones(nb, dtype=np.int64)
+        rel = temporal and problem.root_temporal == "relative"
+        sk = problem.skeleton
+        soft = (float(problem.soft_rom) / mp if problem.soft_rom > 0 else 0.0,
+                _np(sk.lower, (p_n,)), _np(sk.upper, (p_n,)))
         solve_all(x, tl, sw, temporal, c2, c2p, prev, hasp, tw0, fl.apar, fl.tables,
                   (lower, upper), o, int(opt.robust), reps, float(opt.huber or 0.0), cap,
-                  int(warm_chain) if not temporal else 0, iters, codes)
+                  int(warm_chain) if not temporal else 0, iters, codes, rel, soft)
         dev = problem.init.device
         params = torch.from_numpy(x).to(device=dev, dtype=dt).reshape(b, m, p_n)
         it = torch.from_numpy(iters).to(dev)

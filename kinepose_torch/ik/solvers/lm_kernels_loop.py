@@ -1,6 +1,7 @@
-"""Numba kernels of the fused LM, part 2: temporal blocks, block-Thomas solve, the LM loop
-and the IRLS schedule per problem (see :mod:`.lm_kernels` for the frame evaluation and the
-layout, :func:`.lm.solve_lm` for the mathematics this reproduces step by step).
+"""Numba kernels of the fused LM, part 2: the problem evaluation, block-Thomas solve, the
+LM loop and the IRLS schedule per problem (see :mod:`.lm_kernels` for the frame evaluation
+and the layout, :mod:`.lm_kernels_temporal` for the temporal and soft-ROM terms,
+:func:`.lm.solve_lm` for the mathematics this reproduces step by step).
 
 Temporal off-diagonal blocks ``U_m`` (frames ``m``, ``m+1``) are a diagonal ``ud (M-1, P)``
 plus the root block ``ur (M-1, 3, 3)`` (``ud[:, :3]`` unused): that is all the forward
@@ -15,74 +16,35 @@ import math
 import numpy as np
 
 from .lm_kernels import _jit, _mm, _rotmat_to_rotvec, _rotvec_to_rotmat, frame_eval
-
-
-@_jit
-def temporal_blocks(ang, jr, c2, c2p, prev, has_prev, tw, twp, apar, g, d, ud, ur):
-    """Add the temporal cost's gradient / diagonal blocks to ``g (M, P)``, ``d (M, P, P)``;
-    write ``ud (M-1, P)``, ``ur (M-1, 3, 3)``; return the cost."""
-    m_n, a_n = ang.shape
-    p_n = g.shape[1]
-    cost = 0.0
-    cnt = np.zeros(a_n)
-    ga = np.zeros(a_n)
-    for m in range(m_n):
-        cnt[:] = 0.0
-        ga[:] = 0.0
-        if m > 0:
-            for i in range(a_n):
-                w = c2 * tw[m - 1, i]
-                cnt[i] += w
-                ga[i] += w * (ang[m, i] - ang[m - 1, i])
-        elif has_prev:
-            for i in range(a_n):
-                w = c2p * twp[i]
-                e = ang[0, i] - prev[i]
-                cost += w * e * e
-                cnt[i] += w
-                ga[i] += w * e
-        if m < m_n - 1:
-            for i in range(a_n):
-                w = c2 * tw[m, i]
-                e = ang[m + 1, i] - ang[m, i]
-                cost += w * e * e
-                cnt[i] += w
-                ga[i] -= w * e
-                p = apar[i]
-                if p < p_n:
-                    ud[m, p] -= w
-            for i in range(3):
-                for k in range(3):
-                    s = 0.0
-                    for c in range(3):
-                        s += jr[m, c, i] * c2 * tw[m, c] * jr[m + 1, c, k]
-                    ur[m, i, k] = -s
-        for i in range(a_n):
-            p = apar[i]
-            if p < p_n:
-                g[m, p] += ga[i]
-                d[m, p, p] += cnt[i]
-        for i in range(3):
-            g[m, i] += jr[m, 0, i] * ga[0] + jr[m, 1, i] * ga[1] + jr[m, 2, i] * ga[2]
-            for k in range(3):
-                d[m, i, k] += jr[m, 0, i] * cnt[0] * jr[m, 0, k] + \
-                    jr[m, 1, i] * cnt[1] * jr[m, 1, k] + jr[m, 2, i] * cnt[2] * jr[m, 2, k]
-    return cost
+from .lm_kernels_temporal import (
+    huber_weights,
+    root_relative_blocks,
+    soft_rom_terms,
+    temporal_blocks,
+)
 
 
 @_jit
 def evaluate(x, tl, sw, tem, lay, st, ws):
     """Cost of a problem ``x (M, P)``; normal equations into ``st`` = (g, d, ud, ur, ang, jr,
-    root, r)."""
+    root, r). ``tem`` = (temporal, c2, c2p, prev, has_prev, tw, twp, apar, rel, lp, soft,
+    slo, shi): the temporal term (``rel``: relative root steps, ``lp (3, 3)`` the previous
+    root) and the soft-ROM weight ``soft`` (0 = off) over the hard box ``slo, shi (P,)``."""
     g, d, ud, ur, ang, jr, root, r = st
-    (temporal, c2, c2p, prev, has_prev, tw, twp, apar) = tem
+    (temporal, c2, c2p, prev, has_prev, tw, twp, apar, rel, lp, soft, slo, shi) = tem
     total = 0.0
     for m in range(x.shape[0]):
         total += frame_eval(x[m], tl[m], sw[m], lay, g[m], d[m], ang[m], jr[m], root[m], r[m],
                             ws)
+    if soft > 0.0:
+        total += soft_rom_terms(x, soft, slo, shi, g, d)
     if temporal:
         ud[:, :] = 0.0
-        total += temporal_blocks(ang, jr, c2, c2p, prev, has_prev, tw, twp, apar, g, d, ud, ur)
+        total += temporal_blocks(ang, jr, c2, c2p, prev, has_prev, tw, twp, apar, g, d, ud, ur,
+                                 rel)
+        if rel:
+            total += root_relative_blocks(root, lp, has_prev, c2, c2p, tw, twp, lay[13],
+                                          lay[14], g, d, ur)
     return total
 
 
@@ -281,52 +243,15 @@ def lm_run(x, tl, sw, tem, lay, bounds, opt, st, stn, ws, lin):
 
 
 @_jit
-def huber_weights(ang, prev, has_prev, huber, tw, twp):
-    """Huber weights of the temporal differences (as ``lm_temporal.temporal_huber_weights``)."""
-    m_n, a_n = ang.shape
-    j_n = a_n // 3
-    nrm = np.empty((m_n - 1, j_n))
-    vals = np.empty(max(m_n - 1, 1) * j_n)
-    n = 0
-    if m_n == 1 and has_prev:  # a one-frame patch: the median of its stitch
-        for j in range(j_n):
-            e0, e1, e2 = ang[0, 3 * j] - prev[3 * j], ang[0, 3 * j + 1] - prev[3 * j + 1], \
-                ang[0, 3 * j + 2] - prev[3 * j + 2]
-            v = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-            if v > 1e-9:
-                vals[n] = v
-                n += 1
-    for m in range(m_n - 1):
-        for j in range(j_n):
-            e0 = ang[m + 1, 3 * j] - ang[m, 3 * j]
-            e1 = ang[m + 1, 3 * j + 1] - ang[m, 3 * j + 1]
-            e2 = ang[m + 1, 3 * j + 2] - ang[m, 3 * j + 2]
-            nrm[m, j] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-            if nrm[m, j] > 1e-9:
-                vals[n] = nrm[m, j]
-                n += 1
-    med = 1.0 if n == 0 else np.sort(vals[:n])[(n - 1) // 2]  # lower median (torch)
-    thr = max(huber * med, 1e-6)
-    for m in range(m_n - 1):
-        for j in range(j_n):
-            w = min(thr / max(nrm[m, j], 1e-12), 1.0)
-            tw[m, 3 * j], tw[m, 3 * j + 1], tw[m, 3 * j + 2] = w, w, w
-    if has_prev:
-        for j in range(j_n):
-            e0, e1, e2 = ang[0, 3 * j] - prev[3 * j], ang[0, 3 * j + 1] - prev[3 * j + 1], \
-                ang[0, 3 * j + 2] - prev[3 * j + 2]
-            w = min(thr / max(math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), 1e-12), 1.0)
-            twp[3 * j], twp[3 * j + 1], twp[3 * j + 2] = w, w, w
-
-
-@_jit
 def solve_all(xs, tls, sws, temporal, c2s, c2ps, prevs, hasp, tw0s, apar, lay, bounds, opt,
-              robust, reps, huber, robust_cap, chain, iters_out, code_out):
+              robust, reps, huber, robust_cap, chain, iters_out, code_out, rel, soft):
     """The whole schedule (least squares, then ``robust`` IRLS rounds of at most
     ``robust_cap`` iterations) for each of the ``B`` problems ``xs (B, M, P)`` (in place).
     ``tw0s (B, max(M-1, 1), 3J)``: base temporal weights; ``reps (B, M, V)``: chord floors
     of the robust rounds. ``chain > 0``: problem ``b`` starts from problem ``b - 1``'s answer
-    unless ``b % chain == 0`` (the paper's 1b warm start over consecutive frames)."""
+    unless ``b % chain == 0`` (the paper's 1b warm start over consecutive frames).
+    ``rel``: relative-rotation root steps; ``soft`` = (weight, lower, upper): the soft-ROM
+    penalty over the hard ROM box (weight 0 = off)."""
     nb, m_n, p_n = xs.shape
     v_n, j_n = tls.shape[2], lay[0].shape[0]
     a_n, k_n = 3 * j_n, lay[9].shape[0]
@@ -347,10 +272,13 @@ def solve_all(xs, tls, sws, temporal, c2s, c2ps, prevs, hasp, tw0s, apar, lay, b
     tw, twp = np.ones((mt, a_n)), np.ones(a_n)
     sw = np.zeros((m_n, v_n))
     opt_r = (min(robust_cap, opt[0]),) + opt[1:]
+    lp = np.zeros((3, 3))
     for b in range(nb):
         tw[:, :] = tw0s[b]
         twp[:] = 1.0
-        tem = (temporal, c2s[b], c2ps[b], prevs[b], hasp[b], tw, twp, apar)
+        _rotvec_to_rotmat(prevs[b, 0:3], lp)
+        tem = (temporal, c2s[b], c2ps[b], prevs[b], hasp[b], tw, twp, apar, rel, lp, soft[0],
+               soft[1], soft[2])
         x = xs[b]
         if chain > 0 and b % chain != 0:
             x[:, :] = xs[b - 1]
@@ -369,7 +297,7 @@ def solve_all(xs, tls, sws, temporal, c2s, c2ps, prevs, hasp, tw0s, apar, lay, b
                     else:
                         sw[m, v] = 0.0
             if temporal and huber > 0:
-                huber_weights(ang, prevs[b], hasp[b], huber, tw, twp)
+                huber_weights(ang, prevs[b], hasp[b], huber, tw, twp, rel, stn[6], lp)
                 for m in range(mt):
                     for i in range(a_n):
                         tw[m, i] *= tw0s[b, m, i]
