@@ -188,14 +188,16 @@ def test_thomas_solve_matches_cyclic_reduction():
     rhs = torch.randn(m, p, generator=gen, dtype=F64)
     ref = blocktri_solve(d, upper, rhs)
     a, b = d.numpy().copy(), rhs.numpy().copy()
-    ws = [torch.zeros(p, p, dtype=F64).numpy() for _ in range(2)]
-    assert blocktri_thomas(a, ud.numpy(), ur.numpy(), b, ws[0], ws[1],
-                           torch.zeros(p, dtype=F64).numpy())
+    ws = [torch.zeros(p, dtype=F64).numpy() for _ in range(2)]
+    assert blocktri_thomas(a, ud.numpy(), ur.numpy(), b, ws[0], ws[1])
     torch.testing.assert_close(torch.from_numpy(b), ref, rtol=0, atol=1e-12)
     bad = d.numpy().copy()
     bad[4] = -bad[4]
     assert not blocktri_thomas(bad, ud.numpy(), ur.numpy(), rhs.numpy().copy(), ws[0],
-                               ws[1], torch.zeros(p, dtype=F64).numpy())
+                               ws[1])
+    nan = d.numpy().copy()
+    nan[0, 1, 1] = float("nan")
+    assert not blocktri_thomas(nan, ud.numpy(), ur.numpy(), rhs.numpy().copy(), ws[0], ws[1])
 
 
 def test_warm_chain_is_the_1b_loop(sk64):

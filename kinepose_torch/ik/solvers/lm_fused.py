@@ -97,12 +97,20 @@ class FusedLayout:
             kind[j] = int(sk.euler_orders[j] == "xyz") + 2 * int(np.array_equal(rest[j],
                                                                                  np.eye(3)))
         dn_floor = float(torch.finfo(problem.init.dtype).tiny ** 0.25)
+        uvs, upar, kslot = [0], [], np.zeros(len(kpar), dtype=np.int64)
+        for v in range(lay.num_vectors):  # each vector's distinct parameters
+            distinct = sorted(set(kpar[vs[v]:vs[v + 1]].tolist()))
+            upar += distinct
+            uvs.append(len(upar))
+            for k in range(vs[v], vs[v + 1]):
+                kslot[k] = distinct.index(int(kpar[k]))
         self.tables = (parents, rest, arr(sk.rest_offsets.double(), **f64), pidx,
                        arr(sk.fixed_values.double(), **f64), eax, intr,
                        arr(lay.pairs, dtype=np.int64), vs, kcol, kpar,
                        arr(lay.pair_from, dtype=np.int64), arr(lay.pair_to, dtype=np.int64),
                        np.ascontiguousarray(rest[0]), bool(lay.root_identity), dn_floor,
-                       kind)
+                       kind, np.array(uvs, dtype=np.int64), np.array(upar, dtype=np.int64),
+                       kslot)
         self.apar = apar
         self.max_pairs_per_vector = int(np.diff(vs).max(initial=0))
 

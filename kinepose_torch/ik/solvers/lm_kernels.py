@@ -15,7 +15,10 @@ Layout arrays (built by :class:`.lm_fused.FusedLayout`): ``parents (J,)``, ``res
 ``fixed (J, 3)``, ``eax (J, 3)`` (axis of each Euler letter), ``intr (J,)`` (intrinsic order),
 ``pairs (V, 2)``, ``vs (V + 1,)`` (each vector's Jacobian pairs ``vs[v]:vs[v+1]``), ``kcol
 (K,)`` (``3 * joint + axis``), ``kpar (K,)`` (parameter), ``ia, ib (K,)`` (the joints whose
-position difference the column turns), ``root_rest (3, 3)``.
+position difference the column turns), ``root_rest (3, 3)``, ``root_identity``, ``dn_floor``,
+``kind (J,)`` (bit 0: extrinsic ``"xyz"``, bit 1: identity rest rotation), and each vector's
+distinct parameters ``upar[uvs[v]:uvs[v+1]]`` (increasing) with ``kslot (K,)`` the slot of
+each pair among them (a DOF shared by two joints gets one Jacobian column, the sum).
 """
 
 from __future__ import annotations
@@ -170,7 +173,7 @@ def frame_eval(x, tl, sw, lay, g, h, ang, jr, root, r_out, ws):
     ``ang (3J,)`` angles, ``jr (3, 3)``, ``root (3, 3)`` local root rotation, ``r_out (V, 3)``.
     """
     (parents, rest_local, offsets, pidx, fixed, eax, intr, pairs, vs, kcol, kpar, ia, ib,
-     root_rest, root_identity, dn_floor, kind) = lay
+     root_rest, root_identity, dn_floor, kind, uvs, upar, kslot) = lay
     gl, pos, omega, rot, axes, e1, e2, e3, tmp, du = ws
     j_n, p_n = parents.shape[0], x.shape[0]
     for j in range(j_n):
@@ -222,8 +225,10 @@ def frame_eval(x, tl, sw, lay, g, h, ang, jr, root, r_out, ws):
         if s == 0.0:
             continue
         coef = s / dn
-        k0, k1 = vs[v], vs[v + 1]
-        for k in range(k0, k1):
+        n0, n_u = uvs[v], uvs[v + 1] - uvs[v]
+        for i in range(n_u):
+            du[i, 0], du[i, 1], du[i, 2] = 0.0, 0.0, 0.0
+        for k in range(vs[v], vs[v + 1]):
             kc, kb, ka = kcol[k], ib[k], ia[k]
             w0, w1, w2 = omega[kc, 0], omega[kc, 1], omega[kc, 2]
             q0 = pos[kb, 0] - pos[ka, 0]
@@ -231,18 +236,16 @@ def frame_eval(x, tl, sw, lay, g, h, ang, jr, root, r_out, ws):
             q2 = pos[kb, 2] - pos[ka, 2]
             c0, c1, c2 = w1 * q2 - w2 * q1, w2 * q0 - w0 * q2, w0 * q1 - w1 * q0
             ud = u0 * c0 + u1 * c1 + u2 * c2
-            i = k - k0
-            du[i, 0], du[i, 1], du[i, 2] = (c0 - u0 * ud) * coef, (c1 - u1 * ud) * coef, \
-                (c2 - u2 * ud) * coef
-            g[kpar[k]] += du[i, 0] * r0 + du[i, 1] * r1 + du[i, 2] * r2
-        for i in range(k1 - k0):  # kpar is non-decreasing within a vector: upper triangle
-            pi = kpar[k0 + i]
-            for m in range(i, k1 - k0):
-                pm = kpar[k0 + m]
-                val = du[i, 0] * du[m, 0] + du[i, 1] * du[m, 1] + du[i, 2] * du[m, 2]
-                if pm == pi and m != i:  # two owners of one shared param: both orders
-                    val *= 2.0
-                h[pi, pm] += val
+            i = kslot[k]  # columns of one shared parameter add up
+            du[i, 0] += (c0 - u0 * ud) * coef
+            du[i, 1] += (c1 - u1 * ud) * coef
+            du[i, 2] += (c2 - u2 * ud) * coef
+        for i in range(n_u):  # upar is increasing within a vector: the upper triangle
+            pi = upar[n0 + i]
+            a0, a1, a2 = du[i, 0], du[i, 1], du[i, 2]
+            g[pi] += a0 * r0 + a1 * r1 + a2 * r2
+            for m in range(i, n_u):
+                h[pi, upar[n0 + m]] += a0 * du[m, 0] + a1 * du[m, 1] + a2 * du[m, 2]
     for i in range(p_n):
         for m in range(i + 1, p_n):
             h[m, i] = h[i, m]

@@ -5,8 +5,8 @@ and the layout, :mod:`.lm_kernels_temporal` for the temporal and soft-ROM terms,
 
 Temporal off-diagonal blocks ``U_m`` (frames ``m``, ``m+1``) are a diagonal ``ud (M-1, P)``
 plus the root block ``ur (M-1, 3, 3)`` (``ud[:, :3]`` unused): that is all the forward
-differences of per-joint angles couple, and it makes ``L^{-1} U`` lower triangular outside
-the root columns.
+differences of per-joint angles couple, so the Schur complements of the block-Thomas solve
+need only elementwise products with each frame's explicit inverse.
 """
 
 from __future__ import annotations
@@ -49,107 +49,96 @@ def evaluate(x, tl, sw, tem, lay, st, ws):
 
 
 @_jit
-def _chol(a, n):
-    """In-place lower Cholesky ``a = L L^T`` of ``a[:n, :n]`` (lower triangle read and
-    written; left-looking, inner loops are contiguous dot products); False if not positive
-    definite."""
-    for j in range(n):
-        s = a[j, j]
-        for k in range(j):
-            s -= a[j, k] * a[j, k]
-        if not s > 0.0:
+def spd_inverse(a, n, row):
+    """In-place inverse of the symmetric positive definite ``a[:n, :n]`` (both triangles
+    read and written) by the sweep operator: Gauss-Jordan without pivoting, backward stable
+    for SPD matrices like the Cholesky factorisation it replaces, and made of full-row
+    updates that vectorise (``n^3`` multiply-adds). ``row (n,)``: workspace. False if a
+    pivot is not positive (not positive definite, or NaN)."""
+    for k in range(n):
+        d = a[k, k]
+        if not d > 0.0:
             return False
-        s = math.sqrt(s)
-        a[j, j] = s
-        inv = 1.0 / s
-        for i in range(j + 1, n):
-            t = a[i, j]
-            for k in range(j):
-                t -= a[i, k] * a[j, k]
-            a[i, j] = t * inv
+        inv = 1.0 / d
+        for j in range(n):
+            row[j] = a[k, j] * inv
+        row[k] = -inv
+        for i in range(n):
+            if i == k:
+                continue
+            f = a[i, k]
+            ai = a[i]
+            for j in range(n):
+                ai[j] -= f * row[j]
+            ai[k] = f * inv
+        for j in range(n):
+            a[k, j] = row[j]
+    for i in range(n):  # the sweeps leave -a^-1
+        for j in range(n):
+            a[i, j] = -a[i, j]
     return True
 
 
 @_jit
-def _lsolve(lo, b, n):
-    """``b <- L^{-1} b``."""
+def _matvec(a, x, out):
+    n = x.shape[0]
     for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= lo[i, k] * b[k]
-        b[i] = s / lo[i, i]
+        s = 0.0
+        for j in range(n):
+            s += a[i, j] * x[j]
+        out[i] = s
 
 
 @_jit
-def _ltsolve(lo, b, n):
-    """``b <- L^{-T} b``."""
-    for i in range(n - 1, -1, -1):
-        z = b[i] / lo[i, i]
-        b[i] = z
-        for k in range(i):
-            b[k] -= lo[i, k] * z
+def blocktri_thomas(a, ud, ur, b, y, row):
+    """Solve the SPD block-tridiagonal system ``a (M, P, P)`` (full symmetric blocks;
+    overwritten by the inverses ``S_m^-1`` of the forward Schur complements), upper
+    off-diagonal blocks ``U_m = blockdiag(ur[m] (3, 3), diag(ud[m, 3:]))``, right side
+    ``b (M, P)`` (overwritten by the solution). ``y, row (P,)``: workspace. Returns False
+    where a Schur complement is not positive definite.
 
-
-@_jit
-def blocktri_thomas(a, ud, ur, b, wt, xt, y):
-    """Solve the SPD block-tridiagonal system ``a (M, P, P)`` (lower triangles overwritten
-    by the blocks' Cholesky factors ``L_m``), off-diagonal ``diag(ud) + root block ur``,
-    right side ``b (M, P)`` (overwritten by the solution). ``wt, xt (P, P)``, ``y (P,)``:
-    workspace. Returns False where a factorisation fails.
-
-    Forward: ``W = L_{m-1}^{-1} U_{m-1}``, ``a_m -= W^T W``, ``z_m = L_m^{-1} (b_m - W^T
-    z_{m-1})``; backward ``x_m = L_m^{-T} (z_m - L_m^{-1} U_m x_{m+1})`` (no W stored).
-    ``X = L^{-1}`` is lower triangular and ``W`` shares its pattern outside the 3 root
-    columns; both are kept transposed (``xt``, ``wt``: row = column) so that every inner
-    loop is a dot product over contiguous memory, over the nonzero triangle only.
+    Forward: ``S_m = A_m - U_{m-1}^T S_{m-1}^-1 U_{m-1}``, ``y_m = b_m - U_{m-1}^T S_{m-1}^-1
+    y_{m-1}``; backward ``x_m = S_m^-1 (y_m - U_m x_{m+1})``. ``U`` being diagonal outside
+    the root block, ``U^T S^-1 U`` is ``u_i u_k (S^-1)_ik`` there: per frame one explicit
+    SPD inverse (:func:`spd_inverse`) and a few ``P^2`` passes.
     """
     m_n, p_n = b.shape
     for m in range(m_n):
         if m > 0:
-            lp = a[m - 1]
-            for c in range(p_n):  # column c of X = L^{-1} (rows i >= c)
-                xt[c, c] = 1.0 / lp[c, c]
-                for i in range(c + 1, p_n):
+            si, am, u, rr = a[m - 1], a[m], ud[m - 1], ur[m - 1]
+            for i in range(3, p_n):
+                ui = u[i]
+                for j in range(3, p_n):
+                    am[i, j] -= ui * u[j] * si[i, j]
+                for k in range(3):
+                    t = ui * (si[i, 0] * rr[0, k] + si[i, 1] * rr[1, k] + si[i, 2] * rr[2, k])
+                    am[i, k] -= t
+                    am[k, i] -= t
+            for i in range(3):
+                for k in range(3):
                     s = 0.0
-                    for k in range(c, i):
-                        s += lp[i, k] * xt[c, k]
-                    xt[c, i] = -s / lp[i, i]
-            for k in range(3):  # root columns of W = X U
-                for i in range(p_n):
-                    s = 0.0
-                    for c in range(min(i, 2) + 1):
-                        s += xt[c, i] * ur[m - 1, c, k]
-                    wt[k, i] = s
-            for k in range(3, p_n):
-                u = ud[m - 1, k]
-                for i in range(k, p_n):
-                    wt[k, i] = xt[k, i] * u
-            am, bm, zp = a[m], b[m], b[m - 1]
-            for i in range(p_n):  # a_m -= W^T W (lower), b_m -= W^T z
-                lo_i = 0 if i < 3 else i
-                for k in range(i + 1):
-                    lo = max(lo_i, 0 if k < 3 else k)
-                    s = 0.0
-                    for r in range(lo, p_n):
-                        s += wt[i, r] * wt[k, r]
+                    for c in range(3):
+                        s += rr[c, i] * (si[c, 0] * rr[0, k] + si[c, 1] * rr[1, k] +
+                                         si[c, 2] * rr[2, k])
                     am[i, k] -= s
-                s = 0.0
-                for r in range(lo_i, p_n):
-                    s += wt[i, r] * zp[r]
-                bm[i] -= s
-        if not _chol(a[m], p_n):
+            _matvec(si, b[m - 1], y)
+            bm = b[m]
+            for i in range(3, p_n):
+                bm[i] -= u[i] * y[i]
+            for i in range(3):
+                bm[i] -= rr[0, i] * y[0] + rr[1, i] * y[1] + rr[2, i] * y[2]
+        if not spd_inverse(a[m], p_n, row):
             return False
-        _lsolve(a[m], b[m], p_n)
-    _ltsolve(a[m_n - 1], b[m_n - 1], p_n)
+    _matvec(a[m_n - 1], b[m_n - 1], y)
+    b[m_n - 1, :] = y
     for m in range(m_n - 2, -1, -1):
+        u, rr, xn, bm = ud[m], ur[m], b[m + 1], b[m]
         for i in range(3, p_n):
-            y[i] = ud[m, i] * b[m + 1, i]
+            bm[i] -= u[i] * xn[i]
         for i in range(3):
-            y[i] = ur[m, i, 0] * b[m + 1, 0] + ur[m, i, 1] * b[m + 1, 1] + ur[m, i, 2] * b[m + 1, 2]
-        _lsolve(a[m], y, p_n)
-        for i in range(p_n):
-            b[m, i] -= y[i]
-        _ltsolve(a[m], b[m], p_n)
+            bm[i] -= rr[i, 0] * xn[0] + rr[i, 1] * xn[1] + rr[i, 2] * xn[2]
+        _matvec(a[m], bm, y)
+        bm[:] = y
     return True
 
 
@@ -177,7 +166,7 @@ def lm_run(x, tl, sw, tem, lay, bounds, opt, st, stn, ws, lin):
     damping, atol, diag_floor, max_damping, min_accept, eps, tiny)."""
     max_iter, tol, damping, atol, diag_floor, max_damping, min_accept, eps, tiny = opt
     lower, upper = bounds
-    a, rhs, wt, xw, yv, xn, fr, scale, t1, t2, rv = lin
+    a, rhs, yv, row, xn, fr, scale, t1, t2, rv = lin
     m_n, p_n = x.shape
     root_rest, identity = lay[13], lay[14]
     total = evaluate(x, tl, sw, tem, lay, st, ws)
@@ -208,7 +197,7 @@ def lm_run(x, tl, sw, tem, lay, bounds, opt, st, stn, ws, lin):
                 for i in range(3):
                     for k in range(3):
                         ur[m, i, k] *= fr[m, i] * fr[m + 1, k]
-        ok = blocktri_thomas(a, ud, ur, rhs, wt, xw, yv)
+        ok = blocktri_thomas(a, ud, ur, rhs, yv, row)
         pred = 0.0
         for m in range(m_n):
             for p in range(p_n):
@@ -266,9 +255,9 @@ def solve_all(xs, tls, sws, temporal, c2s, c2ps, prevs, hasp, tw0s, apar, lay, b
     ws = (np.zeros((j_n, 3, 3)), np.zeros((j_n, 3)), np.zeros((a_n, 3)), np.zeros((3, 3)),
           np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)),
           np.zeros((3, 3)), np.zeros((k_n, 3)))
-    lin = (np.zeros((m_n, p_n, p_n)), np.zeros((m_n, p_n)), np.zeros((p_n, p_n)),
-           np.zeros((p_n, p_n)), np.zeros(p_n), np.zeros((m_n, p_n)), np.zeros((m_n, p_n)),
-           np.zeros((m_n, p_n)), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3))
+    lin = (np.zeros((m_n, p_n, p_n)), np.zeros((m_n, p_n)), np.zeros(p_n), np.zeros(p_n),
+           np.zeros((m_n, p_n)), np.zeros((m_n, p_n)), np.zeros((m_n, p_n)), np.zeros((3, 3)),
+           np.zeros((3, 3)), np.zeros(3))
     tw, twp = np.ones((mt, a_n)), np.ones(a_n)
     sw = np.zeros((m_n, v_n))
     opt_r = (min(robust_cap, opt[0]),) + opt[1:]
