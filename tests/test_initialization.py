@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from kinepose_torch.core.rotations import geodesic_angle
-from kinepose_torch.ik.initialization import analytic_init
+from kinepose_torch.ik.initialization import analytic_init, numba_init_available
 from kinepose_torch.ik.problem import build_problem
 from tests.conftest import random_params
 
@@ -105,3 +106,61 @@ def test_float32(skeleton, make_keypoints, gen):
     ref = _init(skeleton, make_keypoints(skeleton, gt))
     assert init.dtype == torch.float32
     torch.testing.assert_close(init[:, 0].double(), ref, rtol=0, atol=1e-4)
+
+
+def _orders_chain(orders: dict[str, str]):
+    """kinepose19 with other Euler orders on some joints (the kernel's general paths)."""
+    from kinepose_torch.core.config import load_skeleton_config, parse_skeleton_config
+    from kinepose_torch.core.skeleton import Skeleton
+
+    d = load_skeleton_config("kinepose19").to_dict()
+    for j in d["joints"]:
+        j["euler"] = orders.get(j["name"], j["euler"])
+    return Skeleton(parse_skeleton_config(d), dtype=torch.float64)
+
+
+@pytest.mark.skipif(not numba_init_available(), reason="numba not installed")
+@pytest.mark.parametrize("orders", [{}, {"SpineLow": "ZXY", "SpineUp": "ZXY", "ShoulderL": "yzx",
+                                         "HipR": "XZY", "Neck": "zyx", "ShoulderR": "YXZ"}],
+                         ids=["kinepose19", "other_orders"])
+def test_numba_kernel_equals_torch(orders, make_keypoints, gen):
+    """The numba kernel gives the torch implementation's answer (float64, to 1e-9): random
+    and bent poses, missing keypoints and confidences, a frame without any data."""
+    sk = _orders_chain(orders)
+    gt = torch.cat([random_params(sk, (48,), gen), _bent(sk, (48,), gen)])
+    kp = make_keypoints(sk, gt)
+    kp[::7, 13] = float("nan")
+    kp[3::11, :4] = float("nan")
+    kp[5] = float("nan")
+    conf = torch.rand(kp.shape[:-1], generator=gen, dtype=torch.float64)
+    t = sk.target_indices(list(__import__("kinepose_torch").load_keypoint_format(
+        "h36m17").keypoints))
+    for c in (None, conf):
+        prob = build_problem(sk, kp[:, None], t, None if c is None else c[:, None])
+        args = (prob.target_local, prob.weight_local, prob.target_global, prob.weight_global)
+        ref = analytic_init(sk, *args, backend="torch")
+        got = analytic_init(sk, *args, backend="numba")
+        assert got.shape == ref.shape and got.dtype == ref.dtype
+        torch.testing.assert_close(got, ref, rtol=0, atol=1e-9)
+    sk32 = __import__("kinepose_torch").load_skeleton(dtype=torch.float32)
+    prob = build_problem(sk32, kp[:, None].float(), t.to(torch.long))
+    args = (prob.target_local, prob.weight_local, prob.target_global, prob.weight_global)
+    if not orders:
+        torch.testing.assert_close(analytic_init(sk32, *args, backend="numba"),
+                                   analytic_init(sk32, *args, backend="torch"),
+                                   rtol=0, atol=1e-4)
+
+
+def test_backend_checked(skeleton):
+    z = torch.zeros(1, skeleton.local_pairs.shape[0], 3, dtype=torch.float64)
+    w = torch.zeros(1, skeleton.local_pairs.shape[0], dtype=torch.float64)
+    zg = torch.zeros(1, skeleton.global_pairs.shape[0], 3, dtype=torch.float64)
+    wg = torch.zeros(1, skeleton.global_pairs.shape[0], dtype=torch.float64)
+    with pytest.raises(ValueError, match="backend"):
+        analytic_init(skeleton, z, w, zg, wg, backend="fast")
+    # no data at all: the rest pose (clamped) on both paths
+    rest = skeleton.rest_params((1,))
+    torch.testing.assert_close(analytic_init(skeleton, z, w, zg, wg, backend="torch"), rest)
+    if numba_init_available():
+        torch.testing.assert_close(analytic_init(skeleton, z, w, zg, wg, backend="numba"),
+                                   rest)

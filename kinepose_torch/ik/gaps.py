@@ -31,19 +31,26 @@ def observed_joints(problem: IKProblem) -> torch.Tensor:
     pairs = torch.cat([problem.local_pairs, problem.global_pairs])
     w = torch.cat([problem.weight_local, problem.weight_global], 2)
     seen = torch.nan_to_num(w, nan=0.0) > 0  # (B, M, V)
-    cross = crossing_vectors(sk, pairs).to(seen.device)  # (J, V)
+    key = ("observed_joints", tuple(map(tuple, pairs.tolist())), str(seen.device))
+    use = sk.cached(key, lambda: _joint_vectors(sk, pairs).to(seen.device))  # (J, V)
+    return (seen[..., None, :] & use).any(-1)
+
+
+def _joint_vectors(sk: Skeleton, pairs: torch.Tensor) -> torch.Tensor:
+    """``(J, V)`` bool: the vectors whose weight observes each joint (those it turns, else
+    those that end at it)."""
+    cross = crossing_vectors(sk, pairs).to(pairs.device)  # (J, V)
     ends = torch.zeros_like(cross)
     ends[pairs[:, 0], torch.arange(pairs.shape[0])] = True
     ends[pairs[:, 1], torch.arange(pairs.shape[0])] = True
-    use = torch.where(cross.any(-1, keepdim=True), cross, ends)
-    return (seen[..., None, :] & use).any(-1)
+    return torch.where(cross.any(-1, keepdim=True), cross, ends)
 
 
 def observed_params(skeleton: Skeleton, observed: torch.Tensor) -> torch.Tensor:
     """``(B, M, P)`` bool from :func:`observed_joints`: a parameter is observed where its
     (first) owner joint is."""
-    owner = torch.tensor([own[0][0] for own in skeleton.param_owners], dtype=torch.long,
-                         device=observed.device)
+    owner = skeleton.cached(("param_owner", str(observed.device)), lambda: torch.tensor(
+        [own[0][0] for own in skeleton.param_owners], dtype=torch.long, device=observed.device))
     return observed.index_select(-1, owner)
 
 
@@ -60,8 +67,13 @@ def fill_gaps(skeleton: Skeleton, params: torch.Tensor, observed: torch.Tensor
         skeleton: The chain.
         params: ``(B, M, P)``.
         observed: ``(B, M, P)`` bool (:func:`observed_params`).
+    Returns:
+        ``(B, M, P)``; ``params`` itself when there is nothing to fill (one frame, or every
+        parameter observed).
     """
     b, m, p_n = params.shape
+    if m == 1 or bool(observed.all()):
+        return params
     t = torch.arange(m, device=params.device).expand(b, p_n, m)
     obs = observed.transpose(1, 2)  # (B, P, M)
     prev = torch.where(obs, t, -1).cummax(-1).values

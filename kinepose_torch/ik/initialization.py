@@ -17,13 +17,16 @@ Python loop over joints, batched over frames):
 
 from __future__ import annotations
 
+import importlib.util
+
+import numpy as np
 import roma
 import torch
 
 from ..core.rotations import euler_to_rotmat, euler_twin, rotmat_to_euler, rotmat_to_rotvec
 from ..core.skeleton import Skeleton
 
-__all__ = ["analytic_init"]
+__all__ = ["analytic_init", "numba_init_available"]
 
 _REG = 1e-3  # weight of the "no rotation" regulariser
 _GLOBAL_W = 0.5  # weight of global (root-stemming) vectors in the root's fit
@@ -94,9 +97,26 @@ def _unit(x: torch.Tensor) -> torch.Tensor:
     return x / x.norm(dim=-1, keepdim=True).clamp_min(1e-12)
 
 
+_NUMBA: bool | None = None
+
+
+def numba_init_available() -> bool:
+    """Whether the numba kernel of the analytic init imports (:mod:`.init_kernels`)."""
+    global _NUMBA
+    if _NUMBA is None:
+        _NUMBA = importlib.util.find_spec("numba") is not None
+        if _NUMBA:
+            try:
+                from . import init_kernels  # noqa: F401
+            except Exception:  # a broken numba install: keep the torch path
+                _NUMBA = False
+    return _NUMBA
+
+
 @torch.no_grad()
 def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: torch.Tensor,
-                  target_global: torch.Tensor, weight_global: torch.Tensor) -> torch.Tensor:
+                  target_global: torch.Tensor, weight_global: torch.Tensor,
+                  backend: str = "auto") -> torch.Tensor:
     """Initial parameters from target link directions.
 
     Args:
@@ -105,9 +125,122 @@ def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: 
         weight_local: ``(..., L)`` their weights (0 = missing).
         target_global: ``(..., A, 3)`` unit target directions of the global vectors.
         weight_global: ``(..., A)`` their weights.
+        backend: ``"auto"`` (the numba kernel of :mod:`.init_kernels` for CPU tensors when
+            numba is installed, else torch), ``"torch"`` or ``"numba"``; the same result
+            (the kernel computes in float64).
     Returns:
         ``(..., P)`` parameters inside the ROM box.
+    Raises:
+        ValueError: unknown ``backend``, or ``"numba"`` without numba or on a CUDA tensor.
     """
+    if backend not in ("auto", "torch", "numba"):
+        raise ValueError(f"backend: 'auto', 'torch' or 'numba', got {backend!r}")
+    cpu = target_local.device.type == "cpu"
+    if backend == "numba" and not (cpu and numba_init_available()):
+        raise ValueError("analytic_init: backend='numba' needs numba (pip install "
+                         "'kinepose_torch[fast]') and CPU tensors")
+    if backend == "numba" or (backend == "auto" and cpu and numba_init_available()):
+        return _numba_init(skeleton, target_local, weight_local, target_global, weight_global)
+    return _torch_init(skeleton, target_local, weight_local, target_global, weight_global)
+
+
+def _np64(x: torch.Tensor, shape: tuple) -> np.ndarray:
+    return np.ascontiguousarray(x.detach().to(torch.float64).numpy().reshape(shape))
+
+
+def _numba_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: torch.Tensor,
+                target_global: torch.Tensor, weight_global: torch.Tensor) -> torch.Tensor:
+    from .init_kernels import init_frames
+
+    tabs = skeleton.cached("analytic_init_tables", lambda: _tables(skeleton))
+    batch = target_local.shape[:-2]
+    n = int(np.prod(batch)) if batch else 1
+    l_n, a_n = target_local.shape[-2], target_global.shape[-2]
+    ang = np.empty((n, skeleton.num_joints, 3))
+    init_frames(_np64(target_local, (n, l_n, 3)), _np64(weight_local, (n, l_n)),
+                _np64(target_global, (n, a_n, 3)), _np64(weight_global, (n, a_n)), tabs, ang)
+    angles = torch.from_numpy(ang).to(target_local.dtype).reshape(batch + ang.shape[1:])
+    return skeleton.clamp_params(skeleton.angles_to_params(angles))
+
+
+def _tables(sk: Skeleton) -> tuple:
+    """The kernel's tables (:mod:`.init_kernels`) from the per-joint plan."""
+    plans = sk.cached("analytic_init_plan", lambda: _plan(sk))
+    j_n = sk.num_joints
+    kind = np.zeros(j_n, dtype=np.int64)
+    src = np.zeros(j_n, dtype=np.int64)
+    cs = np.zeros(j_n + 1, dtype=np.int64)
+    c_src: list[int] = []
+    c_idx: list[int] = []
+    c_vec: list[list[float]] = []
+    c_w: list[float] = []
+    h_on = np.zeros(j_n, dtype=np.bool_)
+    h_i1 = np.zeros(j_n, dtype=np.int64)
+    h_i2 = np.zeros(j_n, dtype=np.int64)
+    h_axis = np.zeros((j_n, 3))
+    h_sign = np.zeros(j_n)
+    dof = sk.dof_mask.cpu().numpy().astype(np.bool_)
+    lo, hi = np.zeros((j_n, 3)), np.zeros((j_n, 3))
+    lower, upper = sk.lower.double().cpu().numpy(), sk.upper.double().cpu().numpy()
+    pidx = sk.param_index.cpu().numpy()
+    eax = np.zeros((j_n, 3), dtype=np.int64)
+    intr = np.zeros(j_n, dtype=np.bool_)
+    eq = np.zeros((j_n, 6), dtype=np.int64)
+    one_axis = np.zeros(j_n, dtype=np.int64)
+    done: dict[str, int] = {}
+    for j in range(j_n):
+        order = sk.euler_orders[j]
+        eax[j] = ["xyz".index(c) for c in order.lower()]
+        intr[j] = order.isupper()
+        eq[j] = _euler_constants(order)
+        for a in range(3):
+            if dof[j, a]:
+                lo[j, a], hi[j, a] = lower[pidx[j, a]], upper[pidx[j, a]]
+        plan, group = plans[j], sk.config.joints[j].dof_group
+        if plan and group in done:
+            kind[j], src[j] = 4, done[group]
+        elif plan and plan["cons"]:
+            dofs = np.flatnonzero(dof[j])
+            kind[j] = 1 if sk.parents[j] < 0 and sk.joint_types[0] == "root" else (
+                2 if len(dofs) == 1 else 3)
+            one_axis[j] = dofs[0] if len(dofs) == 1 else 0
+            for kd, idx, v, w in plan["cons"]:
+                c_src.append(0 if kd == "local" else 1)
+                c_idx.append(idx)
+                c_vec.append([float(x) for x in v])
+                c_w.append(float(w))
+            if plan["hinge"] is not None:
+                i1, i2, axis, sign = plan["hinge"]
+                h_on[j], h_i1[j], h_i2[j], h_sign[j] = True, i1, i2, sign
+                h_axis[j] = axis.double().numpy()
+            if group is not None:
+                done[group] = j
+        cs[j + 1] = len(c_src)
+    return (kind, np.array(sk.parents, dtype=np.int64), src,
+            np.ascontiguousarray(sk.rest_local_rotations.double().cpu().numpy()), cs,
+            np.array(c_src, dtype=np.int64), np.array(c_idx, dtype=np.int64),
+            np.array(c_vec, dtype=np.float64).reshape(-1, 3), np.array(c_w, dtype=np.float64),
+            h_on, h_i1, h_i2, h_axis, h_sign, dof, lo, hi,
+            np.ascontiguousarray(sk.fixed_values.double().cpu().numpy()), eax, intr, eq,
+            one_axis)
+
+
+def _euler_constants(order: str) -> list[int]:
+    """roma's quaternion-to-Euler constants of an order: i, j, k, symmetric, sign,
+    extrinsic."""
+    extrinsic = order.islower()
+    conv = order if extrinsic else order.lower()[::-1]
+    i, j, k = ("xyz".index(c) for c in conv)
+    symmetric = i == k
+    if symmetric:
+        k = 3 - i - j
+    sign = (i - j) * (j - k) * (k - i) // 2
+    return [i, j, k, int(symmetric), sign, int(extrinsic)]
+
+
+def _torch_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: torch.Tensor,
+                target_global: torch.Tensor, weight_global: torch.Tensor) -> torch.Tensor:
+    """The torch implementation (the reference; CUDA)."""
     plans = skeleton.cached("analytic_init_plan", lambda: _plan(skeleton))
     dt, dev = target_local.dtype, target_local.device
     batch = target_local.shape[:-2]

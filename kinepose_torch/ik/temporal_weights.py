@@ -101,10 +101,17 @@ def crossing_vectors(skeleton: Skeleton, pairs: torch.Tensor) -> torch.Tensor:
     """``(J, V)`` bool: loss vector ``v = (a, b)`` crosses joint ``j`` (``j`` rotates the one
     end relative to the other: ``j`` is on the chain path from ``a`` to ``b``, not its top).
 
+    Cached on the skeleton per ``pairs`` and device (do not modify the result).
+
     Args:
         skeleton: The chain.
         pairs: ``(V, 2)`` joint index pairs (local then global vectors).
     """
+    key = ("crossing_vectors", tuple(map(tuple, pairs.tolist())), str(pairs.device))
+    return skeleton.cached(key, lambda: _crossing(skeleton, key[1]).to(pairs.device))
+
+
+def _crossing(skeleton: Skeleton, pairs: tuple) -> torch.Tensor:
     j_n = skeleton.num_joints
     anc = [[False] * j_n for _ in range(j_n)]  # anc[x][j]: j is x or an ancestor of x
     for x in range(j_n):
@@ -112,14 +119,14 @@ def crossing_vectors(skeleton: Skeleton, pairs: torch.Tensor) -> torch.Tensor:
         while k >= 0:
             anc[x][k] = True
             k = skeleton.parents[k]
-    out = torch.zeros(j_n, pairs.shape[0], dtype=torch.bool)
-    for v, (a, b) in enumerate(pairs.tolist()):
+    out = [[False] * len(pairs) for _ in range(j_n)]
+    for v, (a, b) in enumerate(pairs):
         for j in range(j_n):
             # j moves b (a strict ancestor of b) but not a, or the other way round
             moves_b = anc[b][j] and j != b
             moves_a = anc[a][j] and j != a
-            out[j, v] = moves_b != moves_a
-    return out.to(pairs.device)
+            out[j][v] = moves_b != moves_a
+    return torch.tensor(out, dtype=torch.bool).reshape(j_n, len(pairs))
 
 
 def lag_motion_scale(directions: torch.Tensor, noise: torch.Tensor,

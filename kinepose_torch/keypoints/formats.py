@@ -23,6 +23,7 @@ The canonical layout is Human3.6M-17 (VideoPose3D / MotionBERT order), see
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -193,8 +194,21 @@ def list_formats() -> list[str]:
 
 
 def as_format(fmt: str | Path | KeypointFormat) -> KeypointFormat:
-    """A :class:`KeypointFormat` from itself, a built-in name or a YAML path."""
-    return fmt if isinstance(fmt, KeypointFormat) else load_keypoint_format(fmt)
+    """A :class:`KeypointFormat` from itself, a built-in name or a YAML path (a built-in
+    name is looked up once: no file-system calls on later calls but one ``exists``)."""
+    if isinstance(fmt, KeypointFormat):
+        return fmt
+    builtin = isinstance(fmt, str) and Path(fmt).suffix not in (".yaml", ".yml") and \
+        not os.path.exists(fmt)
+    if builtin and fmt in _BUILTIN_CACHE:
+        return _BUILTIN_CACHE[fmt]
+    out = load_keypoint_format(fmt)
+    if builtin:
+        _BUILTIN_CACHE[str(fmt)] = out
+    return out
+
+
+_BUILTIN_CACHE: dict[str, KeypointFormat] = {}  # built-in name -> parsed format
 
 
 def _is_torch(x: Any) -> bool:
