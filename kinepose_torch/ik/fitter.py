@@ -45,6 +45,7 @@ from ..keypoints.formats import (
     missing_for,
     to_canonical,
 )
+from .fast_eval import forward_nograd
 from .gaps import fill_gaps, observed_joints, observed_params
 from .initialization import analytic_init
 from .inputs import normalize_points, prepare_confidence, prepare_points
@@ -246,7 +247,7 @@ class KinePose(nn.Module):
                 params = self._patches(full, pre, lam, opts.patch_size, run, T)
 
         with torch.no_grad():
-            out = sk(params)
+            out = forward_nograd(sk, params)
             fl = frame_losses(full, params, positions=out.positions)
             final = dataclasses.replace(full, init=params, temporal_weight=lam if temporal
                                         else torch.zeros_like(lam))

@@ -18,6 +18,7 @@ Python loop over joints, batched over frames):
 from __future__ import annotations
 
 import importlib.util
+import math
 
 import numpy as np
 import roma
@@ -154,7 +155,7 @@ def _numba_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: to
 
     tabs = skeleton.cached("analytic_init_tables", lambda: _tables(skeleton))
     batch = target_local.shape[:-2]
-    n = int(np.prod(batch)) if batch else 1
+    n = math.prod(batch)
     l_n, a_n = target_local.shape[-2], target_global.shape[-2]
     ang = np.empty((n, skeleton.num_joints, 3))
     init_frames(_np64(target_local, (n, l_n, 3)), _np64(weight_local, (n, l_n)),

@@ -18,6 +18,7 @@ import torch
 
 from ..core.rotations import rotmat_to_rotvec, rotvec_to_rotmat, safe_norm
 from ..core.skeleton import Skeleton
+from .fast_eval import fast_eval_applies, forward_nograd, frame_losses_nograd
 from .losses import keypoint_directions, link_direction_loss, temporal_delta
 from .result import SolverOutput, SolverResult
 
@@ -159,8 +160,17 @@ def frame_losses(problem: IKProblem, params: torch.Tensor, squared: bool = False
     """``L_frame`` (Eq. 9) per frame, ``(B, M)``, for parameters ``(B, M, P)``.
 
     ``positions`` ``(B, M, J, 3)``: the FK of ``params`` when the caller already has it.
+    Without autograd on CPU (and numba installed) both run the kernels of
+    :mod:`.fast_eval` (the same values).
     """
-    pos = problem.skeleton(params).positions if positions is None else positions
+    sk = problem.skeleton
+    if fast_eval_applies(sk, params, positions, problem.target_local, problem.target_global,
+                         problem.weight_local, problem.weight_global):
+        pos = forward_nograd(sk, params).positions if positions is None else positions
+        return frame_losses_nograd(pos, problem.local_pairs, problem.global_pairs,
+                                   problem.target_local, problem.target_global,
+                                   problem.weight_local, problem.weight_global, squared)
+    pos = sk(params).positions if positions is None else positions
     return link_direction_loss(pos, problem.local_pairs, problem.global_pairs,
                                problem.target_local, problem.target_global, problem.weight_local,
                                problem.weight_global, squared)

@@ -35,13 +35,15 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..core.rotations import angle_between
 from ..core.skeleton import Skeleton
 from ..keypoints.formats import KeypointFormat
+from .fast_eval import forward_nograd
 from .fitter import REFERENCE_SPEED, KinePose
 from .initialization import analytic_init
-from .losses import motion_scale
+from .losses import keypoint_directions
 from .options import LMOptions
-from .problem import IKProblem, build_problem, frame_losses
+from .problem import IKProblem, frame_losses
 from .result import FitResult, StopReason
 from .solvers.lm import solve_lm
 
@@ -85,6 +87,8 @@ class KinePoseStream:
         robust: IRLS rounds of each step (default 2), ``robust_iter`` their cap (default 4).
         history: Past frames of the motion-scale estimate (default 120).
         num_threads: torch threads while stepping (default 1; ``None`` keeps torch's).
+        root_temporal: the root's change in the temporal term, ``"relative"`` (default, as
+            offline) or ``"vector"`` (see :class:`~kinepose_torch.ik.problem.IKProblem`).
     Raises:
         ValueError: ``lag < 0``, ``window < lag + 1`` or a bad option.
     """
@@ -92,7 +96,8 @@ class KinePoseStream:
     def __init__(self, skeleton: Skeleton, *, lag: int = 0, window: int | None = None,
                  keypoint_format: str | KeypointFormat | None = None,
                  temporal_weight: float = 0.5, max_iter: int = 10, robust: int = 2,
-                 robust_iter: int = 4, history: int = 120, num_threads: int | None = 1):
+                 robust_iter: int = 4, history: int = 120, num_threads: int | None = 1,
+                 root_temporal: str = "relative"):
         if not isinstance(lag, int) or lag < 0:
             raise ValueError(f"lag: an int >= 0, got {lag!r}")
         window = max(4, lag + 2) if window is None else window
@@ -104,6 +109,9 @@ class KinePoseStream:
                             ("robust_iter", robust_iter, 0), ("history", history, 2)):
             if not isinstance(v, int) or v < lo:
                 raise ValueError(f"{name}: an int >= {lo}, got {v!r}")
+        if root_temporal not in ("relative", "vector"):
+            raise ValueError(f"root_temporal: 'relative' or 'vector', got {root_temporal!r}")
+        self.root_temporal = root_temporal
         self.model = KinePose(skeleton, keypoint_format)
         self.skeleton = skeleton
         self.lag, self.window, self.history = lag, window, history
@@ -111,7 +119,7 @@ class KinePoseStream:
         self.solver_options = LMOptions(max_iter=max_iter, robust=robust, robust_iter=robust_iter)
         self.num_threads = num_threads
         self.switch = 0.02  # rad of L_frame: analytic start instead of the warm one
-        self._targets: torch.Tensor | None = None
+        self._targets: tuple[torch.Tensor, torch.Tensor] | None = None  # keypoint pairs
         self.reset()
 
     def reset(self) -> None:
@@ -123,7 +131,11 @@ class KinePoseStream:
         self._anchor: torch.Tensor | None = None  # (B, P) frozen frame before the window
         self._anchor_link: torch.Tensor | None = None  # (B,) temporal link anchor -> window
         self._link = torch.zeros(0, 0, dtype=torch.bool)  # (B, n-1) links inside the window
-        self._dirs: deque = deque(maxlen=self.history)  # (B, L, 3) target directions
+        # motion scale (losses.motion_scale over the last `history` frames), kept as a ring
+        # of the last history - 1 per-frame steps (the median does not depend on their order)
+        self._last_dir: torch.Tensor | None = None  # (B, L, 3) newest target directions
+        self._steps: torch.Tensor | None = None  # (B, history - 1) per-frame steps, rad
+        self._n_steps = 0
         self._fl_prev: torch.Tensor | float = 0.0  # (B,) L_frame of the last newest frame
 
     @property
@@ -144,12 +156,14 @@ class KinePoseStream:
             ValueError: bad shape, or a batch size other than the stream's.
         """
         threads = torch.get_num_threads()
-        if self.num_threads is not None:
+        if self.num_threads is not None and self.num_threads != threads:
             torch.set_num_threads(self.num_threads)
         try:
-            return self._step(points, confidence)
+            with torch.no_grad():
+                return self._step(points, confidence)
         finally:
-            torch.set_num_threads(threads)
+            if torch.get_num_threads() != threads:
+                torch.set_num_threads(threads)
 
     def flush(self) -> list[StreamResult]:
         """The last ``lag`` frames (not yet returned), as refined as they get; the stream
@@ -224,12 +238,16 @@ class KinePoseStream:
                                  f"{tuple(conf.shape)}")
         kp, conf, names = self.model.canonical_keypoints(kp, conf, None)
         if self._targets is None:
-            self._targets = sk.target_indices(names)
-        prob = build_problem(sk, kp[:, None], self._targets,
-                             None if conf is None else conf[:, None])
-        self._data.append((prob.target_local, prob.target_global, prob.weight_local,
-                           prob.weight_global))
-        self._dirs.append(prob.target_local[:, 0])
+            tix = sk.target_indices(names)  # ValueError where a loss vector lacks a target
+            self._targets = (tix[sk.local_pairs], tix[sk.global_pairs])
+        tl, tg, wl, wg = keypoint_directions(kp[:, None], *self._targets,
+                                             None if conf is None else conf[:, None])
+        prob = IKProblem(skeleton=sk, local_pairs=sk.local_pairs, global_pairs=sk.global_pairs,
+                         target_local=tl, target_global=tg, weight_local=wl, weight_global=wg,
+                         init=sk.rest_params((b, 1), dt, dev),
+                         temporal_weight=kp.new_zeros(b))
+        self._data.append((tl, tg, wl, wg))
+        self._add_motion(tl[:, 0])
         has_data = (prob.weight_local.sum((1, 2)) + prob.weight_global.sum((1, 2))) > 0
 
         def analytic() -> torch.Tensor:
@@ -281,8 +299,7 @@ class KinePoseStream:
         sk = self.skeleton
         tl, tg, wl, wg = [torch.cat(list(parts), 1) for parts in zip(*self._data, strict=True)]
         b, n = x.shape[:2]
-        dirs = torch.stack(list(self._dirs), 1)  # (B, H, L, 3)
-        lam = self.temporal_weight * REFERENCE_SPEED / motion_scale(dirs)
+        lam = self.temporal_weight * REFERENCE_SPEED / self._motion_scale(x)
         if n == 1 and self._anchor is None:
             lam = torch.zeros_like(lam)
         tw = None
@@ -291,15 +308,34 @@ class KinePoseStream:
         prob = IKProblem(skeleton=sk, local_pairs=sk.local_pairs, global_pairs=sk.global_pairs,
                          target_local=tl, target_global=tg, weight_local=wl, weight_global=wg,
                          init=x, temporal_weight=lam, previous=self._anchor,
-                         previous_mask=self._anchor_link, temporal_weights=tw)
+                         previous_mask=self._anchor_link, temporal_weights=tw,
+                         root_temporal=self.root_temporal)
         return solve_lm(prob, self.solver_options).params
+
+    def _add_motion(self, directions: torch.Tensor) -> None:
+        """Record the newest frame's target directions ``(B, L, 3)`` for the motion scale."""
+        if self._last_dir is not None and self.history > 1:
+            if self._steps is None:
+                self._steps = directions.new_zeros(directions.shape[0], self.history - 1)
+            step = torch.nan_to_num(angle_between(directions, self._last_dir), nan=0.0)
+            self._steps[:, self._n_steps % (self.history - 1)] = step.mean(-1)
+            self._n_steps += 1
+        self._last_dir = directions
+
+    def _motion_scale(self, like: torch.Tensor, floor: float = 2e-3) -> torch.Tensor:
+        """:func:`~kinepose_torch.ik.losses.motion_scale` of the last ``history`` frames,
+        ``(B,)``: the median of their per-frame steps, floored."""
+        n = min(self._n_steps, self.history - 1)
+        if n == 0 or self._steps is None:
+            return like.new_full(like.shape[:1], floor)
+        return self._steps[:, :n].median(dim=-1).values.clamp_min(floor)
 
     def _result(self, frame: int, pos: int) -> StreamResult:
         sk = self.skeleton
         if self._x is None:
             raise RuntimeError("KinePoseStream: no frame stepped yet")
         x = self._x[:, pos]
-        out = sk(x)
+        out = forward_nograd(sk, x)
         tl, tg, wl, wg = self._data[pos]
         prob = IKProblem(skeleton=sk, local_pairs=sk.local_pairs, global_pairs=sk.global_pairs,
                          target_local=tl[:, 0], target_global=tg[:, 0], weight_local=wl[:, 0],

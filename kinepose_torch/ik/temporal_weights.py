@@ -174,7 +174,7 @@ def angle_variance(problem: IKProblem, params: torch.Tensor, noise: torch.Tensor
     from .solvers.lm_jacobian import LMLayout, lm_state
 
     b, m, p_n = params.shape
-    lay = LMLayout(problem)
+    lay = LMLayout.of(problem)
     tl = torch.cat([problem.target_local, problem.target_global], 2).to(params)
     w = torch.cat([problem.weight_local, problem.weight_global], 2).to(params)
     sw = torch.nan_to_num(w, nan=0.0).clamp_min(0).sqrt() / noise[:, None, :].to(params)

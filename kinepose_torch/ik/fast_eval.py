@@ -1,0 +1,100 @@
+"""Forward kinematics and ``L_frame`` without autograd, through numba where it pays.
+
+The fit pipeline evaluates the chain at a solution a few times per call (the solver's loss,
+the result's rotations and positions, the stream's basin test). For small batches the torch
+versions are dispatch-bound (~80 tensor operations per FK whatever the batch), so on CPU,
+with numba installed (the ``fast`` extra) and nothing that needs a gradient, they run the
+kernels of :mod:`.frame_kernels` (float64 inside, the caller's dtype out; tested equal to
+torch). Otherwise, and always on CUDA or under autograd, the torch implementation runs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from ..core.skeleton import FKOutput, Skeleton
+from .initialization import numba_init_available
+
+__all__ = ["fast_eval_applies", "forward_nograd", "frame_losses_nograd", "fk_tables"]
+
+
+def fast_eval_applies(skeleton: Skeleton, *tensors: torch.Tensor | None) -> bool:
+    """Whether the numba kernels may stand in for torch: numba present, CPU tensors, and no
+    gradient wanted (grad mode off, or no input nor the skeleton's offsets requiring one)."""
+    if not numba_init_available():
+        return False
+    need_grad = torch.is_grad_enabled() and (skeleton.rest_offsets.requires_grad or any(
+        t is not None and t.requires_grad for t in tensors))
+    return not need_grad and all(t is None or t.device.type == "cpu" for t in tensors)
+
+
+def fk_tables(sk: Skeleton) -> tuple:
+    """The FK kernel's tables (:mod:`.frame_kernels`), cached on the skeleton."""
+    def build() -> tuple:
+        def arr(t: torch.Tensor, dtype) -> np.ndarray:
+            return np.ascontiguousarray(t.detach().cpu().numpy().astype(dtype))
+
+        eax = np.array([["xyz".index(c) for c in o.lower()] for o in sk.euler_orders],
+                       dtype=np.int64).reshape(-1, 3)
+        intr = np.array([o.isupper() for o in sk.euler_orders], dtype=np.bool_)
+        return (np.array(sk.parents, dtype=np.int64), arr(sk.rest_local_rotations, np.float64),
+                arr(sk.rest_offsets, np.float64), arr(sk.param_index, np.int64),
+                arr(sk.fixed_values, np.float64), eax, intr, bool(sk.rotvec_root))
+
+    return sk.cached("fk_tables", build)
+
+
+def _np64(x: torch.Tensor, shape: tuple) -> np.ndarray:
+    return np.ascontiguousarray(x.detach().to(torch.float64).numpy().reshape(shape))
+
+
+def forward_nograd(skeleton: Skeleton, params: torch.Tensor) -> FKOutput:
+    """``skeleton(params)`` (local and global rotations, positions) for ``params (..., P)``,
+    by the numba kernel when :func:`fast_eval_applies`, else by torch."""
+    if params.shape[-1] != skeleton.num_params or not fast_eval_applies(skeleton, params):
+        return skeleton(params)
+    from .frame_kernels import fk_frames
+
+    lead = params.shape[:-1]
+    n, j_n = math.prod(lead), skeleton.num_joints
+    local, glob = np.empty((n, j_n, 3, 3)), np.empty((n, j_n, 3, 3))
+    pos = np.empty((n, j_n, 3))
+    fk_frames(_np64(params, (n, params.shape[-1])), fk_tables(skeleton), local, glob, pos)
+
+    def back(a: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(a).to(params.dtype).reshape(lead + a.shape[1:])
+
+    return FKOutput(local_rotations=back(local), global_rotations=back(glob),
+                    positions=back(pos))
+
+
+def frame_losses_nograd(positions: torch.Tensor, local_pairs: torch.Tensor,
+                        global_pairs: torch.Tensor, target_local: torch.Tensor,
+                        target_global: torch.Tensor, weight_local: torch.Tensor,
+                        weight_global: torch.Tensor, squared: bool = False) -> torch.Tensor:
+    """:func:`~kinepose_torch.ik.losses.link_direction_loss` ``(...)`` of ``positions (...,
+    J, 3)`` by the numba kernel (the caller checks :func:`fast_eval_applies`)."""
+    from .frame_kernels import frame_losses
+
+    lead = positions.shape[:-2]
+    n = math.prod(lead)
+    j_n, l_n, a_n = positions.shape[-2], local_pairs.shape[0], global_pairs.shape[0]
+    dt = positions.dtype
+    fi = torch.finfo(dt)
+    out = np.empty(n)
+
+    def wide(x: torch.Tensor, tail: tuple) -> torch.Tensor:
+        return x.expand(lead + tail)
+
+    frame_losses(_np64(positions, (n, j_n, 3)),
+                 np.ascontiguousarray(local_pairs.cpu().numpy()),
+                 np.ascontiguousarray(global_pairs.cpu().numpy()).reshape(-1, 2),
+                 _np64(wide(target_local, (l_n, 3)), (n, l_n, 3)),
+                 _np64(wide(target_global, (a_n, 3)), (n, a_n, 3)),
+                 _np64(wide(weight_local.to(dt), (l_n,)), (n, l_n)),
+                 _np64(wide(weight_global.to(dt), (a_n,)), (n, a_n)), bool(squared),
+                 float(fi.eps), float(fi.tiny) ** 0.5, out)
+    return torch.from_numpy(out).to(dt).reshape(lead)

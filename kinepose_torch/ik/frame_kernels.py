@@ -1,0 +1,138 @@
+"""Numba kernels of one frame's forward kinematics and ``L_frame`` (:mod:`.fast_eval`).
+
+The same computation as :meth:`~kinepose_torch.core.skeleton.Skeleton.forward` and
+:func:`~kinepose_torch.ik.losses.link_direction_loss`, frame by frame in float64 (tested
+equal to them, ``tests/test_fast_eval.py``): per joint the local reorientation (the root's
+rotation vector by Rodrigues, first order below 1e-6 as roma; Cardan angles in the joint's
+order), ``G_j = G_parent L_j R_j``, ``p_j = p_parent + G_parent o_j``; then per loss vector
+the angle ``atan2(|d x t|, d . t)`` and the weighted mean per group. For the small batches of
+a streaming step or a one-frame fit the torch versions cost some 80 tensor operations each
+whatever the batch. Importing this module needs ``numba`` (the ``fast`` extra).
+
+Tables (:func:`.fast_eval.fk_tables`): ``parents (J,)``, ``rest (J, 3, 3)`` rest local
+rotations, ``offsets (J, 3)``, ``pidx (J, 3)`` (parameter of each joint angle, ``P`` =
+none), ``fixed (J, 3)``, ``eax (J, 3)`` (axis of each Euler letter), ``intr (J,)``
+(intrinsic order), ``rotvec_root``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_jit = njit(cache=True, nogil=True, error_model="numpy")
+
+
+@_jit
+def _mm(a, b, out):
+    for i in range(3):
+        for k in range(3):
+            out[i, k] = a[i, 0] * b[0, k] + a[i, 1] * b[1, k] + a[i, 2] * b[2, k]
+
+
+@_jit
+def _elementary(axis, ang, out):
+    c, s = math.cos(ang), math.sin(ang)
+    out[:, :] = 0.0
+    if axis == 0:
+        out[0, 0], out[1, 1], out[1, 2], out[2, 1], out[2, 2] = 1.0, c, -s, s, c
+    elif axis == 1:
+        out[0, 0], out[0, 2], out[1, 1], out[2, 0], out[2, 2] = c, s, 1.0, -s, c
+    else:
+        out[0, 0], out[0, 1], out[1, 0], out[1, 1], out[2, 2] = c, -s, s, c, 1.0
+
+
+@_jit
+def _rodrigues(v, out):
+    th = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if th < 1e-6:
+        out[0, 0], out[0, 1], out[0, 2] = 1.0, -v[2], v[1]
+        out[1, 0], out[1, 1], out[1, 2] = v[2], 1.0, -v[0]
+        out[2, 0], out[2, 1], out[2, 2] = -v[1], v[0], 1.0
+        return
+    kx, ky, kz = v[0] / th, v[1] / th, v[2] / th
+    s, c = math.sin(th), math.cos(th)
+    t = 1.0 - c
+    out[0, 0], out[0, 1], out[0, 2] = 1 - (ky * ky + kz * kz) * t, kx * ky * t - kz * s, \
+        kx * kz * t + ky * s
+    out[1, 0], out[1, 1], out[1, 2] = kx * ky * t + kz * s, 1 - (kx * kx + kz * kz) * t, \
+        ky * kz * t - kx * s
+    out[2, 0], out[2, 1], out[2, 2] = kx * kz * t - ky * s, ky * kz * t + kx * s, \
+        1 - (kx * kx + ky * ky) * t
+
+
+@_jit
+def fk_frames(params, tabs, local, glob, pos):
+    """``local, glob (N, J, 3, 3)`` and ``pos (N, J, 3)`` of ``params (N, P)`` (float64)."""
+    parents, rest, offsets, pidx, fixed, eax, intr, rotvec_root = tabs
+    j_n, p_n = parents.shape[0], params.shape[1]
+    xyz = np.empty(3)
+    r = np.empty((4, 3, 3))
+    a = np.empty((3, 3))
+    for n in range(params.shape[0]):
+        x = params[n]
+        for j in range(j_n):
+            for k in range(3):
+                i = pidx[j, k]
+                xyz[k] = (x[i] if i < p_n else 0.0) + fixed[j, k]
+            if j == 0 and rotvec_root:
+                _rodrigues(xyz, local[n, j])
+            else:
+                _elementary(eax[j, 0], xyz[eax[j, 0]], r[0])
+                _elementary(eax[j, 1], xyz[eax[j, 1]], r[1])
+                _elementary(eax[j, 2], xyz[eax[j, 2]], r[2])
+                if intr[j]:
+                    _mm(r[0], r[1], r[3])
+                    _mm(r[3], r[2], local[n, j])
+                else:
+                    _mm(r[2], r[1], r[3])
+                    _mm(r[3], r[0], local[n, j])
+            _mm(rest[j], local[n, j], a)  # L_j R_j
+            p = parents[j]
+            if p < 0:
+                glob[n, j] = a
+                pos[n, j] = offsets[j]
+            else:
+                _mm(glob[n, p], a, glob[n, j])
+                g = glob[n, p]
+                o = offsets[j]
+                for k in range(3):
+                    pos[n, j, k] = pos[n, p, k] + g[k, 0] * o[0] + g[k, 1] * o[1] + \
+                        g[k, 2] * o[2]
+
+
+@_jit
+def _group_loss(pos, pairs, t, w, squared, eps, tiny_norm):
+    num = 0.0
+    den = 0.0
+    for v in range(pairs.shape[0]):
+        a, b = pairs[v, 0], pairs[v, 1]
+        d0 = pos[b, 0] - pos[a, 0]
+        d1 = pos[b, 1] - pos[a, 1]
+        d2 = pos[b, 2] - pos[a, 2]
+        c0 = d1 * t[v, 2] - d2 * t[v, 1]
+        c1 = d2 * t[v, 0] - d0 * t[v, 2]
+        c2 = d0 * t[v, 1] - d1 * t[v, 0]
+        sq = c0 * c0 + c1 * c1 + c2 * c2
+        cr = math.sqrt(sq) if sq > tiny_norm else 0.0
+        ang = math.atan2(cr, d0 * t[v, 0] + d1 * t[v, 1] + d2 * t[v, 2])
+        if squared:
+            ang = ang * ang
+        num += w[v] * ang
+        den += w[v]
+    return num / max(den, eps)
+
+
+@_jit
+def frame_losses(pos, local_pairs, global_pairs, tl, tg, wl, wg, squared, eps, tiny_norm,
+                 out):
+    """``L_frame`` ``out (N,)`` of positions ``pos (N, J, 3)`` against unit targets ``tl (N,
+    L, 3)``, ``tg (N, A, 3)`` with weights ``wl (N, L)``, ``wg (N, A)``; ``eps`` the weight-sum
+    floor and ``tiny_norm`` the squared-norm floor of the working dtype (as torch)."""
+    for n in range(pos.shape[0]):
+        loss = _group_loss(pos[n], local_pairs, tl[n], wl[n], squared, eps, tiny_norm)
+        if global_pairs.shape[0]:
+            loss += _group_loss(pos[n], global_pairs, tg[n], wg[n], squared, eps, tiny_norm)
+        out[n] = loss

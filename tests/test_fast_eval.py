@@ -1,0 +1,110 @@
+"""The numba FK and L_frame kernels (ik/fast_eval.py) against the torch implementation."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+import kinepose_torch as kp
+from kinepose_torch.ik.fast_eval import (
+    fast_eval_applies,
+    forward_nograd,
+    frame_losses_nograd,
+)
+from kinepose_torch.ik.initialization import numba_init_available
+from kinepose_torch.ik.losses import link_direction_loss
+from kinepose_torch.ik.problem import build_problem, frame_losses
+from tests.conftest import random_params
+
+needs_numba = pytest.mark.skipif(not numba_init_available(), reason="numba not installed")
+
+
+def _chain(orders: dict[str, str], dtype: torch.dtype):
+    from kinepose_torch.core.config import load_skeleton_config, parse_skeleton_config
+    from kinepose_torch.core.skeleton import Skeleton
+
+    d = load_skeleton_config("kinepose19").to_dict()
+    for j in d["joints"]:
+        j["euler"] = orders.get(j["name"], j["euler"])
+    return Skeleton(parse_skeleton_config(d), dtype=dtype)
+
+
+@needs_numba
+@pytest.mark.parametrize("orders", [{}, {"SpineLow": "ZXY", "SpineUp": "ZXY", "HipR": "yzx"}],
+                         ids=["kinepose19", "other_orders"])
+def test_fk_and_losses_equal_torch(orders, dtype, make_keypoints, gen):
+    sk = _chain(orders, dtype)
+    x = random_params(sk, (3, 40), gen, dtype=dtype)
+    x[0, 0, :3] = 1e-8  # the root's first-order branch
+    ref, got = sk(x), forward_nograd(sk, x)
+    tol = 1e-12 if dtype == torch.float64 else 1e-5
+    for name in ("local_rotations", "global_rotations", "positions"):
+        a, b = getattr(ref, name), getattr(got, name)
+        assert b.dtype == dtype and b.shape == a.shape
+        torch.testing.assert_close(b, a, rtol=0, atol=tol)
+    kpts = make_keypoints(sk, random_params(sk, (3, 40), gen).to(torch.float64)).to(dtype)
+    kpts[0, ::5, 13] = float("nan")
+    kpts[1, 3] = float("nan")
+    conf = torch.rand(kpts.shape[:-1], generator=gen, dtype=torch.float64).to(dtype)
+    t = sk.target_indices(list(kp.load_keypoint_format("h36m17").keypoints))
+    prob = build_problem(sk, kpts, t, conf)
+    for squared in (False, True):
+        want = link_direction_loss(ref.positions, prob.local_pairs, prob.global_pairs,
+                                   prob.target_local, prob.target_global, prob.weight_local,
+                                   prob.weight_global, squared)
+        have = frame_losses_nograd(ref.positions, prob.local_pairs, prob.global_pairs,
+                                   prob.target_local, prob.target_global, prob.weight_local,
+                                   prob.weight_global, squared)
+        torch.testing.assert_close(have, want, rtol=0, atol=tol)
+        with torch.no_grad():  # frame_losses takes the kernels here
+            torch.testing.assert_close(frame_losses(prob, x, squared), want, rtol=0,
+                                       atol=10 * tol)
+
+
+@needs_numba
+def test_autograd_keeps_torch(skeleton, gen):
+    """Where a gradient is wanted the torch path runs (and gives it)."""
+    x = random_params(skeleton, (2, 1), gen).requires_grad_()
+    assert not fast_eval_applies(skeleton, x)
+    out = forward_nograd(skeleton, x)
+    out.positions.sum().backward()
+    assert x.grad is not None and torch.isfinite(x.grad).all()
+    with torch.no_grad():
+        assert fast_eval_applies(skeleton, x)
+    assert fast_eval_applies(skeleton, x.detach())
+
+
+def test_fallback_without_numba(skeleton, gen, monkeypatch):
+    """Without numba the torch implementation runs, with the same values."""
+    import kinepose_torch.ik.initialization as ini
+
+    x = random_params(skeleton, (4,), gen)
+    ref = skeleton(x)
+    monkeypatch.setattr(ini, "_NUMBA", False)
+    assert not fast_eval_applies(skeleton, x)
+    got = forward_nograd(skeleton, x)
+    torch.testing.assert_close(got.positions, ref.positions, rtol=0, atol=0)
+    init_args = (torch.zeros(1, 13, 3, dtype=torch.float64), torch.zeros(1, 13,
+                 dtype=torch.float64), torch.zeros(1, 6, 3, dtype=torch.float64),
+                 torch.zeros(1, 6, dtype=torch.float64))
+    torch.testing.assert_close(ini.analytic_init(skeleton, *init_args),
+                               skeleton.rest_params((1,)))
+    with pytest.raises(ValueError, match="numba"):
+        ini.analytic_init(skeleton, *init_args, backend="numba")
+
+
+@needs_numba
+@pytest.mark.parametrize("mode", ["frame", "sequence"])
+def test_fit_same_with_and_without_kernels(mode, skeleton, make_keypoints, gen, monkeypatch):
+    """A fit through the kernels (init, FK, L_frame) equals the torch path's."""
+    import kinepose_torch.ik.initialization as ini
+
+    x = random_params(skeleton, (12,), gen, margin=0.1)
+    pts = make_keypoints(skeleton, x)
+    pts[4, 3] = float("nan")
+    model = kp.KinePose(skeleton)
+    fast = model.fit(pts, mode=mode)
+    monkeypatch.setattr(ini, "_NUMBA", False)
+    ref = model.fit(pts, mode=mode)
+    for name in ("params", "positions", "global_rotations", "frame_loss", "loss"):
+        torch.testing.assert_close(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-7)
