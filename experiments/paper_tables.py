@@ -25,6 +25,7 @@ Usage::
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from pathlib import Path
@@ -180,6 +181,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--dtype", choices=("float32", "float64"), default="float64")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-iter", type=int, default=None)
+    ap.add_argument("--fit", default="{}",
+                    help='extra KinePose.fit keywords as JSON, e.g. \'{"temporal": "paper"}\'')
     args = ap.parse_args(argv)
 
     torch.set_num_threads(args.threads)
@@ -192,6 +195,13 @@ def main(argv: list[str] | None = None) -> dict:
     per_group = 1 if args.quick else args.per_group
     out = Path(args.out)
     options = {} if args.max_iter is None else {"max_iter": args.max_iter}
+    try:
+        extra = json.loads(args.fit)
+    except json.JSONDecodeError as err:
+        raise SystemExit(f"--fit: not JSON ({err})") from None
+    if not isinstance(extra, dict):
+        raise SystemExit("--fit: expected a JSON object of fit keywords")
+    options.update(extra)
 
     def log(msg: str) -> None:
         print(msg, flush=True)

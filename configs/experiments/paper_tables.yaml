@@ -14,3 +14,4 @@ slsqp_seq: false                # also run slsqp in mode=sequence
 dtype: float64                  # float32 or float64
 threads: 2
 max_iter: null                  # solver iteration cap (null: the solver's)
+fit: "{}"                       # extra KinePose.fit keywords as JSON, e.g. '{"temporal": "paper"}'
