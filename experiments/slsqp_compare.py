@@ -43,6 +43,9 @@ def main(argv: list[str] | None = None) -> int:
     pts, gt = data.keypoints[:, :args.frames], data.gt_global_rotations[:, :args.frames]
     model = kp.KinePose(sk)
     methods = args.methods.split(",")
+    for method in methods:  # warm-up outside the timings (lazy imports, numba kernels' load)
+        for alg in args.algorithms.split(","):
+            model.fit(pts[:1, :2], method=method, **ALGORITHMS[alg])
     rows = []
     for alg in args.algorithms.split(","):
         for method in methods:
