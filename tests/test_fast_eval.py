@@ -13,7 +13,7 @@ from kinepose_torch.ik.fast_eval import (
 )
 from kinepose_torch.ik.initialization import numba_init_available
 from kinepose_torch.ik.losses import link_direction_loss
-from kinepose_torch.ik.problem import build_problem, frame_losses
+from kinepose_torch.ik.problem import build_problem, frame_losses, problem_loss
 from tests.conftest import random_params
 
 needs_numba = pytest.mark.skipif(not numba_init_available(), reason="numba not installed")
@@ -108,3 +108,37 @@ def test_fit_same_with_and_without_kernels(mode, skeleton, make_keypoints, gen, 
     ref = model.fit(pts, mode=mode)
     for name in ("params", "positions", "global_rotations", "frame_loss", "loss"):
         torch.testing.assert_close(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-7)
+
+
+@needs_numba
+@pytest.mark.parametrize("m", [1, 2, 5])
+@pytest.mark.parametrize("root_temporal", ["relative", "vector"])
+def test_problem_loss_temporal_equals_torch(m, root_temporal, skeleton, make_keypoints, gen):
+    """problem_loss with the temporal term (stitching, masks, per-joint and per-angle step
+    multipliers, both root terms): the kernel's value is torch's."""
+    import dataclasses
+
+    b = 4
+    x = random_params(skeleton, (b, m), gen)
+    x[..., :3] = x[..., :3] * 2.5  # roots near the wrap at pi
+    kpts = make_keypoints(skeleton, random_params(skeleton, (b, m), gen))
+    t = skeleton.target_indices(list(kp.load_keypoint_format("h36m17").keypoints))
+    base = build_problem(skeleton, kpts, t, temporal_weight=torch.tensor([0.3, 0.0, 1.0, 2.0],
+                                                                         dtype=torch.float64))
+    base = dataclasses.replace(base, root_temporal=root_temporal)
+    prev = random_params(skeleton, (b,), gen)
+    j_n = skeleton.num_joints
+    cases = [base, dataclasses.replace(base, previous=prev),
+             dataclasses.replace(base, previous=prev,
+                                 previous_mask=torch.tensor([True, False, True, False]))]
+    if m > 1:
+        tw = torch.rand(b, m - 1, j_n, generator=gen, dtype=torch.float64) * 3
+        tw3 = torch.rand(b, m - 1, 3 * j_n, generator=gen, dtype=torch.float64) * 3
+        cases += [dataclasses.replace(base, temporal_weights=tw),
+                  dataclasses.replace(base, previous=prev, temporal_weights=tw3)]
+    for prob in cases:
+        xg = x.clone().requires_grad_()
+        ref = problem_loss(prob, xg)  # autograd wanted: the torch path
+        with torch.no_grad():
+            got = problem_loss(prob, x)
+        torch.testing.assert_close(got, ref.detach(), rtol=0, atol=1e-12)

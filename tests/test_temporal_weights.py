@@ -126,6 +126,24 @@ def test_angle_variance_large_where_unobservable(sk, clip):
     assert float(var[0, 6, 3 * sk.index("AnkleL")]) == 0.0  # not a DOF
 
 
+def test_angle_variance_cholesky_equals_general_solve(sk, clip, monkeypatch):
+    """The diagonal of the inverse from the Cholesky factor is the general solve's (the
+    fallback where the factorisation fails)."""
+    kp = clip.keypoints[1:2].clone()
+    kp[0, 20, 12] = float("nan")
+    _, _, prob, _ = _dirs(sk, kp)
+    x, noise = clip.gt_params[1:2], torch.full((1, 19), 0.01, dtype=F64)
+    fast = angle_variance(prob, x, noise)
+    real = torch.linalg.cholesky_ex
+
+    def failing(a, **kw):
+        chol, info = real(a, **kw)
+        return chol, torch.ones_like(info)
+
+    monkeypatch.setattr(torch.linalg, "cholesky_ex", failing)
+    torch.testing.assert_close(fast, angle_variance(prob, x, noise), rtol=1e-9, atol=1e-12)
+
+
 def test_weights_strong_where_missing_weak_at_jumps(sk, clip):
     kp = clip.keypoints[1:2].clone()  # extended & bent: knees straighten within a frame
     kp[0, 14:16, 5] = float("nan")  # left knee keypoint lost for frames 14, 15

@@ -18,7 +18,8 @@ import torch
 from ..core.skeleton import FKOutput, Skeleton
 from .initialization import numba_init_available
 
-__all__ = ["fast_eval_applies", "forward_nograd", "frame_losses_nograd", "fk_tables"]
+__all__ = ["fast_eval_applies", "forward_nograd", "frame_losses_nograd", "fk_tables",
+           "temporal_energy_nograd"]
 
 
 def fast_eval_applies(skeleton: Skeleton, *tensors: torch.Tensor | None) -> bool:
@@ -98,3 +99,43 @@ def frame_losses_nograd(positions: torch.Tensor, local_pairs: torch.Tensor,
                  _np64(wide(weight_global.to(dt), (a_n,)), (n, a_n)), bool(squared),
                  float(fi.eps), float(fi.tiny) ** 0.5, out)
     return torch.from_numpy(out).to(dt).reshape(lead)
+
+
+def temporal_energy_nograd(skeleton: Skeleton, params: torch.Tensor,
+                           previous: torch.Tensor | None, previous_mask: torch.Tensor | None,
+                           temporal_weights: torch.Tensor | None, relative: bool
+                           ) -> torch.Tensor:
+    """``E_dTheta`` per problem ``(B,)`` as :func:`~kinepose_torch.ik.problem.problem_loss`
+    computes it (stitched to ``previous`` where ``previous_mask``, all problems when it is
+    None), by the numba kernel (the caller checks :func:`fast_eval_applies`).
+
+    Args:
+        skeleton: The chain.
+        params: ``(B, M, P)``.
+        previous: optional ``(B, P)`` frame before the patch; ``previous_mask`` ``(B,)``.
+        temporal_weights: optional ``(B, M-1, J)`` or ``(B, M-1, 3J)`` step multipliers.
+        relative: the root's change as its relative rotation (a ``"root"`` joint 0).
+    """
+    from .frame_kernels import temporal_energy
+
+    b, m = params.shape[:2]
+    j_n = skeleton.num_joints
+    angles = _np64(skeleton.params_to_angles(params), (b, m, j_n, 3))
+    if previous is None:
+        prev, use = np.zeros((b, j_n, 3)), np.zeros(b, dtype=np.bool_)
+    else:
+        prev = _np64(skeleton.params_to_angles(previous.to(params)), (b, j_n, 3))
+        use = (np.ones(b, dtype=np.bool_) if previous_mask is None
+               else np.ascontiguousarray(previous_mask.cpu().numpy().astype(np.bool_)))
+    has_tw = temporal_weights is not None and m > 1
+    if has_tw and temporal_weights is not None:
+        tw = temporal_weights.to(params)
+        tw = tw.reshape(b, m - 1, j_n, 3) if tw.shape[-1] == 3 * j_n else \
+            tw[..., None].expand(b, m - 1, j_n, 3)
+        tw_np = _np64(tw, (b, m - 1, j_n, 3))
+    else:
+        tw_np = np.ones((1, 1, 1, 1))
+    out = np.empty(b)
+    temporal_energy(angles, prev, use, bool(relative), tw_np, bool(has_tw),
+                    float(torch.finfo(params.dtype).tiny) ** 0.5, out)
+    return torch.from_numpy(out).to(params.dtype)

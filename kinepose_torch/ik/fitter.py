@@ -249,9 +249,12 @@ class KinePose(nn.Module):
         with torch.no_grad():
             out = forward_nograd(sk, params)
             fl = frame_losses(full, params, positions=out.positions)
-            final = dataclasses.replace(full, init=params, temporal_weight=lam if temporal
-                                        else torch.zeros_like(lam))
-            loss = problem_loss(final, params, frame_loss=fl)
+            if opts.mode == "sequence" and opts.method == "lm" and len(solves) == 1:
+                loss = solves[0].loss  # problem_loss of the solved problem at params
+            else:
+                final = dataclasses.replace(full, init=params, temporal_weight=lam if temporal
+                                            else torch.zeros_like(lam))
+                loss = problem_loss(final, params, frame_loss=fl)
         iters, conv, code = _tallies(solves, B, kp.device)
 
         def shaped(x: torch.Tensor, tail: int) -> torch.Tensor:

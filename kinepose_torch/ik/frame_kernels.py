@@ -136,3 +136,81 @@ def frame_losses(pos, local_pairs, global_pairs, tl, tg, wl, wg, squared, eps, t
         if global_pairs.shape[0]:
             loss += _group_loss(pos[n], global_pairs, tg[n], wg[n], squared, eps, tiny_norm)
         out[n] = loss
+
+
+@_jit
+def _log_rel(a, b, ra, rb, rel, out):
+    """``out = log(R(a) R(b)^T)`` (rotation vectors ``a``, ``b``; shortest arc, as roma)."""
+    _rodrigues(a, ra)
+    _rodrigues(b, rb)
+    for i in range(3):
+        for k in range(3):
+            rel[i, k] = ra[i, 0] * rb[k, 0] + ra[i, 1] * rb[k, 1] + ra[i, 2] * rb[k, 2]
+    a11, a12, a13 = rel[0, 0], rel[1, 0], rel[2, 0]  # Markley on A = R^T
+    a21, a22, a23 = rel[0, 1], rel[1, 1], rel[2, 1]
+    a31, a32, a33 = rel[0, 2], rel[1, 2], rel[2, 2]
+    d = (1 + a11 - a22 - a33, 1 + a22 - a33 - a11, 1 + a33 - a11 - a22, 1 + a11 + a22 + a33)
+    i = 0
+    for k in range(1, 4):
+        if d[k] > d[i]:
+            i = k
+    if i == 0:
+        q = (d[0], a12 + a21, a13 + a31, a23 - a32)
+    elif i == 1:
+        q = (a21 + a12, d[1], a23 + a32, a31 - a13)
+    elif i == 2:
+        q = (a31 + a13, a32 + a23, d[2], a12 - a21)
+    else:
+        q = (a23 - a32, a31 - a13, a12 - a21, d[3])
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sg = (1.0 if q[3] / n > 0 else -1.0) / n
+    x, y, z, w = q[0] * sg, q[1] * sg, q[2] * sg, q[3] * sg
+    half = math.atan2(math.sqrt(x * x + y * y + z * z), w)
+    scale = 2.0 * (1 + half * half / 6 + 7 * half ** 4 / 360 if abs(half) < 1e-4
+                   else half / math.sin(half))
+    out[0], out[1], out[2] = scale * x, scale * y, scale * z
+
+
+@_jit
+def temporal_energy(angles, prev, use_prev, relative, tw, has_tw, tiny_norm, out):
+    """``E_dTheta`` (Eq. 8) per problem, ``out (B,)``, of ``angles (B, M, J, 3)``: changes by
+    central differences (one-sided at the ends) over the frames, ``prev (B, J, 3)`` prepended
+    where ``use_prev``; the root's as the log of its relative rotation when ``relative``;
+    each frame's changes weighted by ``sqrt`` of the per-frame mean of the step multipliers
+    ``tw (B, M - 1, J, 3)`` when ``has_tw`` (1 for the previous frame)."""
+    b_n, m_n, j_n = angles.shape[0], angles.shape[1], angles.shape[2]
+    d = np.empty(3)
+    ra, rb, rel = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    for b in range(b_n):
+        up = 1 if use_prev[b] else 0
+        n = m_n + up
+        if n < 2:
+            out[b] = 0.0
+            continue
+        total = 0.0
+        for i in range(n):
+            hi, lo = min(i + 1, n - 1), max(i - 1, 0)
+            sc = 1.0 if i == 0 or i == n - 1 else 0.5
+            xa = prev[b] if (up and hi == 0) else angles[b, hi - up]
+            xb = prev[b] if (up and lo == 0) else angles[b, lo - up]
+            k = i - up  # patch frame of seq frame i (-1: the previous frame)
+            for j in range(j_n):
+                if j == 0 and relative:
+                    _log_rel(xa[0], xb[0], ra, rb, rel, d)
+                    for c in range(3):
+                        d[c] *= sc
+                else:
+                    for c in range(3):
+                        d[c] = (xa[j, c] - xb[j, c]) * sc
+                if has_tw and m_n > 1 and k >= 0:
+                    for c in range(3):
+                        if k == 0:
+                            w = tw[b, 0, j, c]
+                        elif k == m_n - 1:
+                            w = tw[b, m_n - 2, j, c]
+                        else:
+                            w = 0.5 * (tw[b, k, j, c] + tw[b, k - 1, j, c])
+                        d[c] *= math.sqrt(w)
+                sq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+                total += math.sqrt(sq) if sq > tiny_norm else 0.0
+        out[b] = total / n

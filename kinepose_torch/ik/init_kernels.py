@@ -170,7 +170,7 @@ def _jacobi_top(a, v):
             scale += a[i, i] * a[i, i]
             for k in range(i + 1, 4):
                 off += a[i, k] * a[i, k]
-        if off <= 1e-36 * scale or off == 0.0:
+        if off <= 1e-30 * scale:  # off-diagonal ~1e-15 of the diagonal: converged
             break
         for p in range(3):
             for q in range(p + 1, 4):

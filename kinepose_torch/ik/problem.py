@@ -18,7 +18,12 @@ import torch
 
 from ..core.rotations import rotmat_to_rotvec, rotvec_to_rotmat, safe_norm
 from ..core.skeleton import Skeleton
-from .fast_eval import fast_eval_applies, forward_nograd, frame_losses_nograd
+from .fast_eval import (
+    fast_eval_applies,
+    forward_nograd,
+    frame_losses_nograd,
+    temporal_energy_nograd,
+)
 from .losses import keypoint_directions, link_direction_loss, temporal_delta
 from .result import SolverOutput, SolverResult
 
@@ -196,6 +201,12 @@ def problem_loss(problem: IKProblem, params: torch.Tensor, squared: bool = False
     lam = problem.temporal_weight.to(params)
     if not bool((lam > 0).any()):
         return fl
+    sk = problem.skeleton
+    if fast_eval_applies(sk, params, problem.previous, problem.temporal_weights):
+        relative = sk.joint_types[0] == "root" and problem.root_temporal == "relative"
+        return fl + lam * temporal_energy_nograd(sk, params, problem.previous,
+                                                 problem.previous_mask,
+                                                 problem.temporal_weights, relative)
     energy = _energy(problem, params, None)
     if problem.previous is not None:
         stitched = _energy(problem, params, problem.previous.to(params))
@@ -241,12 +252,17 @@ def root_delta(rotations: torch.Tensor) -> torch.Tensor:
     Returns:
         ``(..., M, 3)`` radians (zeros for ``M < 2``).
     """
-    if rotations.shape[-3] < 2:
+    m = rotations.shape[-3]
+    if m < 2:
         return rotations.new_zeros(rotations.shape[:-1])
-    first = rotmat_to_rotvec(rotations[..., 1:2, :, :] @ rotations[..., 0:1, :, :].mT)
-    last = rotmat_to_rotvec(rotations[..., -1:, :, :] @ rotations[..., -2:-1, :, :].mT)
-    mid = 0.5 * rotmat_to_rotvec(rotations[..., 2:, :, :] @ rotations[..., :-2, :, :].mT)
-    return torch.cat([first, mid, last], -2)
+    # one batched log over the M relative rotations (frame m+1 vs m-1, clipped at the ends)
+    dev = rotations.device
+    hi = torch.arange(1, m + 1, device=dev).clamp_max(m - 1)
+    lo = torch.arange(-1, m - 1, device=dev).clamp_min(0)
+    rel = rotations.index_select(-3, hi) @ rotations.index_select(-3, lo).mT
+    half = torch.full((m, 1), 0.5, dtype=rotations.dtype, device=dev)
+    half[0], half[-1] = 1.0, 1.0
+    return rotmat_to_rotvec(rel) * half
 
 
 def rom_excess(params: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:

@@ -187,8 +187,14 @@ def angle_variance(problem: IKProblem, params: torch.Tensor, noise: torch.Tensor
     prior = torch.where(torch.isfinite(width), 12.0 / width.clamp_min(1e-6) ** 2, 0.0)
     dg = h.diagonal(dim1=-2, dim2=-1)
     reg = ridge * dg.mean(-1)[:, None] + prior + _VAR_FLOOR  # no data: variance <= 1e6
-    var_p = torch.linalg.solve(h + torch.diag_embed(reg), eye.expand_as(h))
-    var_p = torch.nan_to_num(var_p.diagonal(dim1=-2, dim2=-1), nan=1 / _VAR_FLOOR,
+    a = h + torch.diag_embed(reg)  # SPD: the diagonal of its inverse from its Cholesky factor
+    chol, info = torch.linalg.cholesky_ex(a)
+    if bool((info == 0).all()):
+        inv_l = torch.linalg.solve_triangular(chol, eye.expand_as(h), upper=False)
+        var_p = (inv_l * inv_l).sum(-2)  # diag(A^-1) = column sums of L^-1 squared
+    else:  # numerically indefinite somewhere: the general solve
+        var_p = torch.linalg.solve(a, eye.expand_as(h)).diagonal(dim1=-2, dim2=-1)
+    var_p = torch.nan_to_num(var_p, nan=1 / _VAR_FLOOR,
                              posinf=1 / _VAR_FLOOR).clamp(0, 1 / _VAR_FLOOR).to(params.dtype)
     var = var_p @ lay.angle_select.T  # (N, 3J): each Euler angle row its parameter
     var = torch.cat([var_p[:, :3], var[:, 3:]], -1)
