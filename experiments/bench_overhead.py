@@ -4,6 +4,9 @@ Rows (real VideoPose3D clip ``../shared/data/videopose3d_h36m17.npy``, a synthet
 absent; float32 input, one torch thread, ``backend="auto"``; best of ``--repeat`` after a
 warm-up; load average stated):
 
+CPU time (``time.process_time``, the process's own) is given beside the wall time: on a
+shared, loaded machine it is the closer estimate of a quiet machine's wall time.
+
 * ``short``: a 30-frame default fit (``mode="sequence"``), the same with
   ``root_temporal="vector"`` (the fused LM path while the fused kernels lack the relative
   root term), and one frame in frame mode.
@@ -76,14 +79,16 @@ def short(model, pts, repeat: int, log) -> list[dict]:
     rows = []
     for name, (x, kw) in _cases(pts).items():
         model.fit(x, **kw)  # warm-up
-        best = float("inf")
+        best = best_cpu = float("inf")
         for _ in range(repeat):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = model.fit(x, **kw)
             best = min(best, time.perf_counter() - t0)
+            best_cpu = min(best_cpu, time.process_time() - c0)
         rows.append({"what": name, "frames": x.shape[0], "ms": 1e3 * best,
-                     "objective": float(res.loss.mean())})
-        log(f"short {name:38s} {1e3 * best:9.2f} ms  objective {rows[-1]['objective']:.6f}")
+                     "cpu_ms": 1e3 * best_cpu, "objective": float(res.loss.mean())})
+        log(f"short {name:38s} {1e3 * best:9.2f} ms (CPU {1e3 * best_cpu:8.2f} ms)  "
+            f"objective {rows[-1]['objective']:.6f}")
     return rows
 
 
@@ -127,18 +132,22 @@ def stream(skeleton, pts, frames: int, log) -> list[dict]:
                 continue
             st.step(pts[0])  # warm-up
             st.reset()
-            times = []
+            times, cpu = [], []
             for t in range(min(frames, pts.shape[0])):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 st.step(pts[t])
                 times.append(time.perf_counter() - t0)
-            ms = 1e3 * np.array(times)
+                cpu.append(time.process_time() - c0)
+            ms, cms = 1e3 * np.array(times), 1e3 * np.array(cpu)
             rows.append({"root_temporal": root, "lag": lag, "window": st.window,
                          "median_ms": float(np.median(ms)),
-                         "p95_ms": float(np.percentile(ms, 95)), "max_ms": float(ms.max())})
+                         "p95_ms": float(np.percentile(ms, 95)), "max_ms": float(ms.max()),
+                         "cpu_median_ms": float(np.median(cms)),
+                         "cpu_p95_ms": float(np.percentile(cms, 95))})
             r = rows[-1]
             log(f"stream {root:8s} lag={lag} window={st.window}: median {r['median_ms']:.2f} "
-                f"ms, p95 {r['p95_ms']:.2f} ms, max {r['max_ms']:.2f} ms")
+                f"ms, p95 {r['p95_ms']:.2f} ms, max {r['max_ms']:.2f} ms (CPU median "
+                f"{r['cpu_median_ms']:.2f}, p95 {r['cpu_p95_ms']:.2f} ms)")
     return rows
 
 
@@ -171,12 +180,15 @@ def main(argv: list[str] | None = None) -> dict:
     log(f"load average before {report['load_before'][0]:.1f}, after "
         f"{report['load_after'][0]:.1f} ({os.cpu_count()} cores)")
     if "short" in report:
-        log(md_table(["what", "frames", "ms"], [[r["what"], r["frames"], f"{r['ms']:.2f}"]
-                                                 for r in report["short"]]))
+        log(md_table(["what", "frames", "ms", "CPU ms"],
+                     [[r["what"], r["frames"], f"{r['ms']:.2f}", f"{r['cpu_ms']:.2f}"]
+                      for r in report["short"]]))
     if "stream" in report:
-        log(md_table(["root_temporal", "lag", "window", "median ms", "p95 ms", "max ms"],
+        log(md_table(["root_temporal", "lag", "window", "median ms", "p95 ms", "max ms",
+                      "CPU median ms", "CPU p95 ms"],
                      [[r["root_temporal"], r["lag"], r["window"], f"{r['median_ms']:.2f}",
-                       f"{r['p95_ms']:.2f}", f"{r['max_ms']:.2f}"] for r in report["stream"]]))
+                       f"{r['p95_ms']:.2f}", f"{r['max_ms']:.2f}", f"{r['cpu_median_ms']:.2f}",
+                       f"{r['cpu_p95_ms']:.2f}"] for r in report["stream"]]))
     write_json(Path(args.out) / "bench_overhead.json", report)
     return report
 

@@ -142,3 +142,12 @@ def test_problem_loss_temporal_equals_torch(m, root_temporal, skeleton, make_key
         with torch.no_grad():
             got = problem_loss(prob, x)
         torch.testing.assert_close(got, ref.detach(), rtol=0, atol=1e-12)
+
+
+@needs_numba
+def test_torch_func_transforms_keep_torch(skeleton, gen):
+    """Under vmap (tensors without numpy storage) the torch path runs."""
+    x = random_params(skeleton, (3, 2), gen)
+    with torch.no_grad():
+        got = torch.func.vmap(lambda p: forward_nograd(skeleton, p).positions)(x)
+    torch.testing.assert_close(got, skeleton(x).positions, rtol=0, atol=1e-12)

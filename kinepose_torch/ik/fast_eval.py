@@ -23,13 +23,21 @@ __all__ = ["fast_eval_applies", "forward_nograd", "frame_losses_nograd", "fk_tab
 
 
 def fast_eval_applies(skeleton: Skeleton, *tensors: torch.Tensor | None) -> bool:
-    """Whether the numba kernels may stand in for torch: numba present, CPU tensors, and no
-    gradient wanted (grad mode off, or no input nor the skeleton's offsets requiring one)."""
-    if not numba_init_available():
+    """Whether the numba kernels may stand in for torch: numba present, CPU tensors, no
+    ``torch.func`` transform or compilation, and no gradient wanted (grad mode off, or no
+    input nor the skeleton's offsets requiring one)."""
+    if not numba_init_available() or _traced():
         return False
     need_grad = torch.is_grad_enabled() and (skeleton.rest_offsets.requires_grad or any(
         t is not None and t.requires_grad for t in tensors))
     return not need_grad and all(t is None or t.device.type == "cpu" for t in tensors)
+
+
+def _traced() -> bool:
+    """Inside ``torch.func`` transforms or ``torch.compile``: tensors without numpy storage."""
+    active = getattr(torch._C, "_are_functorch_transforms_active", None)
+    compiling = getattr(getattr(torch, "compiler", None), "is_compiling", None)
+    return bool((active is not None and active()) or (compiling is not None and compiling()))
 
 
 def fk_tables(sk: Skeleton) -> tuple:

@@ -39,8 +39,13 @@ def get_solver(method: str) -> Callable:
     """
     if method not in _SOLVERS:
         raise ValueError(f"method: unknown solver {method!r}; choose one of {METHODS}")
-    module, name = _SOLVERS[method]
-    return getattr(importlib.import_module(module, __name__), name)
+    if method not in _RESOLVED:  # import once (import_module costs ~0.1 ms per fit call)
+        module, name = _SOLVERS[method]
+        _RESOLVED[method] = getattr(importlib.import_module(module, __name__), name)
+    return _RESOLVED[method]
+
+
+_RESOLVED: dict[str, Callable] = {}
 
 
 def options_class(method: str) -> type:
