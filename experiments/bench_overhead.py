@@ -14,6 +14,9 @@ shared, loaded machine it is the closer estimate of a quiet machine's wall time.
   calls; cumulative ms per call, inflated by the profiler): input checks and format mapping,
   problem build, analytic init, adaptive temporal weights, LM solve, the rest (result
   assembly: FK of the answer, losses, tallies).
+* ``ops``: tensor operations dispatched per call (``torch.profiler`` ``aten::`` events,
+  nested included) of the three fits and of one stream step: the fixed cost in a unit the
+  machine's load does not change.
 * ``stream``: :class:`~kinepose_torch.KinePoseStream` per-frame latency (median, p95, max
   over ``--frames`` frames after one warm-up step) per lag, default and
   ``root_temporal="vector"`` (where the stream has that option).
@@ -24,7 +27,7 @@ before the change, back to back on the same machine.
 
 Usage::
 
-    python experiments/bench_overhead.py [--sections short,stages,stream] [--repeat 5]
+    python experiments/bench_overhead.py [--sections short,stages,ops,stream] [--repeat 5]
         [--frames 300] [--out experiments/results]
 """
 
@@ -121,6 +124,28 @@ def stages(model, pts, calls: int, log) -> list[dict]:
     return rows
 
 
+def ops(model, pts, log) -> list[dict]:
+    """Tensor operations dispatched per call (``aten::`` events of ``torch.profiler``, nested
+    ones included): a measure of the fixed cost that the machine's load does not change."""
+    from torch.profiler import ProfilerActivity, profile
+
+    st = kp.KinePoseStream(model.skeleton)
+    for t in range(10):
+        st.step(pts[t])
+    cases = {name: (lambda x=x, kw=kw: model.fit(x, **kw))
+             for name, (x, kw) in _cases(pts).items()}
+    cases["stream step (lag 0)"] = lambda: st.step(pts[12])
+    rows = []
+    for name, fn in cases.items():
+        fn()
+        with profile(activities=[ProfilerActivity.CPU], record_shapes=False) as prof:
+            fn()
+        n = sum(1 for e in prof.events() if e.name.startswith("aten::"))
+        rows.append({"what": name, "aten_ops": n})
+        log(f"ops {name:38s} {n:7d} aten ops per call")
+    return rows
+
+
 def stream(skeleton, pts, frames: int, log) -> list[dict]:
     rows = []
     for root in ("relative", "vector"):
@@ -153,7 +178,7 @@ def stream(skeleton, pts, frames: int, log) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--sections", default="short,stages,stream")
+    ap.add_argument("--sections", default="short,stages,ops,stream")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--profile-calls", type=int, default=10)
     ap.add_argument("--frames", type=int, default=300, help="stream frames")
@@ -174,6 +199,8 @@ def main(argv: list[str] | None = None) -> dict:
         report["short"] = short(model, pts, args.repeat, log)
     if "stages" in sections:
         report["stages"] = stages(model, pts, args.profile_calls, log)
+    if "ops" in sections:
+        report["ops"] = ops(model, pts, log)
     if "stream" in sections:
         report["stream"] = stream(model.skeleton, pts, args.frames, log)
     report["load_after"] = os.getloadavg()
