@@ -19,6 +19,8 @@ from kinepose_torch.ik.temporal_weights import (
     crossing_vectors,
     direction_noise,
     lag_motion_scale,
+    local_motion,
+    moved_vectors,
     temporal_angle_weights,
 )
 
@@ -99,6 +101,47 @@ def test_crossing_vectors_kinepose19(sk):
     assert crossed_by(("Pelvis", "HipR")) == {"Pelvis"}
     assert crossed_by(("Pelvis", "WristL")) == {"Pelvis", "SpineLow", "SpineUp", "ClavicleL",
                                                 "ShoulderL", "ElbowL"}
+
+
+def test_moved_vectors_kinepose19(sk):
+    pairs = torch.cat([sk.local_pairs, sk.global_pairs])
+    moved = moved_vectors(sk, pairs)
+    names = sk.joint_names
+    vec = [(names[a], names[b]) for a, b in pairs.tolist()]
+
+    def turned_by(v):
+        return {names[j] for j in moved[:, vec.index(v)].nonzero()[:, 0].tolist()}
+
+    # the forearm hangs below the shoulder: the shoulder's twist turns it (not "crossing")
+    assert turned_by(("ElbowL", "WristL")) == {"Pelvis", "SpineLow", "SpineUp", "ClavicleL",
+                                               "ShoulderL", "ElbowL"}
+    assert turned_by(("KneeR", "AnkleR")) == {"Pelvis", "HipR", "KneeR"}
+    assert turned_by(("Pelvis", "HipR")) == {"Pelvis"}
+    assert bool((moved | crossing_vectors(sk, pairs) == moved).all())  # crossing => moved
+
+
+def test_local_motion_zero_in_noise_large_in_a_swing():
+    """White direction noise alone is (almost) never local motion; a fast turn of one
+    vector is, for the joints that turn it (upper median over their vectors)."""
+    g = torch.Generator().manual_seed(0)
+    b, m, v = 4, 60, 3
+    u = _unit(torch.tensor([1.0, 0.0, 0.0], dtype=F64) + 0.03 * torch.randn(b, m, v, 3,
+                                                                           generator=g,
+                                                                           dtype=F64))
+    noise = direction_noise(u)
+    ok = torch.ones(b, m, v, dtype=torch.bool)
+    moved = torch.tensor([[True, False, False], [True, True, False]])  # joint 1: 2 vectors
+    q = local_motion(u, noise, ok, moved, 9.0)
+    assert q.shape == (b, m - 1, 2) and float((q > 0).to(F64).mean()) < 0.01
+    ang = torch.zeros(m, dtype=F64)
+    ang[30:36] = torch.linspace(0.0, 3.0, 6, dtype=F64)  # 0.6 rad/frame
+    ang[36:] = 3.0
+    fast = u.clone()
+    fast[:, :, 1] = torch.stack([torch.cos(ang), torch.sin(ang), torch.zeros_like(ang)], -1)
+    q = local_motion(fast, direction_noise(fast), ok, moved, 9.0)
+    assert float(q[:, 31:34, 1].min()) > 0.1  # (0.6 rad/frame)^2 ~ 0.36, beyond the noise
+    assert float(q[:, 31:34, 0].max()) == 0.0  # joint 0 does not turn vector 1
+    assert float(q[:, 5:25].max()) == 0.0
 
 
 def _init(sk, prob):

@@ -12,17 +12,21 @@ estimates, from the target directions alone:
   median is robust to the occasional genuine jump (:func:`direction_noise`);
 * a **motion scale** noise does not inflate: lag-2 differences of the directions with their
   noise bias ``4 sigma^2`` removed, median over frames (:func:`lag_motion_scale`);
+* per step and joint, the **local motion** the keypoints show beyond their noise band
+  (:func:`local_motion`): a still stance and a fast swing in one clip need different scales;
 * per frame and angle, the **variance** the data leave (:func:`angle_variance`), from the
   Jacobian of the loss vectors, their confidence over their noise variance, and the ROM;
 
 and turns them into multipliers ``(B, M-1, 3J)`` of the temporal term per frame step and
-per-joint angle (:func:`temporal_angle_weights`): ``1 + kappa * var / s^2`` with ``var`` the
-variance the data alone leave for the angle (:func:`angle_variance`; the ROM as a prior) —
-strong where the data cannot tell (a straight limb's twist, noisy short links, low
-confidence, gaps), 1 where they can — and a data-driven Huber factor where a link genuinely
-jumps (a knee straightening within a frame, a swing), where the noise multiplier is dropped.
-The defaults (:data:`KAPPA`, :data:`CAP`, :data:`ROBUST_NOISE`) are those measured by
-``experiments/noise_benchmark.py``.
+per-joint angle (:func:`temporal_angle_weights`): ``1 + kappa * var / (s^2 + q)`` with
+``var`` the variance the data alone leave for the angle (:func:`angle_variance`; the ROM as
+a prior) and ``q`` the step's local squared speed — strong where the data cannot tell (a
+straight limb's twist, noisy short links, low confidence, gaps) and the motion is slow, 1
+where the data can tell (a bent limb) or the joint moves fast (a swing) — and a data-driven
+Huber factor where a link genuinely jumps (a knee straightening within a frame), where the
+noise multiplier is dropped. The defaults (:data:`KAPPA`, :data:`CAP`, :data:`ROBUST_NOISE`,
+:data:`LOCAL_SIGMAS`) are those measured by ``experiments/noise_benchmark.py`` and
+``experiments/fast_motion.py``.
 """
 
 from __future__ import annotations
@@ -38,11 +42,15 @@ __all__ = [
     "direction_noise",
     "robust_motion_scale",
     "crossing_vectors",
+    "moved_vectors",
+    "lag_motion_scale",
+    "local_motion",
     "angle_variance",
     "temporal_angle_weights",
     "KAPPA",
     "CAP",
     "ROBUST_NOISE",
+    "LOCAL_SIGMAS",
 ]
 
 _RAYLEIGH_MEDIAN = math.sqrt(2 * math.log(2))  # median of |x|, x ~ N(0, I_2)
@@ -50,6 +58,9 @@ _RAYLEIGH_MEDIAN = math.sqrt(2 * math.log(2))  # median of |x|, x ~ N(0, I_2)
 #: the data-to-motion variance ratio, the largest multiplier, and the robust rounds' chord
 #: floor in units of a vector's estimated noise (a Huber data term).
 KAPPA, CAP, ROBUST_NOISE = 1.0, 100.0, 4.0
+#: Detection threshold of local motion (:func:`local_motion`) in units of the noise variance
+#: of a difference; ``math.inf`` turns the local motion scale off (one clip-wide scale).
+LOCAL_SIGMAS = 9.0
 _VAR_FLOOR = 1e-6  # rad^-2 of information every parameter has (a variance cap of 1e6 rad^2)
 
 
@@ -150,6 +161,57 @@ def lag_motion_scale(directions: torch.Tensor, noise: torch.Tensor,
     return robust_motion_scale(sq, floor)
 
 
+def moved_vectors(skeleton: Skeleton, pairs: torch.Tensor) -> torch.Tensor:
+    """``(J, V)`` bool: joint ``j`` turns loss vector ``v = (a, b)`` (``j`` is a strict
+    ancestor of ``a`` or of ``b``: the vector crosses ``j`` or hangs below it).
+
+    Args:
+        skeleton: The chain.
+        pairs: ``(V, 2)`` joint index pairs.
+    """
+    j_n = skeleton.num_joints
+    out = torch.zeros(j_n, pairs.shape[0], dtype=torch.bool)
+    for v, (a, b) in enumerate(pairs.tolist()):
+        for x in (a, b):
+            k = skeleton.parents[x]
+            while k >= 0:
+                out[k, v] = True
+                k = skeleton.parents[k]
+    return out.to(pairs.device)
+
+
+def local_motion(directions: torch.Tensor, noise: torch.Tensor, ok: torch.Tensor,
+                 moved: torch.Tensor, sigmas: float, span: int = 3) -> torch.Tensor:
+    """Per step and joint, the squared speed of genuine motion that the keypoints show,
+    ``(B, M-1, J)`` (rad/frame)^2.
+
+    Per vector and step ``t``, the change over the ``span`` steps centred on it (clamped to
+    the clip), ``|u[t+1+h] - u[t-h]|^2`` with ``h = span // 2``: genuine motion grows with
+    the span, its noise stays ``4 sigma_v^2`` (mean). What lies beyond ``sigmas`` times that
+    noise, over ``span^2``, is the local squared speed; per joint the largest over the
+    vectors it turns (``moved``, :func:`moved_vectors`). 0 within the noise band.
+
+    Args:
+        directions: ``(B, M, V, 3)`` unit target directions.
+        noise: ``(B, V)`` direction noise (:func:`direction_noise`).
+        ok: ``(B, M, V)`` bool, observed vectors.
+        moved: ``(J, V)`` bool.
+        sigmas: detection threshold in units of the noise variance of a difference.
+        span: steps of the difference (odd).
+    """
+    m = directions.shape[1]
+    h = span // 2
+    t = torch.arange(m - 1, device=directions.device)
+    lo, hi = (t - h).clamp_min(0), (t + 1 + h).clamp_max(m - 1)
+    d = directions[:, hi] - directions[:, lo]  # (B, M-1, V, 3)
+    n_steps = (hi - lo).to(directions.dtype)[None, :, None]
+    q = ((d * d).sum(-1) - sigmas * 4 * noise[:, None, :] ** 2).clamp_min(0) / n_steps ** 2
+    q = torch.where(ok[:, hi] & ok[:, lo], q, torch.zeros_like(q))
+    qj = torch.where(moved[None, None], q[:, :, None, :], torch.nan)
+    return torch.nan_to_num(torch.nanquantile(qj, 0.5, dim=-1, interpolation="higher"),
+                            nan=0.0)
+
+
 def angle_variance(problem: IKProblem, params: torch.Tensor, noise: torch.Tensor,
                    ridge: float = 1e-9) -> torch.Tensor:
     """Per frame, the variance of each per-joint angle that the data alone leave, rad^2.
@@ -202,13 +264,16 @@ def angle_variance(problem: IKProblem, params: torch.Tensor, noise: torch.Tensor
 
 
 def temporal_angle_weights(problem: IKProblem, params: torch.Tensor, kappa: float = KAPPA,
-                           tau: float = 4.0, jump_sigmas: float = 3.0, cap: float = CAP
+                           tau: float = 4.0, jump_sigmas: float = 3.0, cap: float = CAP,
+                           local_sigmas: float | None = None
                            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Per-step, per-angle multipliers of the temporal term, the motion scale and the noise.
 
-    Per frame ``t`` and angle ``a``: ``m = min(1 + kappa * var_a(t) / s^2, cap)`` with
-    ``var`` from :func:`angle_variance` at ``params`` and ``s`` :func:`lag_motion_scale` (a
-    Bayesian smoother's ratio of the data's variance to the motion's). Per step and joint, a
+    Per step ``t -> t+1`` and angle ``a`` of joint ``j``: the mean over both frames of
+    ``min(1 + kappa * var_a / (s^2 + q_j(t)), cap)`` with ``var`` from :func:`angle_variance`
+    at ``params``, ``s`` :func:`lag_motion_scale` and ``q`` :func:`local_motion` (a Bayesian
+    smoother's ratio of the data's variance to the motion's, the motion's local where the
+    keypoints show fast motion). Per step and joint, a
     data-driven Huber factor ``h = min(1, thr_v / |u_v[t+1] - u_v[t]|)``, ``thr_v = tau * s +
     jump_sigmas * 2 sigma_v``, the lower median over the vectors that cross the joint
     (:func:`crossing_vectors`): a genuine jump (a knee straightening within a frame, a
@@ -222,6 +287,8 @@ def temporal_angle_weights(problem: IKProblem, params: torch.Tensor, kappa: floa
         tau: steps faster than ``tau * s`` (plus the noise band) weaken the term.
         jump_sigmas: width of the noise band of the jump test.
         cap: largest multiplier.
+        local_sigmas: threshold of :func:`local_motion` (default :data:`LOCAL_SIGMAS`,
+            read at call time; ``math.inf``: no local motion scale).
     Returns:
         ``(B, M-1, 3J)`` multipliers (>= 0), ``(B,)`` motion scale ``s`` (rad/frame) and
         ``(B, V)`` direction noise ``sigma_v`` (rad).
@@ -233,15 +300,21 @@ def temporal_angle_weights(problem: IKProblem, params: torch.Tensor, kappa: floa
     noise = direction_noise(u, w)  # (B, V)
     scale = lag_motion_scale(u, noise, w)  # (B,)
     var = angle_variance(problem, params, noise)  # (B, M, 3J)
-    mult = (1.0 + kappa * var / scale[:, None, None] ** 2).clamp(max=cap)
-    step = 0.5 * (mult[:, 1:] + mult[:, :-1])
+    sig_local = LOCAL_SIGMAS if local_sigmas is None else local_sigmas
+    ok = _valid(w)
+    both = ok[:, 1:] & ok[:, :-1]
+    jump = (u[:, 1:] - u[:, :-1]).norm(dim=-1)  # (B, M-1, V)
+    cross = crossing_vectors(sk, pairs).to(u.device)  # (J, V)
+    s2 = scale[:, None, None] ** 2
+    if math.isfinite(sig_local):
+        q = local_motion(u, noise, ok, moved_vectors(sk, pairs).to(u.device), sig_local)
+        s2 = s2 + q.repeat_interleave(3, -1)  # the step's motion scale, squared
+    step = 0.5 * ((1.0 + kappa * var[:, 1:] / s2).clamp(max=cap)
+                  + (1.0 + kappa * var[:, :-1] / s2).clamp(max=cap))
     if math.isfinite(tau):
-        cross = crossing_vectors(sk, pairs).to(u.device)  # (J, V)
-        jump = (u[:, 1:] - u[:, :-1]).norm(dim=-1)  # (B, M-1, V)
-        ok = _valid(w)
         thr = tau * scale[:, None, None] + jump_sigmas * 2 * noise[:, None, :]
         h = (thr / jump.clamp_min(1e-12)).clamp(max=1.0)
-        h = torch.where(ok[:, 1:] & ok[:, :-1], h, torch.ones_like(h))
+        h = torch.where(both, h, torch.ones_like(h))
         hj = torch.where(cross[None, None], h[:, :, None, :], torch.nan)
         hj = torch.nan_to_num(hj.nanmedian(dim=-1).values, nan=1.0)  # (B, M-1, J)
         hj = hj.repeat_interleave(3, -1)
