@@ -59,7 +59,7 @@ def test_bad_arguments(sk):
 def test_sequence_fit_follows_the_swing_under_noise():
     """Regression (issue 11): with 10 mm noise the default sequence fit left a forearm
     26 deg off in the swing's fastest frame (one clip-wide motion scale; frame fit: 5.8 deg);
-    with the local motion scale 5.6 deg."""
+    with the local motion scale 6.0 deg."""
     sk = load_skeleton("kinepose19", dtype=F64)
     c = fast_motion_clips(sk, torch.Generator().manual_seed(0), clips=1, noise_std=0.01)
     model = KinePose(load_skeleton("kinepose19", dtype=torch.float32))

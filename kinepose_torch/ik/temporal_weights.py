@@ -60,7 +60,7 @@ _RAYLEIGH_MEDIAN = math.sqrt(2 * math.log(2))  # median of |x|, x ~ N(0, I_2)
 KAPPA, CAP, ROBUST_NOISE = 1.0, 100.0, 4.0
 #: Detection threshold of local motion (:func:`local_motion`) in units of the noise variance
 #: of a difference; ``math.inf`` turns the local motion scale off (one clip-wide scale).
-LOCAL_SIGMAS = 9.0
+LOCAL_SIGMAS = 20.0
 _VAR_FLOOR = 1e-6  # rad^-2 of information every parameter has (a variance cap of 1e6 rad^2)
 
 
@@ -165,19 +165,25 @@ def moved_vectors(skeleton: Skeleton, pairs: torch.Tensor) -> torch.Tensor:
     """``(J, V)`` bool: joint ``j`` turns loss vector ``v = (a, b)`` (``j`` is a strict
     ancestor of ``a`` or of ``b``: the vector crosses ``j`` or hangs below it).
 
+    Cached on the skeleton per ``pairs`` and device (do not modify the result).
+
     Args:
         skeleton: The chain.
         pairs: ``(V, 2)`` joint index pairs.
     """
-    j_n = skeleton.num_joints
-    out = torch.zeros(j_n, pairs.shape[0], dtype=torch.bool)
-    for v, (a, b) in enumerate(pairs.tolist()):
+    key = ("moved_vectors", tuple(map(tuple, pairs.tolist())), str(pairs.device))
+    return skeleton.cached(key, lambda: _moved(skeleton, key[1]).to(pairs.device))
+
+
+def _moved(skeleton: Skeleton, pairs: tuple) -> torch.Tensor:
+    out = torch.zeros(skeleton.num_joints, len(pairs), dtype=torch.bool)
+    for v, (a, b) in enumerate(pairs):
         for x in (a, b):
             k = skeleton.parents[x]
             while k >= 0:
                 out[k, v] = True
                 k = skeleton.parents[k]
-    return out.to(pairs.device)
+    return out
 
 
 def local_motion(directions: torch.Tensor, noise: torch.Tensor, ok: torch.Tensor,
@@ -188,8 +194,12 @@ def local_motion(directions: torch.Tensor, noise: torch.Tensor, ok: torch.Tensor
     Per vector and step ``t``, the change over the ``span`` steps centred on it (clamped to
     the clip), ``|u[t+1+h] - u[t-h]|^2`` with ``h = span // 2``: genuine motion grows with
     the span, its noise stays ``4 sigma_v^2`` (mean). What lies beyond ``sigmas`` times that
-    noise, over ``span^2``, is the local squared speed; per joint the largest over the
-    vectors it turns (``moved``, :func:`moved_vectors`). 0 within the noise band.
+    noise, over ``span^2``, is the local squared speed; per joint the upper median over the
+    vectors it turns (``moved``, :func:`moved_vectors`: a swinging forearm speeds up its
+    elbow and shoulder, not the pelvis). 0 within the noise band. For white noise a false
+    detection has probability ``exp(-sigmas)`` per vector and step; lifter-like noise
+    (drift, which the second-difference ``sigma_v`` does not see) needs a wide band
+    (:data:`LOCAL_SIGMAS` = 20: at 9 its drift counts as motion, measured).
 
     Args:
         directions: ``(B, M, V, 3)`` unit target directions.
