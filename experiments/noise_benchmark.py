@@ -8,7 +8,9 @@ tall), drawn from a seeded generator, and are fitted with the whole-sequence LM 
 default of ``KinePose.fit``) under each temporal weighting:
 
 * ``adaptive`` — the default: per-frame, per-angle weights from the data-only variance,
-  noise-free motion scale, noise-aware robust floors (:mod:`kinepose_torch.ik.temporal_weights`);
+  noise-free motion scale (clip-wide, and per step and joint where the keypoints move
+  beyond their noise band), noise-aware robust floors
+  (:mod:`kinepose_torch.ik.temporal_weights`);
 * ``paper`` — the paper's uniform Eq. 8/10 term with lambda divided by the clip's median
   link-direction step (what ``fit`` did before).
 

@@ -11,7 +11,7 @@ from kinepose_torch import KinePose, load_skeleton
 from kinepose_torch.core.rotations import geodesic_angle
 from kinepose_torch.eval.metrics import far_jumps
 from kinepose_torch.eval.synthetic_keypoints import keypoints_from_fk
-from kinepose_torch.ik.continuity import far_jump_steps, stiffen
+from kinepose_torch.ik.continuity import far_jump_steps, repair_far_jumps, stiffen
 from kinepose_torch.ik.problem import build_problem
 from kinepose_torch.keypoints.formats import load_keypoint_format
 
@@ -117,3 +117,26 @@ def test_far_jump_steps_and_stiffen(sk64):
     assert raised == {"ElbowR", "ShoulderR", "WristR"}
     assert bool((w[0, 2:7, 3 * el:3 * el + 3] == 50.0).all())
     assert bool((w[0, :2] == 1).all()) and bool((w[0, 7:] == 1).all())
+
+
+def test_repair_keeps_a_solve_only_where_it_has_fewer_far_jumps(sk64):
+    p = sk64.rest_params((2, 4), dtype=F64).clone()
+    p[..., sk64.param_names.index("ElbowR.z")] = 1.0
+    kp, _ = _keypoints(sk64, p)
+    prob = build_problem(sk64, kp, sk64.target_indices(list(NAMES)))
+    prob.temporal_weights = torch.ones(2, 3, sk64.num_joints, dtype=F64)  # per joint
+    bad = p.clone()
+    bad[:, 2, sk64.param_names.index("ShoulderR.z")] = -2.0  # both sequences flip in frame 2
+    seen = []
+
+    def solve(trial):  # sequence 0: the clean motion; sequence 1: no better
+        seen.append(trial.temporal_weights)
+        return torch.stack([p[0], bad[1]])
+
+    out_prob, out = repair_far_jumps(prob, bad, solve, rounds=3)
+    assert len(seen) == 1 and seen[0].shape == (2, 3, 3 * sk64.num_joints)
+    assert torch.equal(out[0], p[0]) and torch.equal(out[1], bad[1])
+    tw = out_prob.temporal_weights
+    assert float(tw[0].max()) == 100.0 and float(tw[1].max()) == 1.0
+    with pytest.raises(ValueError, match="temporal_weights"):
+        repair_far_jumps(build_problem(sk64, kp, sk64.target_indices(list(NAMES))), p, solve)

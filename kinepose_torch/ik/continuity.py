@@ -8,13 +8,16 @@ a fit — a joint's global rotation turning more than ``rotation_deg`` while eac
 target links (the local loss vectors that start at it) turns less than ``link_deg``, the
 criterion of :func:`kinepose_torch.eval.metrics.far_jumps` — and :func:`stiffen` raises the
 temporal multipliers of that joint, its parent and its children around each of them, for
-another solve (``KinePose.fit`` in the adaptive sequence mode: up to
-:data:`REPAIR_ROUNDS` rounds, only where it finds a far jump).
+another solve; :func:`repair_far_jumps` runs up to :data:`REPAIR_ROUNDS` such rounds, only
+where it finds a far jump, and keeps a sequence's new solution only where it has fewer far
+jumps (``KinePose.fit`` in the adaptive sequence mode).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 
 import torch
 
@@ -22,12 +25,13 @@ from ..core.rotations import angle_between, geodesic_angle
 from ..core.skeleton import Skeleton
 from .problem import IKProblem
 
-__all__ = ["far_jump_steps", "stiffen", "STIFF_WINDOW", "STIFF_VALUE", "REPAIR_ROUNDS"]
+__all__ = ["far_jump_steps", "stiffen", "repair_far_jumps", "STIFF_WINDOW", "STIFF_VALUE",
+           "REPAIR_ROUNDS"]
 
 #: Steps on each side of a far jump whose multipliers :func:`stiffen` raises, the value they
 #: are raised to (the adaptive weights' cap), and how many detect-stiffen-solve rounds
 #: ``KinePose.fit`` runs at most.
-STIFF_WINDOW, STIFF_VALUE, REPAIR_ROUNDS = 5, 100.0, 3
+STIFF_WINDOW, STIFF_VALUE, REPAIR_ROUNDS = 2, 100.0, 3
 
 
 def far_jump_steps(problem: IKProblem, params: torch.Tensor, rotation_deg: float = 90.0,
@@ -83,3 +87,45 @@ def stiffen(weights: torch.Tensor, jumps: torch.Tensor, skeleton: Skeleton,
             sl = out[b, lo:hi, 3 * k:3 * k + 3]
             out[b, lo:hi, 3 * k:3 * k + 3] = sl.clamp_min(value)
     return out
+
+
+def repair_far_jumps(problem: IKProblem, params: torch.Tensor,
+                     solve: Callable[[IKProblem], torch.Tensor],
+                     rounds: int = REPAIR_ROUNDS) -> tuple[IKProblem, torch.Tensor]:
+    """Detect far jumps, stiffen around them, solve again; per sequence, keep the result only
+    where it has fewer far jumps (else stop for it).
+
+    Args:
+        problem: The temporal problem with its ``temporal_weights`` ``(B, M-1, 3J)``.
+        params: ``(B, M, P)`` its solution.
+        solve: Solves a problem (warm-started from its ``init``), returns ``(B, M, P)``.
+        rounds: At most this many solves.
+    Returns:
+        The problem with the weights kept per sequence, and the parameters.
+    Raises:
+        ValueError: ``problem.temporal_weights`` is None.
+    """
+    tw = problem.temporal_weights
+    if tw is None:
+        raise ValueError("problem.temporal_weights: needed (the adaptive weights)")
+    if tw.shape[-1] == problem.skeleton.num_joints:  # per joint -> per angle
+        tw = tw.repeat_interleave(3, -1)
+    jumps = far_jump_steps(problem, params)
+    count = jumps.sum((-1, -2))
+    for _ in range(rounds):
+        if not bool((count > 0).any()):
+            break
+        stiff = stiffen(tw, jumps, problem.skeleton)
+        trial = dataclasses.replace(problem, temporal_weights=stiff, init=params)
+        out = solve(trial)
+        new_jumps = far_jump_steps(trial, out)
+        new_count = new_jumps.sum((-1, -2))
+        better = new_count < count
+        if not bool(better.any()):
+            break
+        params = torch.where(better[:, None, None], out, params)
+        tw = torch.where(better[:, None, None], stiff, tw)
+        problem = dataclasses.replace(problem, temporal_weights=tw)
+        jumps = torch.where(better[:, None, None], new_jumps, torch.zeros_like(jumps))
+        count = torch.where(better, new_count, torch.zeros_like(count))
+    return problem, params

@@ -45,7 +45,7 @@ from ..keypoints.formats import (
     missing_for,
     to_canonical,
 )
-from .continuity import REPAIR_ROUNDS, far_jump_steps, stiffen
+from .continuity import REPAIR_ROUNDS, repair_far_jumps
 from .fast_eval import forward_nograd
 from .gaps import fill_gaps, observed_joints, observed_params
 from .initialization import analytic_init
@@ -244,13 +244,9 @@ class KinePose(nn.Module):
                                            robust_eps=ROBUST_NOISE * noise)
             if opts.mode == "sequence":
                 params = run(dataclasses.replace(full, init=pre, temporal_weight=lam))
-                for _ in range(REPAIR_ROUNDS if full.temporal_weights is not None else 0):
-                    jumps = far_jump_steps(full, params)  # adaptive: no isolated far jumps
-                    if not bool(jumps.any()) or full.temporal_weights is None:
-                        break
-                    full = dataclasses.replace(full, temporal_weights=stiffen(
-                        full.temporal_weights, jumps, sk))
-                    params = run(dataclasses.replace(full, init=params, temporal_weight=lam))
+                if full.temporal_weights is not None:  # adaptive: no isolated far jumps
+                    full, params = repair_far_jumps(full, params, lambda p: run(
+                        dataclasses.replace(p, temporal_weight=lam)), REPAIR_ROUNDS)
             else:
                 params = self._patches(full, pre, lam, opts.patch_size, run, T)
 
