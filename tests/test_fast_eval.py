@@ -151,3 +151,34 @@ def test_torch_func_transforms_keep_torch(skeleton, gen):
     with torch.no_grad():
         got = torch.func.vmap(lambda p: forward_nograd(skeleton, p).positions)(x)
     torch.testing.assert_close(got, skeleton(x).positions, rtol=0, atol=1e-12)
+
+
+@needs_numba
+def test_keypoint_directions_equal_torch(dtype, make_keypoints, skeleton, gen):
+    """Targets and weights from the kernel equal torch's: NaN and coincident keypoints,
+    confidences with NaN and negatives, any leading dims; infinite keypoints keep torch."""
+    from kinepose_torch.ik.losses import keypoint_directions
+
+    kpts = make_keypoints(skeleton, random_params(skeleton, (2, 5), gen)).to(dtype)
+    kpts[0, 1, 3] = float("nan")
+    kpts[0, 3, 5] = kpts[0, 3, 4]  # a zero-length vector
+    conf = torch.rand(kpts.shape[:-1], generator=gen, dtype=torch.float64).to(dtype)
+    conf[0, 0, 2], conf[1, 1, 6] = float("nan"), -0.5
+    t = skeleton.target_indices(list(kp.load_keypoint_format("h36m17").keypoints))
+    lk, gk = t[skeleton.local_pairs], t[skeleton.global_pairs]
+    tol = 1e-12 if dtype == torch.float64 else 1e-6
+    for c in (None, conf):
+        ref = keypoint_directions(kpts.clone().requires_grad_(), lk, gk,
+                                  None if c is None else c)
+        with torch.no_grad():
+            got = keypoint_directions(kpts, lk, gk, c)
+        for a, b in zip(got, ref, strict=True):
+            assert a.dtype == dtype and a.shape == b.shape
+            torch.testing.assert_close(a, b.detach(), rtol=0, atol=tol)
+    bad = kpts.clone()
+    bad[1, 2, 4, 0] = float("inf")  # an infinite coordinate: the torch path, as with grad
+    with torch.no_grad():
+        got = keypoint_directions(bad, lk, gk, conf)
+    ref = keypoint_directions(bad.requires_grad_(), lk, gk, conf)
+    for a, b in zip(got, ref, strict=True):
+        torch.testing.assert_close(a, b.detach(), rtol=0, atol=0, equal_nan=True)

@@ -144,3 +144,29 @@ def test_options_the_campaign_found_accepted(data):
                {"max_iter": float("nan")}, {"temporal_weight": True}):
         with pytest.raises(ValueError):
             model.fit(points, **kw)
+
+
+@pytest.mark.skipif(not __import__("kinepose_torch.ik.initialization", fromlist=["x"])
+                    .numba_init_available(), reason="numba not installed")
+def test_normalize_kernel_equals_torch(data, monkeypatch):
+    """The numba kernel of normalize_points gives the torch implementation's answer: far
+    offsets, huge and tiny scales, missing keypoints and frames, coincident frames."""
+    import kinepose_torch.ik.initialization as ini
+
+    _, pts, _ = data
+    g = torch.Generator().manual_seed(3)
+    x = torch.stack([pts, pts * 1e9 + 5e10, pts * 1e-9, pts + 1e4, pts.flip(0)])
+    x = x + 1e-3 * torch.randn(x.shape, generator=g, dtype=torch.float64)
+    x[0, 1, 3] = float("nan")
+    x[1, 2] = float("nan")
+    x[2, 0] = x[2, 0, :1]  # all keypoints of a frame coincide
+    x[3, :, :, 2] = float("nan")  # one axis never observed
+    for dtype in (torch.float64, torch.float32):
+        got = normalize_points(x.clone(), dtype)
+        with monkeypatch.context() as m:
+            m.setattr(ini, "_NUMBA", False)
+            ref = normalize_points(x.clone(), dtype)
+        assert got.dtype == dtype
+        torch.testing.assert_close(got, ref, rtol=1e-15, atol=0, equal_nan=True)
+    with pytest.raises(ValueError, match="coincide"):
+        normalize_points(torch.zeros(2, 3, 17, 3, dtype=torch.float64), torch.float32)

@@ -16,20 +16,26 @@ import numpy as np
 import torch
 
 from ..core.skeleton import FKOutput, Skeleton
-from .initialization import numba_init_available
+from .initialization import from_np, numba_init_available, to_np64
 
-__all__ = ["fast_eval_applies", "forward_nograd", "frame_losses_nograd", "fk_tables",
-           "temporal_energy_nograd"]
+__all__ = ["fast_eval_applies", "numba_applies", "forward_nograd", "frame_losses_nograd",
+           "fk_tables", "temporal_energy_nograd", "keypoint_directions_nograd",
+           "positions_nograd"]
 
 
 def fast_eval_applies(skeleton: Skeleton, *tensors: torch.Tensor | None) -> bool:
     """Whether the numba kernels may stand in for torch: numba present, CPU tensors, no
     ``torch.func`` transform or compilation, and no gradient wanted (grad mode off, or no
     input nor the skeleton's offsets requiring one)."""
+    return numba_applies(skeleton.rest_offsets, *tensors)
+
+
+def numba_applies(*tensors: torch.Tensor | None) -> bool:
+    """:func:`fast_eval_applies` for tensors alone (no skeleton)."""
     if not numba_init_available() or _traced():
         return False
-    need_grad = torch.is_grad_enabled() and (skeleton.rest_offsets.requires_grad or any(
-        t is not None and t.requires_grad for t in tensors))
+    need_grad = torch.is_grad_enabled() and any(t is not None and t.requires_grad
+                                                for t in tensors)
     return not need_grad and all(t is None or t.device.type == "cpu" for t in tensors)
 
 
@@ -56,8 +62,30 @@ def fk_tables(sk: Skeleton) -> tuple:
     return sk.cached("fk_tables", build)
 
 
-def _np64(x: torch.Tensor, shape: tuple) -> np.ndarray:
-    return np.ascontiguousarray(x.detach().to(torch.float64).numpy().reshape(shape))
+
+
+def positions_nograd(skeleton: Skeleton, params: torch.Tensor) -> np.ndarray:
+    """Joint positions ``(N, J, 3)`` float64 of ``params (..., P)`` (the FK kernel; the
+    caller checks :func:`fast_eval_applies`), for :func:`frame_losses_nograd`."""
+    return _fk_arrays(skeleton, params)[2]
+
+
+def _cast(x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """``x.to(dtype)`` where it changes anything (the values the torch path computes with)."""
+    return x if x.dtype == dtype else x.to(dtype)
+
+
+def _fk_arrays(skeleton: Skeleton, params: torch.Tensor
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local and global rotations and positions of ``params (..., P)`` as float64 arrays
+    ``(N, J, 3, 3)``, ``(N, J, 3, 3)``, ``(N, J, 3)`` (the numba kernel)."""
+    from .frame_kernels import fk_frames
+
+    n, j_n = math.prod(params.shape[:-1]), skeleton.num_joints
+    local, glob = np.empty((n, j_n, 3, 3)), np.empty((n, j_n, 3, 3))
+    pos = np.empty((n, j_n, 3))
+    fk_frames(to_np64(params, (n, params.shape[-1])), fk_tables(skeleton), local, glob, pos)
+    return local, glob, pos
 
 
 def forward_nograd(skeleton: Skeleton, params: torch.Tensor) -> FKOutput:
@@ -65,48 +93,48 @@ def forward_nograd(skeleton: Skeleton, params: torch.Tensor) -> FKOutput:
     by the numba kernel when :func:`fast_eval_applies`, else by torch."""
     if params.shape[-1] != skeleton.num_params or not fast_eval_applies(skeleton, params):
         return skeleton(params)
-    from .frame_kernels import fk_frames
-
     lead = params.shape[:-1]
-    n, j_n = math.prod(lead), skeleton.num_joints
-    local, glob = np.empty((n, j_n, 3, 3)), np.empty((n, j_n, 3, 3))
-    pos = np.empty((n, j_n, 3))
-    fk_frames(_np64(params, (n, params.shape[-1])), fk_tables(skeleton), local, glob, pos)
+    local, glob, pos = _fk_arrays(skeleton, params)
 
     def back(a: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(a).to(params.dtype).reshape(lead + a.shape[1:])
+        return from_np(a, params.dtype, lead + a.shape[1:])
 
     return FKOutput(local_rotations=back(local), global_rotations=back(glob),
                     positions=back(pos))
 
 
-def frame_losses_nograd(positions: torch.Tensor, local_pairs: torch.Tensor,
+def frame_losses_nograd(positions: torch.Tensor | np.ndarray, local_pairs: torch.Tensor,
                         global_pairs: torch.Tensor, target_local: torch.Tensor,
                         target_global: torch.Tensor, weight_local: torch.Tensor,
                         weight_global: torch.Tensor, squared: bool = False) -> torch.Tensor:
     """:func:`~kinepose_torch.ik.losses.link_direction_loss` ``(...)`` of ``positions (...,
-    J, 3)`` by the numba kernel (the caller checks :func:`fast_eval_applies`)."""
+    J, 3)`` by the numba kernel (the caller checks :func:`fast_eval_applies`); positions as
+    a float64 array ``(N, J, 3)`` (from the FK kernel) take the targets' leading dims and
+    dtype."""
     from .frame_kernels import frame_losses
 
-    lead = positions.shape[:-2]
+    if isinstance(positions, np.ndarray):
+        lead, dt, pos = target_local.shape[:-2], target_local.dtype, positions
+    else:
+        lead, dt = positions.shape[:-2], positions.dtype
+        pos = to_np64(positions, (math.prod(lead),) + positions.shape[-2:])
     n = math.prod(lead)
-    j_n, l_n, a_n = positions.shape[-2], local_pairs.shape[0], global_pairs.shape[0]
-    dt = positions.dtype
+    j_n, l_n, a_n = pos.shape[-2], local_pairs.shape[0], global_pairs.shape[0]
     fi = torch.finfo(dt)
     out = np.empty(n)
 
     def wide(x: torch.Tensor, tail: tuple) -> torch.Tensor:
         return x.expand(lead + tail)
 
-    frame_losses(_np64(positions, (n, j_n, 3)),
+    frame_losses(pos.reshape(n, j_n, 3),
                  np.ascontiguousarray(local_pairs.cpu().numpy()),
                  np.ascontiguousarray(global_pairs.cpu().numpy()).reshape(-1, 2),
-                 _np64(wide(target_local, (l_n, 3)), (n, l_n, 3)),
-                 _np64(wide(target_global, (a_n, 3)), (n, a_n, 3)),
-                 _np64(wide(weight_local.to(dt), (l_n,)), (n, l_n)),
-                 _np64(wide(weight_global.to(dt), (a_n,)), (n, a_n)), bool(squared),
+                 to_np64(wide(target_local, (l_n, 3)), (n, l_n, 3)),
+                 to_np64(wide(target_global, (a_n, 3)), (n, a_n, 3)),
+                 to_np64(wide(_cast(weight_local, dt), (l_n,)), (n, l_n)),
+                 to_np64(wide(_cast(weight_global, dt), (a_n,)), (n, a_n)), bool(squared),
                  float(fi.eps), float(fi.tiny) ** 0.5, out)
-    return torch.from_numpy(out).to(dt).reshape(lead)
+    return from_np(out, dt, lead)
 
 
 def temporal_energy_nograd(skeleton: Skeleton, params: torch.Tensor,
@@ -128,11 +156,11 @@ def temporal_energy_nograd(skeleton: Skeleton, params: torch.Tensor,
 
     b, m = params.shape[:2]
     j_n = skeleton.num_joints
-    angles = _np64(skeleton.params_to_angles(params), (b, m, j_n, 3))
+    angles = to_np64(skeleton.params_to_angles(params), (b, m, j_n, 3))
     if previous is None:
         prev, use = np.zeros((b, j_n, 3)), np.zeros(b, dtype=np.bool_)
     else:
-        prev = _np64(skeleton.params_to_angles(previous.to(params)), (b, j_n, 3))
+        prev = to_np64(skeleton.params_to_angles(previous.to(params)), (b, j_n, 3))
         use = (np.ones(b, dtype=np.bool_) if previous_mask is None
                else np.ascontiguousarray(previous_mask.cpu().numpy().astype(np.bool_)))
     has_tw = temporal_weights is not None and m > 1
@@ -140,10 +168,37 @@ def temporal_energy_nograd(skeleton: Skeleton, params: torch.Tensor,
         tw = temporal_weights.to(params)
         tw = tw.reshape(b, m - 1, j_n, 3) if tw.shape[-1] == 3 * j_n else \
             tw[..., None].expand(b, m - 1, j_n, 3)
-        tw_np = _np64(tw, (b, m - 1, j_n, 3))
+        tw_np = to_np64(tw, (b, m - 1, j_n, 3))
     else:
         tw_np = np.ones((1, 1, 1, 1))
     out = np.empty(b)
     temporal_energy(angles, prev, use, bool(relative), tw_np, bool(has_tw),
                     float(torch.finfo(params.dtype).tiny) ** 0.5, out)
-    return torch.from_numpy(out).to(params.dtype)
+    return from_np(out, params.dtype, (b,))
+
+
+def keypoint_directions_nograd(keypoints: torch.Tensor, local_keypoints: torch.Tensor,
+                               global_keypoints: torch.Tensor,
+                               confidence: torch.Tensor | None = None
+                               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """:func:`~kinepose_torch.ik.losses.keypoint_directions` by the numba kernel (the caller
+    checks :func:`numba_applies`): ``keypoints (..., K, 3)``, ``confidence (..., K)``."""
+    from .frame_kernels import keypoint_directions
+
+    lead, k_n = keypoints.shape[:-2], keypoints.shape[-2]
+    n, l_n, a_n = math.prod(lead), local_keypoints.shape[0], global_keypoints.shape[0]
+    dt = keypoints.dtype
+    fi = torch.finfo(dt)
+    tl, tg = np.empty((n, l_n, 3)), np.empty((n, a_n, 3))
+    wl, wg = np.empty((n, l_n)), np.empty((n, a_n))
+    conf = (np.zeros((1, 1)) if confidence is None
+            else to_np64(_cast(confidence, dt).expand(lead + (k_n,)), (n, k_n)))
+    keypoint_directions(to_np64(keypoints, (n, k_n, 3)), conf, confidence is not None,
+                        np.ascontiguousarray(local_keypoints.cpu().numpy()).reshape(-1, 2),
+                        np.ascontiguousarray(global_keypoints.cpu().numpy()).reshape(-1, 2),
+                        float(fi.max), float(fi.tiny), tl, tg, wl, wg)
+
+    def back(a: np.ndarray, tail: tuple) -> torch.Tensor:
+        return from_np(a, dt, lead + tail)
+
+    return back(tl, (l_n, 3)), back(tg, (a_n, 3)), back(wl, (l_n,)), back(wg, (a_n,))

@@ -214,3 +214,49 @@ def temporal_energy(angles, prev, use_prev, relative, tw, has_tw, tiny_norm, out
                 sq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
                 total += math.sqrt(sq) if sq > tiny_norm else 0.0
         out[b] = total / n
+
+
+@_jit
+def _unit_pair(kp, conf, a, b, fmax, tiny, t_out):
+    """Unit vector ``kp[b] - kp[a]`` into ``t_out`` (0 if of zero length); its weight."""
+    for c in range(3):
+        va, vb = kp[a, c], kp[b, c]
+        va = 0.0 if math.isnan(va) else min(max(va, -fmax), fmax)
+        vb = 0.0 if math.isnan(vb) else min(max(vb, -fmax), fmax)
+        t_out[c] = vb - va
+    n = math.sqrt(t_out[0] * t_out[0] + t_out[1] * t_out[1] + t_out[2] * t_out[2])
+    if n > 0:
+        den = max(n, tiny)
+        for c in range(3):
+            t_out[c] /= den
+    else:
+        t_out[:] = 0.0
+    nz = abs(t_out[0]) + abs(t_out[1]) + abs(t_out[2]) > 0
+    return conf[a] * conf[b] if nz else 0.0
+
+
+@_jit
+def keypoint_directions(kp, conf, has_conf, local_kp, global_kp, fmax, tiny, tl, tg, wl, wg):
+    """Unit target directions and weights of the loss vectors, ``tl (N, L, 3)``, ``tg (N, A,
+    3)``, ``wl (N, L)``, ``wg (N, A)``, from keypoints ``kp (N, K, 3)`` (NaN = missing;
+    infinities clipped to ``+-fmax`` as ``nan_to_num``) and, where ``has_conf``,
+    confidences ``conf (N, K)`` (NaN = 0, negatives 0); ``tiny`` the length floor."""
+    k_n = kp.shape[1]
+    c = np.empty(k_n)
+    for n in range(kp.shape[0]):
+        for k in range(k_n):
+            ok = math.isfinite(kp[n, k, 0]) and math.isfinite(kp[n, k, 1]) and \
+                math.isfinite(kp[n, k, 2])
+            if not ok:
+                c[k] = 0.0
+            elif has_conf:
+                v = conf[n, k]
+                c[k] = 0.0 if math.isnan(v) else min(max(v, 0.0), fmax)
+            else:
+                c[k] = 1.0
+        for v in range(local_kp.shape[0]):
+            wl[n, v] = _unit_pair(kp[n], c, local_kp[v, 0], local_kp[v, 1], fmax, tiny,
+                                  tl[n, v])
+        for v in range(global_kp.shape[0]):
+            wg[n, v] = _unit_pair(kp[n], c, global_kp[v, 0], global_kp[v, 1], fmax, tiny,
+                                  tg[n, v])

@@ -145,8 +145,22 @@ def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: 
     return _torch_init(skeleton, target_local, weight_local, target_global, weight_global)
 
 
-def _np64(x: torch.Tensor, shape: tuple) -> np.ndarray:
-    return np.ascontiguousarray(x.detach().to(torch.float64).numpy().reshape(shape))
+_NP_DTYPES = {torch.float32: np.float32, torch.float64: np.float64}
+
+
+def to_np64(x: torch.Tensor, shape: tuple) -> np.ndarray:
+    """A CPU tensor as a C-contiguous float64 array of ``shape`` (numpy casts and copies:
+    no tensor operation is dispatched for a tensor without grad)."""
+    a = (x.detach() if x.requires_grad else x).numpy()
+    return np.ascontiguousarray(a.reshape(shape), dtype=np.float64)
+
+
+def from_np(a: np.ndarray, dtype: torch.dtype, shape: tuple) -> torch.Tensor:
+    """A float64 array as a tensor of ``dtype`` and ``shape`` (cast by numpy)."""
+    a = a.reshape(shape)
+    if dtype in _NP_DTYPES:
+        return torch.from_numpy(np.ascontiguousarray(a, dtype=_NP_DTYPES[dtype]))
+    return torch.from_numpy(np.ascontiguousarray(a)).to(dtype)
 
 
 def _numba_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: torch.Tensor,
@@ -158,9 +172,9 @@ def _numba_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: to
     n = math.prod(batch)
     l_n, a_n = target_local.shape[-2], target_global.shape[-2]
     ang = np.empty((n, skeleton.num_joints, 3))
-    init_frames(_np64(target_local, (n, l_n, 3)), _np64(weight_local, (n, l_n)),
-                _np64(target_global, (n, a_n, 3)), _np64(weight_global, (n, a_n)), tabs, ang)
-    angles = torch.from_numpy(ang).to(target_local.dtype).reshape(batch + ang.shape[1:])
+    init_frames(to_np64(target_local, (n, l_n, 3)), to_np64(weight_local, (n, l_n)),
+                to_np64(target_global, (n, a_n, 3)), to_np64(weight_global, (n, a_n)), tabs, ang)
+    angles = from_np(ang, target_local.dtype, batch + ang.shape[1:])
     return skeleton.clamp_params(skeleton.angles_to_params(angles))
 
 

@@ -24,11 +24,15 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from .fast_eval import numba_applies
+
 __all__ = ["prepare_points", "normalize_points", "prepare_confidence"]
 
 _COINCIDENT = 1e-12  # relative spread below which a frame's keypoints count as one point
 _FAR = 16.0  # a centre this many spreads from the origin is subtracted
 _SCALE_EXP = 20  # spreads outside 2**+-20 are rescaled by a power of two
+_ALL_FLAT = ("points: in every frame all keypoints coincide (e.g. all zeros): no link "
+             "direction to fit")
 
 
 def _as_tensor(x, name: str, default_dtype: torch.dtype) -> torch.Tensor:
@@ -93,9 +97,19 @@ def normalize_points(x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
     than 16 spreads from the origin, and the points are divided by a power of two (exact)
     when their spread (largest deviation from the centre) is outside ``2**+-20``.
 
+    Without autograd on CPU (numba installed) the kernel of :mod:`.input_kernels` does the
+    same float64 arithmetic.
+
     Raises:
         ValueError: all keypoints coincide in every frame.
     """
+    if x.dtype == torch.float64 and x.dim() == 4 and numba_applies(x):
+        from .input_kernels import normalize
+
+        arr = np.array(x.detach().numpy(), dtype=np.float64, order="C")  # a copy
+        if normalize(arr, _COINCIDENT, _FAR, _SCALE_EXP):
+            raise ValueError(_ALL_FLAT)
+        return torch.from_numpy(arr).to(dtype)
     n = x.shape[0]
     flat = x.reshape(n, -1, 3)
     centre = flat.nanmedian(dim=1).values.nan_to_num(nan=0.0)  # (N, 3)
@@ -112,8 +126,7 @@ def normalize_points(x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
     within = (x - x.nanmean(dim=2, keepdim=True)).abs().nan_to_num(nan=0.0).amax(dim=(2, 3))
     flat_frame = within <= _COINCIDENT * rel  # (N, T)
     if bool(flat_frame.all()):
-        raise ValueError("points: in every frame all keypoints coincide (e.g. all zeros): "
-                         "no link direction to fit")
+        raise ValueError(_ALL_FLAT)
     x = torch.where(flat_frame[..., None, None], torch.full_like(x, float("nan")), x)
     return x.to(dtype)
 

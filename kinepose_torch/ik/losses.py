@@ -14,6 +14,7 @@ import torch
 from torch import nn
 
 from ..core.rotations import angle_between, safe_norm
+from .fast_eval import keypoint_directions_nograd, numba_applies
 
 if TYPE_CHECKING:
     from ..keypoints.formats import KeypointFormat
@@ -83,8 +84,13 @@ def keypoint_directions(keypoints: torch.Tensor, local_keypoints: torch.Tensor,
     Returns:
         ``target_local (..., L, 3)`` and ``target_global (..., A, 3)`` (unit; 0 where a
         vector is missing or of zero length), their weights ``(..., L)`` and ``(..., A)``
-        (0 there).
+        (0 there). Without autograd on CPU (numba installed) computed by the kernel of
+        :mod:`.fast_eval` (the same values).
     """
+    if keypoints.is_floating_point() and numba_applies(keypoints, local_keypoints, confidence) \
+            and not bool(torch.isinf(keypoints).any()):  # infinities: torch's own overflow
+        return keypoint_directions_nograd(keypoints, local_keypoints, global_keypoints,
+                                          confidence)
     valid = torch.isfinite(keypoints).all(-1)
     conf = valid.to(keypoints.dtype) if confidence is None else (
         torch.nan_to_num(confidence.to(keypoints.dtype), nan=0.0).clamp_min(0) * valid)

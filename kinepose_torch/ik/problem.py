@@ -14,6 +14,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from ..core.rotations import rotmat_to_rotvec, rotvec_to_rotmat, safe_norm
@@ -22,6 +23,7 @@ from .fast_eval import (
     fast_eval_applies,
     forward_nograd,
     frame_losses_nograd,
+    positions_nograd,
     temporal_energy_nograd,
 )
 from .losses import keypoint_directions, link_direction_loss, temporal_delta
@@ -171,7 +173,13 @@ def frame_losses(problem: IKProblem, params: torch.Tensor, squared: bool = False
     sk = problem.skeleton
     if fast_eval_applies(sk, params, positions, problem.target_local, problem.target_global,
                          problem.weight_local, problem.weight_global):
-        pos = forward_nograd(sk, params).positions if positions is None else positions
+        pos: torch.Tensor | np.ndarray
+        if positions is not None:
+            pos = positions
+        elif params.shape[:-1] == problem.target_local.shape[:-2]:
+            pos = positions_nograd(sk, params)  # float64 (N, J, 3), no tensor round trip
+        else:  # broadcasting leading dims: as a tensor
+            pos = forward_nograd(sk, params).positions
         return frame_losses_nograd(pos, problem.local_pairs, problem.global_pairs,
                                    problem.target_local, problem.target_global,
                                    problem.weight_local, problem.weight_global, squared)
