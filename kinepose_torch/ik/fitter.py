@@ -253,8 +253,8 @@ class KinePose(nn.Module):
         with torch.no_grad():
             out = forward_nograd(sk, params)
             fl = frame_losses(full, params, positions=out.positions)
-            if opts.mode == "sequence" and opts.method == "lm" and len(solves) == 1:
-                loss = solves[0].loss  # problem_loss of the solved problem at params
+            if opts.mode == "sequence" and opts.method == "lm":
+                loss = solves[-1].loss  # problem_loss of the last solved problem at params
             else:
                 final = dataclasses.replace(full, init=params, temporal_weight=lam if temporal
                                             else torch.zeros_like(lam))
