@@ -253,8 +253,11 @@ class KinePose(nn.Module):
         with torch.no_grad():
             out = forward_nograd(sk, params)
             fl = frame_losses(full, params, positions=out.positions)
-            if opts.mode == "sequence" and opts.method == "lm":
-                loss = solves[-1].loss  # problem_loss of the last solved problem at params
+            # one sequence solve (no far-jump re-solve, which keeps results per sequence):
+            # its loss is problem_loss of the final problem at params
+            if opts.mode == "sequence" and opts.method == "lm" and \
+                    len(solves) == 1 + int(opts.resolved_preoptimize):
+                loss = solves[-1].loss
             else:
                 final = dataclasses.replace(full, init=params, temporal_weight=lam if temporal
                                             else torch.zeros_like(lam))
