@@ -119,7 +119,7 @@ def test_far_jump_steps_and_stiffen(sk64):
     assert bool((w[0, :2] == 1).all()) and bool((w[0, 7:] == 1).all())
 
 
-def test_repair_keeps_a_solve_only_where_it_has_fewer_far_jumps(sk64):
+def test_repair_keeps_the_solve_with_fewest_far_jumps(sk64):
     p = sk64.rest_params((2, 4), dtype=F64).clone()
     p[..., sk64.param_names.index("ElbowR.z")] = 1.0
     kp, _ = _keypoints(sk64, p)
@@ -134,7 +134,7 @@ def test_repair_keeps_a_solve_only_where_it_has_fewer_far_jumps(sk64):
         return torch.stack([p[0], bad[1]])
 
     out_prob, out = repair_far_jumps(prob, bad, solve, rounds=3)
-    assert len(seen) == 1 and seen[0].shape == (2, 3, 3 * sk64.num_joints)
+    assert len(seen) == 3 and seen[0].shape == (2, 3, 3 * sk64.num_joints)  # seq 1 retried
     assert torch.equal(out[0], p[0]) and torch.equal(out[1], bad[1])
     tw = out_prob.temporal_weights
     assert float(tw[0].max()) == 100.0 and float(tw[1].max()) == 1.0

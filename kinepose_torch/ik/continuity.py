@@ -92,14 +92,15 @@ def stiffen(weights: torch.Tensor, jumps: torch.Tensor, skeleton: Skeleton,
 def repair_far_jumps(problem: IKProblem, params: torch.Tensor,
                      solve: Callable[[IKProblem], torch.Tensor],
                      rounds: int = REPAIR_ROUNDS) -> tuple[IKProblem, torch.Tensor]:
-    """Detect far jumps, stiffen around them, solve again; per sequence, keep the result only
-    where it has fewer far jumps (else stop for it).
+    """Detect far jumps, stiffen around them (cumulatively: a jump the stiffer term pushes
+    to a neighbouring step is held there in the next round), solve again; per sequence, the
+    solution with the fewest far jumps (the first on ties: no change without a gain).
 
     Args:
         problem: The temporal problem with its ``temporal_weights`` ``(B, M-1, 3J)``.
         params: ``(B, M, P)`` its solution.
         solve: Solves a problem (warm-started from its ``init``), returns ``(B, M, P)``.
-        rounds: At most this many solves.
+        rounds: At most this many solves (only while some sequence has a far jump).
     Returns:
         The problem with the weights kept per sequence, and the parameters.
     Raises:
@@ -112,20 +113,17 @@ def repair_far_jumps(problem: IKProblem, params: torch.Tensor,
         tw = tw.repeat_interleave(3, -1)
     jumps = far_jump_steps(problem, params)
     count = jumps.sum((-1, -2))
+    best_p, best_tw, best_c = params, tw, count
     for _ in range(rounds):
-        if not bool((count > 0).any()):
+        if not bool((best_c > 0).any()) or not bool(jumps.any()):
             break
-        stiff = stiffen(tw, jumps, problem.skeleton)
-        trial = dataclasses.replace(problem, temporal_weights=stiff, init=params)
-        out = solve(trial)
-        new_jumps = far_jump_steps(trial, out)
-        new_count = new_jumps.sum((-1, -2))
-        better = new_count < count
-        if not bool(better.any()):
-            break
-        params = torch.where(better[:, None, None], out, params)
-        tw = torch.where(better[:, None, None], stiff, tw)
-        problem = dataclasses.replace(problem, temporal_weights=tw)
-        jumps = torch.where(better[:, None, None], new_jumps, torch.zeros_like(jumps))
-        count = torch.where(better, new_count, torch.zeros_like(count))
-    return problem, params
+        tw = stiffen(tw, jumps, problem.skeleton)  # accumulates: a jump pushed aside is
+        trial = dataclasses.replace(problem, temporal_weights=tw, init=params)  # held too
+        params = solve(trial)
+        jumps = far_jump_steps(trial, params)
+        count = jumps.sum((-1, -2))
+        better = (count < best_c)[:, None, None]
+        best_p = torch.where(better, params, best_p)
+        best_tw = torch.where(better, tw, best_tw)
+        best_c = torch.where(better[:, 0, 0], count, best_c)
+    return dataclasses.replace(problem, temporal_weights=best_tw), best_p
