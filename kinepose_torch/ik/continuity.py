@@ -26,12 +26,17 @@ from ..core.skeleton import Skeleton
 from .problem import IKProblem
 
 __all__ = ["far_jump_steps", "stiffen", "repair_far_jumps", "STIFF_WINDOW", "STIFF_VALUE",
-           "REPAIR_ROUNDS"]
+           "REPAIR_ROUNDS", "REPAIR_LM_SCHEDULE"]
 
 #: Steps on each side of a far jump whose multipliers :func:`stiffen` raises, the value they
 #: are raised to (the adaptive weights' cap), and how many detect-stiffen-solve rounds
 #: ``KinePose.fit`` runs at most.
 STIFF_WINDOW, STIFF_VALUE, REPAIR_ROUNDS = 2, 100.0, 3
+#: LM schedule of a repair solve, which starts from the converged fit: 8 least-squares
+#: iterations and robust rounds of 4 (the default 20 + 3 x 8 doubled the cost of a clip with
+#: a far jump; on the 900-frame VideoPose3D clip this one gives 1.12 s instead of 1.50 s,
+#: link error 3.560 deg instead of 3.557, 0 far jumps either way).
+REPAIR_LM_SCHEDULE: dict = {"max_iter": 8, "robust_iter": 4}
 
 
 def far_jump_steps(problem: IKProblem, params: torch.Tensor, rotation_deg: float = 90.0,

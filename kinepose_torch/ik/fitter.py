@@ -45,7 +45,7 @@ from ..keypoints.formats import (
     missing_for,
     to_canonical,
 )
-from .continuity import REPAIR_ROUNDS, repair_far_jumps
+from .continuity import REPAIR_LM_SCHEDULE, REPAIR_ROUNDS, repair_far_jumps
 from .fast_eval import forward_nograd
 from .gaps import fill_gaps, observed_joints, observed_params
 from .initialization import analytic_init
@@ -245,8 +245,9 @@ class KinePose(nn.Module):
             if opts.mode == "sequence":
                 params = run(dataclasses.replace(full, init=pre, temporal_weight=lam))
                 if full.temporal_weights is not None:  # adaptive: no isolated far jumps
+                    short = REPAIR_LM_SCHEDULE if opts.method == "lm" else {}
                     full, params = repair_far_jumps(full, params, lambda p: run(
-                        dataclasses.replace(p, temporal_weight=lam)), REPAIR_ROUNDS)
+                        dataclasses.replace(p, temporal_weight=lam), **short), REPAIR_ROUNDS)
             else:
                 params = self._patches(full, pre, lam, opts.patch_size, run, T)
 
