@@ -6,14 +6,17 @@ import pytest
 import torch
 
 from kinepose_torch import Skeleton, load_skeleton, parse_skeleton_config
-from kinepose_torch.ik.problem import build_problem, problem_loss
-from kinepose_torch.ik.solvers.lbfgs import solve_lbfgs, take_problems
+from kinepose_torch.ik.problem import build_problem, frame_losses, problem_loss
+from kinepose_torch.ik.solvers.lbfgs import _Objective, solve_lbfgs, take_problems
+from kinepose_torch.ik.solvers.lbfgs_smooth import (
+    BlockPreconditioner,
+    smooth_loss,
+    smooth_residuals,
+)
+from kinepose_torch.ik.solvers.slsqp import solve_slsqp
 from tests.solver_cases import in_box, make_problem, mpjas
 
 torch.set_num_threads(2)
-
-
-
 
 
 @pytest.fixture(scope="module")
@@ -28,8 +31,8 @@ def frames(sk):
 
 def test_smooth_recovers_ground_truth(sk, frames):
     pr, gt = frames
-    out = solve_lbfgs(pr, smooth=True)
-    # measured: 1e-8 .. 2e-3 rad (one problem still creeping at 200 iterations)
+    out = solve_lbfgs(pr, smooth=True, smooth_iter=0, precondition="none")
+    # measured: 1e-3 .. 4e-3 rad (still creeping at 200 iterations)
     assert float(mpjas(sk, out.params, gt).mean()) < 5e-3
     assert float(out.loss.max()) < 1e-4
     assert in_box(sk, out.params)
@@ -42,7 +45,7 @@ def test_default_improves_and_stays_in_box(sk, frames):
     out = solve_lbfgs(pr)
     start = problem_loss(pr, pr.init)
     assert bool((out.loss < 0.05 * start).all())
-    assert float(mpjas(sk, out.params, gt).mean()) < 0.03  # measured 0.015
+    assert float(mpjas(sk, out.params, gt).mean()) < 0.03  # measured 0.020
     assert in_box(sk, out.params)
 
 
@@ -114,3 +117,78 @@ def test_tiny_chain_from_dict():
     out = solve_lbfgs(pr, smooth=True)
     assert float(out.loss[0]) < 1e-5 and in_box(sk, out.params)
     assert torch.allclose(sk(out.params).positions, kp, atol=1e-3)
+
+
+def test_new_options_are_validated(frames):
+    pr, _ = frames
+    for bad in ({"precondition": "gn"}, {"precondition": True}, {"dense_max": -1},
+                {"smooth_iter": -1}, {"smooth_iter": 1.5}, {"precondition_damping": 0.0},
+                {"atol": -1e-3}):
+        with pytest.raises(ValueError, match="LBFGSOptions." + next(iter(bad))):
+            solve_lbfgs(pr, **bad)
+
+
+def test_smooth_residuals_are_the_least_squares_cost(sk):
+    pr, gt = make_problem(sk, b=2, m=4, lam=0.3, prev=True, seed=11)
+    frame, temporal, offset = smooth_residuals(pr, pr.init)
+    assert frame.shape[:2] == (2, 4) and temporal.shape[:2] == (2, 4) and offset == -1
+    total = frame.pow(2).sum((1, 2)) + temporal.pow(2).sum((1, 2))
+    assert torch.allclose(smooth_loss(pr, pr.init), total)
+    # chordal frame term: 2 - 2 cos(angle) of the paper's angles, at any point
+    ang = frame_losses(pr, pr.init, squared=True).mean(-1)
+    assert torch.allclose(frame.pow(2).sum((1, 2)), ang, rtol=0.05)
+    # exact keypoints: no frame residual at the ground truth
+    assert float(smooth_residuals(pr, gt)[0].abs().max()) < 1e-10
+    # forward differences see a frame-to-frame zig-zag (a central difference would not)
+    still = pr.init[:, :1].expand(2, 4, -1).clone()
+    zig = still.clone()
+    zig[:, 1::2, 6] += 0.2  # KneeR.y
+    t0, t1 = smooth_residuals(pr, still)[1], smooth_residuals(pr, zig)[1]
+    assert float(t1[:, 1:].abs().sum()) > 0.1 + float(t0[:, 1:].abs().sum())
+
+
+def test_preconditioner_blocks_are_gauss_newton_blocks(sk):
+    # temporal, stitched to a previous frame for one problem only: the colouring must
+    # attribute every residual to the right frame
+    pr, _ = make_problem(sk, b=2, m=5, lam=0.5, prev=True, seed=2)
+    pr = dataclasses.replace(pr, previous_mask=torch.tensor([True, False]))
+    obj = _Objective(pr, 1.0, False, 1.0, least_squares=True)
+    u = obj.to_u(pr.init)
+    pre = BlockPreconditioner(obj.residuals, u, 5, sk.num_params, damping=1e-8)
+    p = sk.num_params
+    for b in range(2):
+        one = _Objective(pr.select(torch.tensor([b])), 1.0, False, 1.0, least_squares=True)
+
+        def flat(x, one=one):
+            f, t, _ = one.residuals(x[None])
+            return torch.cat([f.flatten(), t.flatten()])
+
+        jac = torch.autograd.functional.jacobian(flat, u[b])  # (R, n)
+        gn = 2 * jac.T @ jac
+        blocks = pre.chol[b] @ pre.chol[b].mT
+        for f in range(5):
+            ref = gn[f * p:(f + 1) * p, f * p:(f + 1) * p]
+            assert torch.allclose(blocks[f], ref, atol=1e-6 * float(ref.abs().max()) + 1e-12)
+
+
+def test_dense_and_limited_memory_paths(sk):
+    pr, gt = make_problem(sk, b=2, m=3, lam=0.05, prev=True, seed=7)
+    start = problem_loss(pr, pr.init)
+    for kw in ({"dense_max": 10}, {"smooth_iter": 20}):
+        out = solve_lbfgs(pr, max_iter=150, **kw)
+        assert in_box(sk, out.params), kw
+        assert bool((out.loss < 0.2 * start).all()), kw
+        assert float(mpjas(sk, out.params, gt).mean()) < 0.03, kw
+    out = solve_lbfgs(pr, max_iter=20, dense_max=10, precondition="all")  # H0 in L-BFGS
+    assert in_box(sk, out.params) and bool((out.loss < 0.5 * start).all())
+
+
+def test_frames_close_to_slsqp(sk):
+    """The default (smooth phase, preconditioned dense BFGS) against the SciPy reference on
+    the same one-frame problems: the paper's objective within 10 % (plus 1e-6 rad)."""
+    pr, gt = make_problem(sk, b=2, seed=4)
+    out = solve_lbfgs(pr)
+    ref = solve_slsqp(pr)
+    assert bool((out.loss <= 1.1 * ref.loss + 1e-6).all())
+    assert float(mpjas(sk, out.params, gt).mean()) <= 1.1 * float(
+        mpjas(sk, ref.params, gt).mean()) + 1e-4

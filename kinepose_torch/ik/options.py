@@ -312,9 +312,11 @@ class LBFGSOptions(OptionsBase):
     """Options of :func:`~kinepose_torch.ik.solvers.lbfgs.solve_lbfgs` (sigmoid-box L-BFGS).
 
     Attributes:
-        max_iter: Iteration limit per problem (>= 1; ``backend="torch"``: for the batch).
+        max_iter: Iteration limit per problem on the paper's objective (>= 1;
+            ``backend="torch"``: for the batch), after the ``smooth_iter`` first phase.
         history: L-BFGS memory ``m`` (>= 1); ``None``: dense BFGS, a ``(B, n, n)`` inverse
-            Hessian with ``n = M * P``.
+            Hessian with ``n = M * P``, where ``n <= dense_max``, else L-BFGS with memory
+            :data:`~kinepose_torch.ik.solvers.lbfgs.AUTO_MEMORY` (20).
         tol: Stop when an iteration lowers the objective by at most ``tol * |f|`` (>= 0);
             ``None``: ``1e-10`` in float64, ``1e-6`` in float32.
         margin: Widen each finite ROM range by this fraction on both sides before the
@@ -328,7 +330,29 @@ class LBFGSOptions(OptionsBase):
         max_ls: Line-search trials per iteration (>= 1).
         step0: Largest change of ``u`` on a first (steepest-descent) step (> 0).
         track_cost_history: Record every problem's objective after each iteration
-            (``backend="batched"`` only).
+            (``backend="batched"`` only; the smooth phase's objective first).
+        dense_max: Largest ``n = M * P`` solved by dense BFGS where ``history`` is None
+            (>= 0).
+        atol: A problem has converged once the paper's objective is at most ``atol``
+            radians (the smooth phase: ``atol**2``), (>= 0); ``None``: ``1e-9`` in float64,
+            ``1e-6`` in float32.
+        smooth_iter: Iterations of a first phase on the smooth least-squares counterpart of
+            the objective (chordal frame term, squared temporal changes: the LM's cost,
+            :mod:`~kinepose_torch.ik.solvers.lbfgs_smooth`), started from the problem's
+            init; the paper's objective follows from its answer (>= 0; 0: none).
+            ``None``: 50 for one-frame problems (frame mode, the pre-fit), 0 for temporal
+            ones (measured, ``experiments/slsqp_compare.py``: the smooth phase makes frame
+            fits 5x faster and more accurate, but temporal fits less accurate).
+        precondition: Start (L-)BFGS of one-frame problems (``"frames"``) or of all
+            (``"all"``) from the inverse of the per-frame blocks of the Gauss-Newton matrix
+            of the smooth objective (L-BFGS: ``H0`` of its two-loop recursion), recomputed
+            at the start of each phase (``backend="batched"`` only); ``"none"``: a scaled
+            identity. Each build costs ``3 P`` forward-mode passes (``P`` for one-frame
+            problems). Measured: it makes frame fits faster and more accurate, temporal
+            ones slower.
+        precondition_damping: Those blocks get ``precondition_damping`` times their mean
+            diagonal added (> 0): directions the loss does not see (a limb's twist) stay
+            finite.
     """
 
     max_iter: int = 200
@@ -342,6 +366,11 @@ class LBFGSOptions(OptionsBase):
     max_ls: int = 25
     step0: float = 0.1
     track_cost_history: bool = False
+    dense_max: int = 256
+    atol: float | None = None
+    smooth_iter: int | None = None
+    precondition: str = "frames"
+    precondition_damping: float = 1e-4
 
     _spec: ClassVar[dict[str, tuple]] = {
         "max_iter": _num("int", 1),
@@ -355,6 +384,11 @@ class LBFGSOptions(OptionsBase):
         "max_ls": _num("int", 1),
         "step0": _num("float", 0, strict=True),
         "track_cost_history": ("bool",),
+        "dense_max": _num("int", 0),
+        "atol": _num("float", 0, optional=True),
+        "smooth_iter": _num("int", 0, optional=True),
+        "precondition": ("choice", ("none", "frames", "all")),
+        "precondition_damping": _num("float", 0, strict=True),
     }
 
 

@@ -12,9 +12,21 @@ comparison).
 Bounds: ``x = lo' + (hi' - lo') sigmoid(u)`` on the ROM box widened by ``margin``, the loss
 evaluated at the point clamped into the true box plus ``penalty * excess**2``
 (:mod:`kinepose_torch.ik.solvers.bounds`). Outputs are always inside the true box.
+
+Phases and defaults (measured in ``experiments/slsqp_compare.py`` and
+``experiments/bench_lbfgs_sequence.py``): one-frame problems first run ``smooth_iter``
+iterations on the smooth least-squares counterpart of the objective
+(:mod:`~kinepose_torch.ik.solvers.lbfgs_smooth`: chordal, no kink at a zero angle), then the
+paper's objective from there, by dense BFGS started from the inverse of the Gauss-Newton
+matrix of the smooth objective (``precondition``). Problems of ``n = M * P <= dense_max``
+variables run dense BFGS, larger ones (whole sequences) L-BFGS with memory
+:data:`AUTO_MEMORY`, whose cost per iteration is linear in ``n``. A problem whose paper
+objective is at most ``atol`` (an exact fit) stops.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import torch
 
@@ -22,8 +34,14 @@ from ..options import LBFGSOptions
 from ..problem import IKProblem, problem_loss
 from ..result import SolverResult, StopReason
 from .bounds import box_penalty, box_to_sigmoid, sigmoid_to_box, widen_box
+from .lbfgs_smooth import BlockPreconditioner, Residuals, smooth_loss, smooth_residuals
 
-__all__ = ["solve_lbfgs", "take_problems", "LBFGSOptions"]
+__all__ = ["solve_lbfgs", "take_problems", "LBFGSOptions", "AUTO_MEMORY", "AUTO_SMOOTH_ITER"]
+
+#: L-BFGS memory where ``history`` is None and a problem has more than ``dense_max`` variables
+AUTO_MEMORY = 20
+#: Smooth first-phase iterations of one-frame problems where ``smooth_iter`` is None
+AUTO_SMOOTH_ITER = 50
 
 
 def take_problems(problem: IKProblem, index: torch.Tensor) -> IKProblem:
@@ -32,10 +50,15 @@ def take_problems(problem: IKProblem, index: torch.Tensor) -> IKProblem:
 
 
 class _Objective:
-    """Loss of ``u (k, n)`` for a sub-batch, with its gradient; counts evaluations."""
+    """Loss of ``u (k, n)`` for a sub-batch, with its gradient; counts evaluations.
 
-    def __init__(self, problem: IKProblem, margin: float, squared: bool, penalty: float):
+    ``least_squares``: the smooth objective of :mod:`.lbfgs_smooth` instead of the paper's.
+    """
+
+    def __init__(self, problem: IKProblem, margin: float, squared: bool, penalty: float,
+                 least_squares: bool = False):
         self.problem = problem
+        self.least_squares = least_squares
         self.shape = problem.init.shape[1:]
         self.lower, self.upper = problem.lower, problem.upper
         self.wlower, self.wupper = widen_box(self.lower, self.upper, margin)
@@ -58,7 +81,17 @@ class _Objective:
         sub = self.problem if index is None else self.problem.select(index)
         x = sigmoid_to_box(u.reshape((-1,) + tuple(self.shape)), self.wlower, self.wupper)
         clamped, excess = box_penalty(x, self.lower, self.upper)
-        return problem_loss(sub, clamped, squared=self.squared) + self.penalty * excess.sum(-1)
+        loss = (smooth_loss(sub, clamped) if self.least_squares
+                else problem_loss(sub, clamped, squared=self.squared))
+        return loss + self.penalty * excess.sum(-1)
+
+    def residuals(self, u: torch.Tensor) -> Residuals:
+        """:func:`.lbfgs_smooth.smooth_residuals` of all problems at ``u (B, n)``, the box
+        excess (times ``sqrt(penalty)``) appended to the frame residuals."""
+        x = sigmoid_to_box(u.reshape((-1,) + tuple(self.shape)), self.wlower, self.wupper)
+        clamped = box_penalty(x, self.lower, self.upper)[0]
+        frame, temporal, offset = smooth_residuals(self.problem, clamped)
+        return torch.cat([frame, self.penalty ** 0.5 * (x - clamped)], -1), temporal, offset
 
     def __call__(self, u: torch.Tensor, index: torch.Tensor | None = None
                  ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -76,9 +109,12 @@ class _Objective:
         return f, g
 
 
-def _two_loop(g: torch.Tensor, s: torch.Tensor, y: torch.Tensor, rho: torch.Tensor
-              ) -> torch.Tensor:
-    """Batched L-BFGS direction ``-H g`` from histories (newest last; ``rho = 0``: empty)."""
+def _two_loop(g: torch.Tensor, s: torch.Tensor, y: torch.Tensor, rho: torch.Tensor,
+              h0: Callable[[torch.Tensor], torch.Tensor] | None = None) -> torch.Tensor:
+    """Batched L-BFGS direction ``-H g`` from histories (newest last; ``rho = 0``: empty).
+
+    ``h0``: the initial inverse Hessian ``q -> H0 q`` (a preconditioner), scaled by
+    ``s^T y / y^T H0 y`` of the newest pair; None: the identity, scaled alike."""
     q = g.clone()
     m = s.shape[1]
     alpha = torch.zeros_like(rho)
@@ -86,10 +122,10 @@ def _two_loop(g: torch.Tensor, s: torch.Tensor, y: torch.Tensor, rho: torch.Tens
         alpha[:, i] = rho[:, i] * (s[:, i] * q).sum(-1)
         q = q - alpha[:, i, None] * y[:, i]
     sy = (s[:, -1] * y[:, -1]).sum(-1)
-    yy = (y[:, -1] * y[:, -1]).sum(-1)
+    yy = (y[:, -1] * (y[:, -1] if h0 is None else h0(y[:, -1]))).sum(-1)
     gamma = torch.where(rho[:, -1] > 0, sy / yy.clamp_min(torch.finfo(g.dtype).tiny),
                         torch.ones_like(sy))
-    r = gamma[:, None] * q
+    r = gamma[:, None] * (q if h0 is None else h0(q))
     for i in range(m):
         beta = rho[:, i] * (y[:, i] * r).sum(-1)
         r = r + (alpha[:, i] - beta)[:, None] * s[:, i]
@@ -129,14 +165,14 @@ def _wolfe(obj: _Objective, u, f, g, d, gd, t0, index, max_ls: int, c1=1e-4, c2=
     return t_acc, f_acc, g_acc, t_acc > 0
 
 
-def _bfgs_update(h: torch.Tensor, s: torch.Tensor, y: torch.Tensor, fresh: torch.Tensor
-                 ) -> torch.Tensor:
-    """Batched dense inverse-Hessian BFGS update ``(k, n, n)`` (fresh rows: scaled identity)."""
+def _bfgs_update(h: torch.Tensor, s: torch.Tensor, y: torch.Tensor, fresh: torch.Tensor,
+                 base: torch.Tensor) -> torch.Tensor:
+    """Batched dense inverse-Hessian BFGS update ``(k, n, n)`` (fresh rows start from
+    ``base (k, n, n)``, the identity or the preconditioner, scaled by ``s^T y / y^T base y``)."""
     sy = (s * y).sum(-1)
-    yy = (y * y).sum(-1)
-    eye = torch.eye(h.shape[-1], dtype=h.dtype, device=h.device)
+    yy = (y * (base @ y[..., None])[..., 0]).sum(-1)
     h = torch.where(fresh[:, None, None], (sy / yy.clamp_min(torch.finfo(h.dtype).tiny))
-                    [:, None, None] * eye, h)
+                    [:, None, None] * base, h)
     rho = 1.0 / sy.clamp_min(torch.finfo(h.dtype).tiny)
     hy = (h @ y[..., None])[..., 0]
     yhy = (y * hy).sum(-1)
@@ -147,9 +183,15 @@ def _bfgs_update(h: torch.Tensor, s: torch.Tensor, y: torch.Tensor, fresh: torch
 
 
 def _batched_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int | None,
-                   tol: float, gtol: float, max_ls: int, step0: float, track: bool = False):
+                   tol: float, gtol: float, max_ls: int, step0: float, track: bool = False,
+                   precond: BlockPreconditioner | None = None, atol: float = 0.0):
     """Returns ``u``, iterations ``(B,)``, converged ``(B,)``, failed ``(B,)`` (non-finite
-    start) and the objective history ``(B, L)`` (``(B, 0)`` unless ``track``)."""
+    start) and the objective history ``(B, L)`` (``(B, 0)`` unless ``track``). A problem
+    whose objective is at most ``atol`` has converged.
+
+    ``precond``: initial inverse Hessian (dense BFGS: its start and reset matrix; L-BFGS:
+    ``H0`` of the two-loop recursion); a preconditioned first step is tried at full length
+    (a Gauss-Newton step, capped at a change of 1 in ``u``)."""
     b, n = u.shape
     dev = u.device
     dense = history is None
@@ -160,13 +202,16 @@ def _batched_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int
     y_hist = u.new_zeros(b, m, n)
     rho = u.new_zeros(b, m)
     eye = torch.eye(n, dtype=u.dtype, device=dev)
-    hess = eye.expand(b if dense else 0, n, n).clone()  # dense BFGS only (else empty)
+    everyone = torch.arange(b, device=dev)
+    base = (eye.expand(b if dense else 0, n, n) if precond is None or not dense
+            else precond.dense(everyone))
+    hess = base.clone()  # dense BFGS only (else empty)
     fresh = torch.ones(b, dtype=torch.bool, device=dev)  # dense: H is an unscaled identity
     iters = torch.zeros(b, dtype=torch.long, device=dev)
     converged = torch.zeros(b, dtype=torch.bool, device=dev)
     eps = torch.finfo(u.dtype).eps
     failed = ~active
-    converged |= active & (g.abs().amax(-1) <= gtol)
+    converged |= active & ((g.abs().amax(-1) <= gtol) | (f <= atol))
     active &= ~converged
     hist = [f.clone()] if track else []
     for _ in range(max_iter):
@@ -176,21 +221,27 @@ def _batched_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int
         ua, fa, ga = u[idx], f[idx], g[idx]
         sa, ya, ra = s_hist[idx], y_hist[idx], rho[idx]
         if dense:
-            ha, fr = hess[idx], fresh[idx]
+            ha, fr, ba = hess[idx], fresh[idx], base[idx]
             d = -(ha @ ga[..., None])[..., 0]
         else:
-            d = _two_loop(ga, sa, ya, ra)
+            h0 = None if precond is None else (lambda q, i=idx: precond.apply(q, i))
+            d = _two_loop(ga, sa, ya, ra, h0)
         gd = (ga * d).sum(-1)
         restart = ~(gd < 0)
-        d = torch.where(restart[:, None], -ga, d)
-        gd = torch.where(restart, -(ga * ga).sum(-1), gd)
+        fallback = -ga if precond is None else -precond.apply(ga, idx)
+        d = torch.where(restart[:, None], fallback, d)
+        gd = torch.where(restart, (ga * fallback).sum(-1), gd)
+        steep = ~(gd < 0)  # (H0 is positive definite: only at this precision's limit)
+        d = torch.where(steep[:, None], -ga, d)
+        gd = torch.where(steep, -(ga * ga).sum(-1), gd)
         if dense:
             fr = fr | restart
             empty = fr
         else:
             ra = torch.where(restart[:, None], torch.zeros_like(ra), ra)
             empty = (ra == 0).all(-1)
-        t0 = torch.where(empty, (step0 / d.abs().amax(-1).clamp_min(eps)).clamp(max=1.0),
+        first = step0 if precond is None else 1.0
+        t0 = torch.where(empty, (first / d.abs().amax(-1).clamp_min(eps)).clamp(max=1.0),
                          torch.ones_like(fa))
         t, fn, gn, ok = _wolfe(obj, ua, fa, ga, d, gd, t0, idx, max_ls)
         s = t[:, None] * d
@@ -199,8 +250,8 @@ def _batched_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int
         upd = ok & (sy > eps * yy)
         if dense:
             fr = fr | ~ok  # failed step: forget the curvature estimate
-            hn = _bfgs_update(ha, s, y, fr)
-            ha = torch.where(upd[:, None, None], hn, torch.where(fr[:, None, None], eye, ha))
+            hn = _bfgs_update(ha, s, y, fr, ba)
+            ha = torch.where(upd[:, None, None], hn, torch.where(fr[:, None, None], ba, ha))
             hess[idx], fresh[idx] = ha, fr & ~upd
         else:
             ra = torch.where(~ok[:, None], torch.zeros_like(ra), ra)  # failed: drop memory
@@ -216,7 +267,7 @@ def _batched_lbfgs(obj: _Objective, u: torch.Tensor, max_iter: int, history: int
         small_f = ok & ((fa - fn) <= tol * torch.maximum(fa.abs(), fn.abs()))
         small_g = ok & (gn.abs().amax(-1) <= gtol)
         stalled = ~ok & empty  # no decrease even along -g: flat at this precision
-        stop = small_f | small_g | stalled
+        stop = small_f | small_g | stalled | (fn <= atol)
         converged[idx] = stop
         active[idx] = ~stop
         if track:
@@ -273,22 +324,40 @@ def solve_lbfgs(problem: IKProblem, options: LBFGSOptions | None = None, *,
     """
     opt = LBFGSOptions.from_kwargs(options, where="solve_lbfgs", **kwargs)
     problem.check_init()
-    tol = opt.tol
+    tol, atol = opt.tol, opt.atol
+    double = problem.init.dtype == torch.float64
     if tol is None:
-        tol = 1e-10 if problem.init.dtype == torch.float64 else 1e-6
+        tol = 1e-10 if double else 1e-6
+    if atol is None:
+        atol = 1e-9 if double else 1e-6
     obj = _Objective(problem, opt.margin, opt.smooth, opt.penalty)
+    lsq = _Objective(problem, opt.margin, False, opt.penalty, least_squares=True)
     init = problem.skeleton.clamp_params(torch.nan_to_num(problem.init.detach()))
-    u0 = obj.to_u(init)
-    history = None
+    u = obj.to_u(init)
+    n = u.shape[1]
+    memory = opt.history if opt.history is not None or n <= opt.dense_max else AUTO_MEMORY
+    smooth_iter = opt.smooth_iter
+    if smooth_iter is None:
+        smooth_iter = AUTO_SMOOTH_ITER if problem.frames == 1 else 0
+    phases = ([(lsq, smooth_iter)] if smooth_iter > 0 else []) + [(obj, opt.max_iter)]
+    iters = torch.zeros(u.shape[0], dtype=torch.long, device=u.device)
+    failed = torch.zeros(u.shape[0], dtype=torch.bool, device=u.device)
+    histories = []
     with torch.no_grad():
-        if opt.backend == "batched":
-            u, iters, conv, failed, history = _batched_lbfgs(
-                obj, u0.clone(), opt.max_iter, opt.history, tol, opt.gtol, opt.max_ls,
-                opt.step0, opt.track_cost_history)
-        else:
-            u, iters, conv = _torch_lbfgs(obj, u0, opt.max_iter, opt.history or u0.shape[1],
-                                          tol, opt.gtol)
-            failed = torch.zeros_like(conv)
+        for phase, cap in phases:
+            if opt.backend == "batched":
+                use = opt.precondition == "all" or (
+                    opt.precondition == "frames" and problem.frames == 1)
+                pre = (BlockPreconditioner(lsq.residuals, u, problem.frames, init.shape[-1],
+                                           opt.precondition_damping) if use else None)
+                u, it, conv, bad, hist = _batched_lbfgs(
+                    phase, u.clone(), cap, memory, tol, opt.gtol, opt.max_ls, opt.step0,
+                    opt.track_cost_history, pre, atol ** 2 if phase is lsq else atol)
+                failed, iters = failed | bad, iters + it
+                histories.append(hist)
+            else:
+                u, it, conv = _torch_lbfgs(phase, u, cap, memory or n, tol, opt.gtol)
+                iters = iters + it
         params = obj.to_params(u)
         loss = problem_loss(problem, params)
         start = problem_loss(problem, init)
@@ -299,10 +368,11 @@ def solve_lbfgs(problem: IKProblem, options: LBFGSOptions | None = None, *,
         failed = failed | ~torch.isfinite(loss)
         conv = conv & ~failed
     if stats is not None:
-        stats["evaluations"] = obj.calls
-        stats["problem_evaluations"] = obj.problem_evals
+        stats["evaluations"] = obj.calls + lsq.calls
+        stats["problem_evaluations"] = obj.problem_evals + lsq.problem_evals
     code = torch.where(conv, int(StopReason.CONVERGED), torch.where(
         failed, int(StopReason.FAILED), int(StopReason.MAX_ITER))).long()
     return SolverResult(params=params, loss=loss, iterations=iters, converged=conv,
                         stop_code=code,
-                        cost_history=history if opt.track_cost_history else None)
+                        cost_history=torch.cat(histories, -1) if opt.track_cost_history
+                        else None)
