@@ -75,10 +75,17 @@ def test_solver_result_defaults_and_labels():
 @pytest.mark.parametrize("method", ["lm", "lbfgs", "slsqp"])
 def test_max_iter_one_stops_on_max_iter(method, skeleton):
     problem, _ = make_problem(skeleton, b=2, noise=0.4)
-    out = get_solver(method)(problem, max_iter=1)
+    # lbfgs: max_iter caps the paper-objective phase; its smooth first phase (one-frame
+    # problems) is off here and counted on top of max_iter below
+    kw = {"smooth_iter": 0} if method == "lbfgs" else {}
+    out = get_solver(method)(problem, max_iter=1, **kw)
     assert out.stop_reason == ["max_iter", "max_iter"]
     rounds = 1 + (3 if method == "lm" else 0)  # lm: + its 3 robust rounds, 1 iteration each
     assert not bool(out.converged.any()) and bool((out.iterations == rounds).all())
+    if method == "lbfgs":
+        both = get_solver(method)(problem, max_iter=1, smooth_iter=3)
+        assert both.stop_reason == ["max_iter", "max_iter"]
+        assert bool((both.iterations >= 2).all()) and bool((both.iterations <= 4).all())
 
 
 def test_converged_when_allowed_to(skeleton):
@@ -111,7 +118,8 @@ def test_lm_max_damping(skeleton):
 def test_cost_history(method, skeleton):
     problem, _ = make_problem(skeleton, b=2, noise=0.3)
     solve = get_solver(method)
-    kw = {"robust": 0} if method == "lm" else {}
+    # lm: no robust rounds; lbfgs: no smooth first phase (its history would come first)
+    kw = {"lm": {"robust": 0}, "lbfgs": {"smooth_iter": 0}}.get(method, {})
     assert solve(problem, max_iter=5, **kw).cost_history is None
     out = solve(problem, max_iter=5, track_cost_history=True, **kw)
     h = out.cost_history
