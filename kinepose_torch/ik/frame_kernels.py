@@ -22,45 +22,9 @@ import math
 import numpy as np
 from numba import njit
 
+from .rotation_kernels import euler_to_rotmat, mm, relative_rotvec, rotvec_to_rotmat
+
 _jit = njit(cache=True, nogil=True, error_model="numpy")
-
-
-@_jit
-def _mm(a, b, out):
-    for i in range(3):
-        for k in range(3):
-            out[i, k] = a[i, 0] * b[0, k] + a[i, 1] * b[1, k] + a[i, 2] * b[2, k]
-
-
-@_jit
-def _elementary(axis, ang, out):
-    c, s = math.cos(ang), math.sin(ang)
-    out[:, :] = 0.0
-    if axis == 0:
-        out[0, 0], out[1, 1], out[1, 2], out[2, 1], out[2, 2] = 1.0, c, -s, s, c
-    elif axis == 1:
-        out[0, 0], out[0, 2], out[1, 1], out[2, 0], out[2, 2] = c, s, 1.0, -s, c
-    else:
-        out[0, 0], out[0, 1], out[1, 0], out[1, 1], out[2, 2] = c, -s, s, c, 1.0
-
-
-@_jit
-def _rodrigues(v, out):
-    th = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    if th < 1e-6:
-        out[0, 0], out[0, 1], out[0, 2] = 1.0, -v[2], v[1]
-        out[1, 0], out[1, 1], out[1, 2] = v[2], 1.0, -v[0]
-        out[2, 0], out[2, 1], out[2, 2] = -v[1], v[0], 1.0
-        return
-    kx, ky, kz = v[0] / th, v[1] / th, v[2] / th
-    s, c = math.sin(th), math.cos(th)
-    t = 1.0 - c
-    out[0, 0], out[0, 1], out[0, 2] = 1 - (ky * ky + kz * kz) * t, kx * ky * t - kz * s, \
-        kx * kz * t + ky * s
-    out[1, 0], out[1, 1], out[1, 2] = kx * ky * t + kz * s, 1 - (kx * kx + kz * kz) * t, \
-        ky * kz * t - kx * s
-    out[2, 0], out[2, 1], out[2, 2] = kx * kz * t - ky * s, ky * kz * t + kx * s, \
-        1 - (kx * kx + ky * ky) * t
 
 
 @_jit
@@ -78,24 +42,16 @@ def fk_frames(params, tabs, local, glob, pos):
                 i = pidx[j, k]
                 xyz[k] = (x[i] if i < p_n else 0.0) + fixed[j, k]
             if j == 0 and rotvec_root:
-                _rodrigues(xyz, local[n, j])
+                rotvec_to_rotmat(xyz, local[n, j])
             else:
-                _elementary(eax[j, 0], xyz[eax[j, 0]], r[0])
-                _elementary(eax[j, 1], xyz[eax[j, 1]], r[1])
-                _elementary(eax[j, 2], xyz[eax[j, 2]], r[2])
-                if intr[j]:
-                    _mm(r[0], r[1], r[3])
-                    _mm(r[3], r[2], local[n, j])
-                else:
-                    _mm(r[2], r[1], r[3])
-                    _mm(r[3], r[0], local[n, j])
-            _mm(rest[j], local[n, j], a)  # L_j R_j
+                euler_to_rotmat(xyz, eax[j], intr[j], local[n, j], r)
+            mm(rest[j], local[n, j], a)  # L_j R_j
             p = parents[j]
             if p < 0:
                 glob[n, j] = a
                 pos[n, j] = offsets[j]
             else:
-                _mm(glob[n, p], a, glob[n, j])
+                mm(glob[n, p], a, glob[n, j])
                 g = glob[n, p]
                 o = offsets[j]
                 for k in range(3):
@@ -141,34 +97,9 @@ def frame_losses(pos, local_pairs, global_pairs, tl, tg, wl, wg, squared, eps, t
 @_jit
 def _log_rel(a, b, ra, rb, rel, out):
     """``out = log(R(a) R(b)^T)`` (rotation vectors ``a``, ``b``; shortest arc, as roma)."""
-    _rodrigues(a, ra)
-    _rodrigues(b, rb)
-    for i in range(3):
-        for k in range(3):
-            rel[i, k] = ra[i, 0] * rb[k, 0] + ra[i, 1] * rb[k, 1] + ra[i, 2] * rb[k, 2]
-    a11, a12, a13 = rel[0, 0], rel[1, 0], rel[2, 0]  # Markley on A = R^T
-    a21, a22, a23 = rel[0, 1], rel[1, 1], rel[2, 1]
-    a31, a32, a33 = rel[0, 2], rel[1, 2], rel[2, 2]
-    d = (1 + a11 - a22 - a33, 1 + a22 - a33 - a11, 1 + a33 - a11 - a22, 1 + a11 + a22 + a33)
-    i = 0
-    for k in range(1, 4):
-        if d[k] > d[i]:
-            i = k
-    if i == 0:
-        q = (d[0], a12 + a21, a13 + a31, a23 - a32)
-    elif i == 1:
-        q = (a21 + a12, d[1], a23 + a32, a31 - a13)
-    elif i == 2:
-        q = (a31 + a13, a32 + a23, d[2], a12 - a21)
-    else:
-        q = (a23 - a32, a31 - a13, a12 - a21, d[3])
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    sg = (1.0 if q[3] / n > 0 else -1.0) / n
-    x, y, z, w = q[0] * sg, q[1] * sg, q[2] * sg, q[3] * sg
-    half = math.atan2(math.sqrt(x * x + y * y + z * z), w)
-    scale = 2.0 * (1 + half * half / 6 + 7 * half ** 4 / 360 if abs(half) < 1e-4
-                   else half / math.sin(half))
-    out[0], out[1], out[2] = scale * x, scale * y, scale * z
+    rotvec_to_rotmat(a, ra)
+    rotvec_to_rotmat(b, rb)
+    relative_rotvec(rb, ra, out, rel)
 
 
 @_jit

@@ -26,6 +26,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .rotation_kernels import euler_to_rotmat, mm, rotmat_to_quat, rotmat_to_rotvec
+
 _jit = njit(cache=True, nogil=True, error_model="numpy")
 
 _REG = 1e-3  # as .initialization
@@ -35,81 +37,10 @@ _EULER_EPS = 1e-7  # roma's gimbal-lock tolerance
 
 
 @_jit
-def _elementary(axis, ang, out):
-    c, s = math.cos(ang), math.sin(ang)
-    out[:, :] = 0.0
-    if axis == 0:
-        out[0, 0], out[1, 1], out[1, 2], out[2, 1], out[2, 2] = 1.0, c, -s, s, c
-    elif axis == 1:
-        out[0, 0], out[0, 2], out[1, 1], out[2, 0], out[2, 2] = c, s, 1.0, -s, c
-    else:
-        out[0, 0], out[0, 1], out[1, 0], out[1, 1], out[2, 2] = c, -s, s, c, 1.0
-
-
-@_jit
-def _mm(a, b, out):
-    """``out = a @ b`` for 3 x 3 matrices (no BLAS call)."""
-    for i in range(3):
-        for k in range(3):
-            out[i, k] = a[i, 0] * b[0, k] + a[i, 1] * b[1, k] + a[i, 2] * b[2, k]
-
-
-@_jit
 def _mtv(a, v, out):
     """``out = a^T v`` for a 3 x 3 matrix and a 3-vector."""
     for i in range(3):
         out[i] = a[0, i] * v[0] + a[1, i] * v[1] + a[2, i] * v[2]
-
-
-@_jit
-def _euler_rot(xyz, ax, intr, out, sc):
-    """Local rotation of Cardan angles ``xyz`` (about x, y, z) in the order ``ax``;
-    ``sc (4, 3, 3)`` scratch."""
-    r0, r1, r2, tmp = sc[0], sc[1], sc[2], sc[3]
-    _elementary(ax[0], xyz[ax[0]], r0)
-    _elementary(ax[1], xyz[ax[1]], r1)
-    _elementary(ax[2], xyz[ax[2]], r2)
-    if intr:
-        _mm(r0, r1, tmp)
-        _mm(tmp, r2, out)
-    else:
-        _mm(r2, r1, tmp)
-        _mm(tmp, r0, out)
-
-
-@_jit
-def _quat(r):
-    """Markley's unit quaternion (x, y, z, w) of a rotation matrix (as roma)."""
-    a11, a12, a13 = r[0, 0], r[1, 0], r[2, 0]  # A = R^T
-    a21, a22, a23 = r[0, 1], r[1, 1], r[2, 1]
-    a31, a32, a33 = r[0, 2], r[1, 2], r[2, 2]
-    d = (1 + a11 - a22 - a33, 1 + a22 - a33 - a11, 1 + a33 - a11 - a22, 1 + a11 + a22 + a33)
-    i = 0
-    for k in range(1, 4):
-        if d[k] > d[i]:
-            i = k
-    if i == 0:
-        q = (d[0], a12 + a21, a13 + a31, a23 - a32)
-    elif i == 1:
-        q = (a21 + a12, d[1], a23 + a32, a31 - a13)
-    elif i == 2:
-        q = (a31 + a13, a32 + a23, d[2], a12 - a21)
-    else:
-        q = (a23 - a32, a31 - a13, a12 - a21, d[3])
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    return q[0] / n, q[1] / n, q[2] / n, q[3] / n
-
-
-@_jit
-def _rotvec(r, out):
-    """Shortest-arc rotation vector of a rotation matrix (as roma)."""
-    x, y, z, w = _quat(r)
-    if not w > 0:
-        x, y, z, w = -x, -y, -z, -w
-    half = math.atan2(math.sqrt(x * x + y * y + z * z), w)
-    scale = 2.0 * (1 + half * half / 6 + 7 * half ** 4 / 360 if abs(half) < 1e-4
-                   else half / math.sin(half))
-    out[0], out[1], out[2] = scale * x, scale * y, scale * z
 
 
 @_jit
@@ -125,7 +56,7 @@ def _wrap(a):
 def _euler(r, eq, out):
     """Cardan angles (in the order's letters) of a rotation matrix: roma's
     ``rotmat_to_euler`` (scipy's algorithm on Markley's quaternion)."""
-    qx, qy, qz, qw = _quat(r)
+    qx, qy, qz, qw = rotmat_to_quat(r)
     quat = (qx, qy, qz, qw)
     i, j, k, symmetric, sign, extrinsic = eq[0], eq[1], eq[2], eq[3], eq[4], eq[5]
     if symmetric:
@@ -255,7 +186,7 @@ def _frame(tl, wl, tg, wg, tabs, angles, g, sc, s4, v4):
         if p < 0:
             frame[:, :] = rest[j]
         else:
-            _mm(g[p], rest[j], frame)
+            mm(g[p], rest[j], frame)
         angles[j, :] = 0.0
         kd = kind[j]
         if kd == 0:
@@ -263,8 +194,8 @@ def _frame(tl, wl, tg, wg, tabs, angles, g, sc, s4, v4):
             continue
         if kd == 4:
             angles[j, :] = angles[src[j]]
-            _euler_rot(angles[j], eax[j], intr[j], rot, sc)
-            _mm(frame, rot, g[j])
+            euler_to_rotmat(angles[j], eax[j], intr[j], rot, sc)
+            mm(frame, rot, g[j])
             continue
         n_c = 0
         for c in range(cs[j], cs[j + 1]):
@@ -300,7 +231,7 @@ def _frame(tl, wl, tg, wg, tabs, angles, g, sc, s4, v4):
             m[a, a] += _REG
         _nearest_rotation(m, rot, s4, v4)
         if kd == 1:
-            _rotvec(rot, angles[j])
+            rotmat_to_rotvec(rot, angles[j])
         elif kd == 2:  # exact optimal angle about the one axis
             ax = one_axis[j]
             num = 0.0
@@ -316,7 +247,7 @@ def _frame(tl, wl, tg, wg, tabs, angles, g, sc, s4, v4):
             xyz[:] = fixed[j]
             xyz[ax] = math.atan2(num, den)
             _clamp_axes(xyz, j, dof, lo, hi, fixed, angles[j])
-            _euler_rot(angles[j], eax[j], intr[j], rot, sc)
+            euler_to_rotmat(angles[j], eax[j], intr[j], rot, sc)
         else:  # Cardan angles, the twin solution tried as well
             _euler(rot, eq[j], eul)
             best_err = np.inf
@@ -330,7 +261,7 @@ def _frame(tl, wl, tg, wg, tabs, angles, g, sc, s4, v4):
                     xyz[eax[j, i]] = eul[i]
                 tmp[:] = xyz
                 _clamp_axes(tmp, j, dof, lo, hi, fixed, xyz)
-                _euler_rot(xyz, eax[j], intr[j], cand_rot, sc)
+                euler_to_rotmat(xyz, eax[j], intr[j], cand_rot, sc)
                 err = 0.0
                 for a in range(3):
                     for b in range(3):
@@ -339,8 +270,8 @@ def _frame(tl, wl, tg, wg, tabs, angles, g, sc, s4, v4):
                     best_err = err
                     best[:] = xyz
             angles[j, :] = best
-            _euler_rot(angles[j], eax[j], intr[j], rot, sc)
-        _mm(frame, rot, g[j])
+            euler_to_rotmat(angles[j], eax[j], intr[j], rot, sc)
+        mm(frame, rot, g[j])
 
 
 @_jit

@@ -27,94 +27,29 @@ import math
 
 from numba import njit
 
+from ..rotation_kernels import cos_sin, elementary, mm, rotvec_to_rotmat
+
 # reassociation lets the small dot products vectorise; no nnan/ninf: NaN tests must work
 _jit = njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "nsz", "arcp"},
             error_model="numpy")
 
 
 @_jit
-def _rotvec_to_rotmat(v, out):
-    """Rodrigues (first order below 1e-6, as roma)."""
-    th = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    if th < 1e-6:
-        out[0, 0], out[0, 1], out[0, 2] = 1.0, -v[2], v[1]
-        out[1, 0], out[1, 1], out[1, 2] = v[2], 1.0, -v[0]
-        out[2, 0], out[2, 1], out[2, 2] = -v[1], v[0], 1.0
-        return
-    kx, ky, kz = v[0] / th, v[1] / th, v[2] / th
-    s, c = math.sin(th), math.cos(th)
-    t = 1.0 - c
-    out[0, 0], out[0, 1], out[0, 2] = 1 - (ky * ky + kz * kz) * t, kx * ky * t - kz * s, \
-        kx * kz * t + ky * s
-    out[1, 0], out[1, 1], out[1, 2] = kx * ky * t + kz * s, 1 - (kx * kx + kz * kz) * t, \
-        ky * kz * t - kx * s
-    out[2, 0], out[2, 1], out[2, 2] = kx * kz * t - ky * s, ky * kz * t + kx * s, \
-        1 - (kx * kx + ky * ky) * t
-
-
-@_jit
-def _rotmat_to_rotvec(r, out):
-    """Markley's quaternion, then the shortest-arc rotation vector (as roma)."""
-    a11, a12, a13 = r[0, 0], r[1, 0], r[2, 0]  # A = R^T
-    a21, a22, a23 = r[0, 1], r[1, 1], r[2, 1]
-    a31, a32, a33 = r[0, 2], r[1, 2], r[2, 2]
-    d = (1 + a11 - a22 - a33, 1 + a22 - a33 - a11, 1 + a33 - a11 - a22, 1 + a11 + a22 + a33)
-    i = 0
-    for k in range(1, 4):
-        if d[k] > d[i]:
-            i = k
-    if i == 0:
-        q = (d[0], a12 + a21, a13 + a31, a23 - a32)
-    elif i == 1:
-        q = (a21 + a12, d[1], a23 + a32, a31 - a13)
-    elif i == 2:
-        q = (a31 + a13, a32 + a23, d[2], a12 - a21)
-    else:
-        q = (a23 - a32, a31 - a13, a12 - a21, d[3])
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    sg = (1.0 if q[3] / n > 0 else -1.0) / n
-    x, y, z, w = q[0] * sg, q[1] * sg, q[2] * sg, q[3] * sg
-    half = math.atan2(math.sqrt(x * x + y * y + z * z), w)
-    scale = 2.0 * (1 + half * half / 6 + 7 * half ** 4 / 360 if abs(half) < 1e-4
-                   else half / math.sin(half))
-    out[0], out[1], out[2] = scale * x, scale * y, scale * z
-
-
-@_jit
-def _elementary(axis, ang, out):
-    c, s = _cs(ang)
-    out[:, :] = 0.0
-    if axis == 0:
-        out[0, 0], out[1, 1], out[1, 2], out[2, 1], out[2, 2] = 1.0, c, -s, s, c
-    elif axis == 1:
-        out[0, 0], out[0, 2], out[1, 1], out[2, 0], out[2, 2] = c, s, 1.0, -s, c
-    else:
-        out[0, 0], out[0, 1], out[1, 0], out[1, 1], out[2, 2] = c, -s, s, c, 1.0
-
-
-@_jit
-def _mm(a, b, out):
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
-
-
-@_jit
 def _euler(ang, eax, intr, rot, axes, e1, e2, e3, tmp):
     """Local rotation ``rot`` and axis rows ``axes[c]`` (storage axis c) of one joint."""
-    _elementary(eax[0], ang[eax[0]], e1)
-    _elementary(eax[1], ang[eax[1]], e2)
-    _elementary(eax[2], ang[eax[2]], e3)
+    elementary(eax[0], ang[eax[0]], e1)
+    elementary(eax[1], ang[eax[1]], e2)
+    elementary(eax[2], ang[eax[2]], e3)
     if intr:  # R = R1 R2 R3; w0 = e0, w1 = R1 e1, w2 = R1 R2 e2
-        _mm(e1, e2, tmp)
-        _mm(tmp, e3, rot)
+        mm(e1, e2, tmp)
+        mm(tmp, e3, rot)
         for c in range(3):
             axes[eax[0], c] = 1.0 if c == eax[0] else 0.0
             axes[eax[1], c] = e1[c, eax[1]]
             axes[eax[2], c] = tmp[c, eax[2]]
     else:  # R = R3 R2 R1; w0 = R3 R2 e0, w1 = R3 e1, w2 = e2
-        _mm(e3, e2, tmp)
-        _mm(tmp, e1, rot)
+        mm(e3, e2, tmp)
+        mm(tmp, e1, rot)
         for c in range(3):
             axes[eax[0], c] = tmp[c, eax[0]]
             axes[eax[1], c] = e3[c, eax[1]]
@@ -122,19 +57,11 @@ def _euler(ang, eax, intr, rot, axes, e1, e2, e3, tmp):
 
 
 @_jit
-def _cs(a):
-    """``(cos a, sin a)``, exact and without the calls for a zero angle (non-DOF axes)."""
-    if a == 0.0:
-        return 1.0, 0.0
-    return math.cos(a), math.sin(a)
-
-
-@_jit
 def _euler_xyz(ang, rot, axes):
     """Closed form of :func:`_euler` for extrinsic ``"xyz"`` (``R = Rz Ry Rx``)."""
-    cx, sx = _cs(ang[0])
-    cy, sy = _cs(ang[1])
-    cz, sz = _cs(ang[2])
+    cx, sx = cos_sin(ang[0])
+    cy, sy = cos_sin(ang[1])
+    cz, sz = cos_sin(ang[2])
     czsy, szsy = cz * sy, sz * sy
     rot[0, 0], rot[0, 1], rot[0, 2] = cy * cz, czsy * sx - sz * cx, czsy * cx + sz * sx
     rot[1, 0], rot[1, 1], rot[1, 2] = cy * sz, szsy * sx + cz * cx, szsy * cx - cz * sx
@@ -156,7 +83,7 @@ def _jinv(phi, rr, identity, out, tmp, k):
     k[:, :] = 0.0
     k[0, 1], k[0, 2], k[1, 0], k[1, 2], k[2, 0], k[2, 1] = -phi[2], phi[1], phi[2], -phi[0], \
         -phi[1], phi[0]
-    _mm(k, k, tmp)
+    mm(k, k, tmp)
     for i in range(3):
         for j in range(3):
             out[i, j] = (1.0 if i == j else 0.0) - 0.5 * k[i, j] + beta * tmp[i, j]
@@ -182,13 +109,13 @@ def frame_eval(x, tl, sw, lay, g, h, ang, jr, root, r_out, ws):
             ang[3 * j + c] = (x[p] if p < p_n else 0.0) + fixed[j, c]
     for j in range(j_n):
         if j == 0:
-            _rotvec_to_rotmat(ang[0:3], rot)
+            rotvec_to_rotmat(ang[0:3], rot)
             root[:, :] = rot
             for c in range(3):
                 for i in range(3):
                     axes[c, i] = root_rest[c, i]
             frame = rest_local[0]
-            _mm(frame, rot, gl[0])
+            mm(frame, rot, gl[0])
             for i in range(3):
                 pos[0, i] = offsets[0, i]
         else:
@@ -200,9 +127,9 @@ def frame_eval(x, tl, sw, lay, g, h, ang, jr, root, r_out, ws):
             if kind[j] & 2:  # identity rest rotation
                 e1[:, :] = gl[par]
             else:
-                _mm(gl[par], rest_local[j], e1)  # the frame the joint's axes live in
+                mm(gl[par], rest_local[j], e1)  # the frame the joint's axes live in
             frame = e1
-            _mm(frame, rot, gl[j])
+            mm(frame, rot, gl[j])
             for i in range(3):
                 pos[j, i] = pos[par, i] + gl[par, i, 0] * offsets[j, 0] + \
                     gl[par, i, 1] * offsets[j, 1] + gl[par, i, 2] * offsets[j, 2]

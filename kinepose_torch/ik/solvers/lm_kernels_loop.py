@@ -15,7 +15,8 @@ import math
 
 import numpy as np
 
-from .lm_kernels import _jit, _mm, _rotmat_to_rotvec, _rotvec_to_rotmat, frame_eval
+from ..rotation_kernels import mm, rotmat_to_rotvec, rotvec_to_rotmat
+from .lm_kernels import _jit, frame_eval
 from .lm_kernels_temporal import (
     huber_weights,
     root_relative_blocks,
@@ -145,14 +146,14 @@ def blocktri_thomas(a, ud, ur, b, y, row):
 @_jit
 def _retract(x, step, root, rr, identity, lower, upper, out, t1, t2, rv):
     for m in range(x.shape[0]):
-        _rotvec_to_rotmat(step[m, :3], t1)
+        rotvec_to_rotmat(step[m, :3], t1)
         if not identity:  # delta = rr^T exp(step) rr
-            _mm(t1, rr, t2)
+            mm(t1, rr, t2)
             for i in range(3):
                 for j in range(3):
                     t1[i, j] = rr[0, i] * t2[0, j] + rr[1, i] * t2[1, j] + rr[2, i] * t2[2, j]
-        _mm(t1, root[m], t2)
-        _rotmat_to_rotvec(t2, rv)
+        mm(t1, root[m], t2)
+        rotmat_to_rotvec(t2, rv)
         out[m, 0], out[m, 1], out[m, 2] = rv[0], rv[1], rv[2]
         for p in range(3, x.shape[1]):
             out[m, p] = max(min(x[m, p] + step[m, p], upper[p]), lower[p])
@@ -265,7 +266,7 @@ def solve_all(xs, tls, sws, temporal, c2s, c2ps, prevs, hasp, tw0s, apar, lay, b
     for b in range(nb):
         tw[:, :] = tw0s[b]
         twp[:] = 1.0
-        _rotvec_to_rotmat(prevs[b, 0:3], lp)
+        rotvec_to_rotmat(prevs[b, 0:3], lp)
         tem = (temporal, c2s[b], c2ps[b], prevs[b], hasp[b], tw, twp, apar, rel, lp, soft[0],
                soft[1], soft[2])
         x = xs[b]

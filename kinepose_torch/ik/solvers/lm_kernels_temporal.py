@@ -10,7 +10,8 @@ import math
 
 import numpy as np
 
-from .lm_kernels import _jinv, _jit, _rotmat_to_rotvec
+from ..rotation_kernels import relative_rotvec
+from .lm_kernels import _jinv, _jit
 
 
 @_jit
@@ -72,15 +73,6 @@ def temporal_blocks(ang, jr, c2, c2p, prev, has_prev, tw, twp, apar, g, d, ud, u
 
 
 @_jit
-def _relative_step(la, lb, phi, t):
-    """``phi = log(lb la^T)`` (``la, lb (3, 3)``; ``t`` workspace)."""
-    for i in range(3):
-        for j in range(3):
-            t[i, j] = lb[i, 0] * la[j, 0] + lb[i, 1] * la[j, 1] + lb[i, 2] * la[j, 2]
-    _rotmat_to_rotvec(t, phi)
-
-
-@_jit
 def root_relative_blocks(root, lp, has_prev, c2, c2p, tw, twp, rr, identity, g, d, ur):
     """The root's temporal residuals as relative rotations ``log(L_{m+1} L_m^T)`` (as
     ``lm_temporal.temporal_terms(relative=True)``): Jacobians by the global increments of
@@ -94,7 +86,7 @@ def root_relative_blocks(root, lp, has_prev, c2, c2p, tw, twp, rr, identity, g, 
     ja, jb = np.empty((3, 3)), np.empty((3, 3))
     phi, mphi, wp = np.empty(3), np.empty(3), np.empty(3)
     for m in range(m_n - 1):
-        _relative_step(root[m], root[m + 1], phi, t)
+        relative_rotvec(root[m], root[m + 1], phi, t)
         _jinv(phi, rr, identity, jb, tmp, k)
         for c in range(3):
             mphi[c] = -phi[c]
@@ -117,7 +109,7 @@ def root_relative_blocks(root, lp, has_prev, c2, c2p, tw, twp, rr, identity, g, 
                 d[m + 1, i, kk] += db
                 ur[m, i, kk] = u
     if has_prev:
-        _relative_step(lp, root[0], phi, t)
+        relative_rotvec(lp, root[0], phi, t)
         _jinv(phi, rr, identity, jb, tmp, k)
         for c in range(3):
             w = c2p * twp[c]
@@ -166,7 +158,7 @@ def huber_weights(ang, prev, has_prev, huber, tw, twp, rel, root, lp):
                 ang[0, 3 * j + 2] - prev[3 * j + 2]
             n0[j] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
         if rel:
-            _relative_step(lp, root[0], phi, t)
+            relative_rotvec(lp, root[0], phi, t)
             n0[0] = math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
     for m in range(m_n - 1):
         for j in range(j_n):
@@ -175,7 +167,7 @@ def huber_weights(ang, prev, has_prev, huber, tw, twp, rel, root, lp):
             e2 = ang[m + 1, 3 * j + 2] - ang[m, 3 * j + 2]
             nrm[m, j] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
         if rel:
-            _relative_step(root[m], root[m + 1], phi, t)
+            relative_rotvec(root[m], root[m + 1], phi, t)
             nrm[m, 0] = math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
     n = 0
     if m_n == 1 and has_prev:  # a one-frame patch: the median of its stitch
