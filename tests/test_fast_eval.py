@@ -14,7 +14,7 @@ from kinepose_torch.ik.fast_eval import (
 from kinepose_torch.ik.initialization import numba_init_available
 from kinepose_torch.ik.losses import link_direction_loss
 from kinepose_torch.ik.problem import build_problem, frame_losses, problem_loss
-from tests.conftest import random_params
+from tests.conftest import random_params, without_setup_kernels
 
 needs_numba = pytest.mark.skipif(not numba_init_available(), reason="numba not installed")
 
@@ -80,7 +80,7 @@ def test_fallback_without_numba(skeleton, gen, monkeypatch):
 
     x = random_params(skeleton, (4,), gen)
     ref = skeleton(x)
-    monkeypatch.setattr(ini, "_NUMBA", False)
+    without_setup_kernels(monkeypatch)
     assert not fast_eval_applies(skeleton, x)
     got = forward_nograd(skeleton, x)
     torch.testing.assert_close(got.positions, ref.positions, rtol=0, atol=0)
@@ -97,14 +97,13 @@ def test_fallback_without_numba(skeleton, gen, monkeypatch):
 @pytest.mark.parametrize("mode", ["frame", "sequence"])
 def test_fit_same_with_and_without_kernels(mode, skeleton, make_keypoints, gen, monkeypatch):
     """A fit through the kernels (init, FK, L_frame) equals the torch path's."""
-    import kinepose_torch.ik.initialization as ini
 
     x = random_params(skeleton, (12,), gen, margin=0.1)
     pts = make_keypoints(skeleton, x)
     pts[4, 3] = float("nan")
     model = kp.KinePose(skeleton)
     fast = model.fit(pts, mode=mode)
-    monkeypatch.setattr(ini, "_NUMBA", False)
+    without_setup_kernels(monkeypatch)
     ref = model.fit(pts, mode=mode)
     for name in ("params", "positions", "global_rotations", "frame_loss", "loss"):
         torch.testing.assert_close(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-7)

@@ -10,6 +10,7 @@ import kinepose_torch as kp
 from kinepose_torch.eval.metrics import mpjas
 from kinepose_torch.eval.synthetic import paper_sequences
 from kinepose_torch.ik.inputs import normalize_points, prepare_confidence, prepare_points
+from tests.conftest import without_setup_kernels
 
 
 @pytest.fixture(scope="module")
@@ -151,7 +152,6 @@ def test_options_the_campaign_found_accepted(data):
 def test_normalize_kernel_equals_torch(data, monkeypatch):
     """The numba kernel of normalize_points gives the torch implementation's answer: far
     offsets, huge and tiny scales, missing keypoints and frames, coincident frames."""
-    import kinepose_torch.ik.initialization as ini
 
     _, pts, _ = data
     g = torch.Generator().manual_seed(3)
@@ -164,7 +164,7 @@ def test_normalize_kernel_equals_torch(data, monkeypatch):
     for dtype in (torch.float64, torch.float32):
         got = normalize_points(x.clone(), dtype)
         with monkeypatch.context() as m:
-            m.setattr(ini, "_NUMBA", False)
+            without_setup_kernels(m)
             ref = normalize_points(x.clone(), dtype)
         assert got.dtype == dtype
         torch.testing.assert_close(got, ref, rtol=1e-15, atol=0, equal_nan=True)

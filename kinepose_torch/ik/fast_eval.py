@@ -16,7 +16,8 @@ import numpy as np
 import torch
 
 from ..core.skeleton import FKOutput, Skeleton
-from .initialization import from_np, numba_init_available, to_np64
+from .initialization import from_np, to_np64
+from .kernel_support import kernels_available
 
 __all__ = ["fast_eval_applies", "numba_applies", "forward_nograd", "frame_losses_nograd",
            "fk_tables", "temporal_energy_nograd", "keypoint_directions_nograd",
@@ -32,7 +33,8 @@ def fast_eval_applies(skeleton: Skeleton, *tensors: torch.Tensor | None) -> bool
 
 def numba_applies(*tensors: torch.Tensor | None) -> bool:
     """:func:`fast_eval_applies` for tensors alone (no skeleton)."""
-    if not numba_init_available() or _traced():
+    if not (kernels_available("kinepose_torch.ik.frame_kernels") and
+            kernels_available("kinepose_torch.ik.input_kernels")) or _traced():
         return False
     need_grad = torch.is_grad_enabled() and any(t is not None and t.requires_grad
                                                 for t in tensors)

@@ -17,7 +17,6 @@ Python loop over joints, batched over frames):
 
 from __future__ import annotations
 
-import importlib.util
 import math
 
 import numpy as np
@@ -26,6 +25,7 @@ import torch
 
 from ..core.rotations import euler_to_rotmat, euler_twin, rotmat_to_euler, rotmat_to_rotvec
 from ..core.skeleton import Skeleton
+from .kernel_support import kernels_available
 
 __all__ = ["analytic_init", "numba_init_available"]
 
@@ -98,20 +98,9 @@ def _unit(x: torch.Tensor) -> torch.Tensor:
     return x / x.norm(dim=-1, keepdim=True).clamp_min(1e-12)
 
 
-_NUMBA: bool | None = None
-
-
 def numba_init_available() -> bool:
     """Whether the numba kernel of the analytic init imports (:mod:`.init_kernels`)."""
-    global _NUMBA
-    if _NUMBA is None:
-        _NUMBA = importlib.util.find_spec("numba") is not None
-        if _NUMBA:
-            try:
-                from . import init_kernels  # noqa: F401
-            except Exception:  # a broken numba install: keep the torch path
-                _NUMBA = False
-    return _NUMBA
+    return kernels_available("kinepose_torch.ik.init_kernels")
 
 
 @torch.no_grad()

@@ -16,11 +16,10 @@ call compiles the kernels (cached on disk by numba, ~1 s to load afterwards).
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import torch
 
+from ..kernel_support import kernels_available
 from ..options import LMOptions
 from ..problem import IKProblem, problem_loss
 from ..result import SolverResult, StopReason
@@ -29,20 +28,9 @@ from .lm_jacobian import LMLayout
 __all__ = ["fused_available", "fused_supported", "solve_lm_fused", "FusedLayout",
            "cached_lm_layout"]
 
-_AVAILABLE: bool | None = None
-
-
 def fused_available() -> bool:
     """Whether numba imports (the fused path can run)."""
-    global _AVAILABLE
-    if _AVAILABLE is None:
-        _AVAILABLE = importlib.util.find_spec("numba") is not None
-        if _AVAILABLE:
-            try:
-                from . import lm_kernels_loop  # noqa: F401
-            except Exception:  # a broken numba install: keep the torch path
-                _AVAILABLE = False
-    return _AVAILABLE
+    return kernels_available("kinepose_torch.ik.solvers.lm_kernels_loop")
 
 
 def fused_supported(problem: IKProblem) -> bool:
