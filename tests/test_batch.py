@@ -7,9 +7,9 @@ import pytest
 import torch
 
 import kinepose_torch as kp
-from kinepose_torch.cli.batch import output_names
 from kinepose_torch.cli.main import main
 from kinepose_torch.eval.synthetic import paper_sequences
+from kinepose_torch.pipeline import output_names
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,8 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from kinepose_torch import Skeleton
-from kinepose_torch.io.bvh import read_bvh, skeleton_from_bvh, write_bvh
+from kinepose_torch.io.bvh import read_bvh, write_bvh
+from kinepose_torch.io.bvh_skeleton import skeleton_from_bvh
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 # our frame (Z up, X forward, Y left) -> the file's: "y" = Y up, Z forward, X left

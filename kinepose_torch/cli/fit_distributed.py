@@ -13,6 +13,10 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..pipeline import FileFitConfig
 
 __all__ = ["add_distributed_arguments", "fit_distributed"]
 
@@ -31,8 +35,10 @@ def add_distributed_arguments(f: argparse.ArgumentParser) -> None:
                    help="cpu (gloo) or gpu (nccl); default cpu")
 
 
-def fit_distributed(src: Path, out: Path, args: argparse.Namespace) -> int:
-    """Fit every keypoint file of ``src`` into the folder ``out`` on a Lightning Trainer."""
+def fit_distributed(src: Path, out: Path, config: FileFitConfig, ext: str,
+                    args: argparse.Namespace) -> int:
+    """Fit every keypoint file of ``src`` into the folder ``out`` (``OUT/<stem>.<ext>``) on a
+    Lightning Trainer; ``args`` gives the ``--devices/--strategy/...`` options."""
     if not src.is_dir():
         raise ValueError(f"--devices: needs a folder of keypoint files, got the file {src}")
     if args.devices < 1 or args.num_nodes < 1:
@@ -46,13 +52,12 @@ def fit_distributed(src: Path, out: Path, args: argparse.Namespace) -> int:
         raise ImportError("--devices needs Lightning: pip install 'kinepose_torch[lightning]'"
                           ) from None
     from ..lightning.predict import FitFilesModule, FitWriter, merge_reports
-    from .fit import input_files
+    from ..pipeline import input_files
 
     files = [str(p) for p in input_files(src)]
     out.mkdir(parents=True, exist_ok=True)
-    options = {k: v for k, v in vars(args).items() if k not in ("func",)}
-    module = FitFilesModule(files, str(out), options)
-    writer = FitWriter(options, out)
+    module = FitFilesModule(files, str(out), config, ext)
+    writer = FitWriter(config, out)
     trainer = L.Trainer(accelerator="gpu" if args.accelerator == "cuda" else args.accelerator,
                         devices=args.devices, num_nodes=args.num_nodes, strategy=args.strategy,
                         callbacks=[writer], logger=False, enable_checkpointing=False,

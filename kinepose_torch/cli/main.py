@@ -14,13 +14,11 @@ import sys
 
 from ..ik.fitter import MODES
 from ..ik.solvers import METHODS
+from .errors import describe_error
 from .options import add_fit_parsers, check_device, nonnegative_float, normalize_argv, positive_int
 
-__all__ = ["main", "build_parser", "EXPECTED_ERRORS", "Terminated"]
+__all__ = ["main", "build_parser", "Terminated"]
 
-EXPECTED_ERRORS = (ValueError, FileExistsError, FileNotFoundError, ImportError,
-                   PermissionError, IsADirectoryError, NotADirectoryError)
-"""Errors reported as their message alone (bad input, options, files, missing extras)."""
 
 
 class Terminated(BaseException):
@@ -162,8 +160,6 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:
         if debug:
             raise
-        from .batch import describe_error
-
         print(f"{cmd}: error: {describe_error(e)}", file=sys.stderr)
         return 1
 

@@ -17,16 +17,15 @@ from ..core.units import KEYPOINT_UNITS, UNIT_M
 from ..ik.fitter import MODES
 from ..ik.solvers import METHODS
 from ..io.placement import UP_CHOICES
-from ..io.readers import READERS
 from ..keypoints.formats import AXES as _ALL_AXES
+from ..pipeline.config import IN_TYPES, OUT_TYPES, FileFitConfig, check_device
+from .fit_distributed import add_distributed_arguments
 
-__all__ = ["AXES", "OUT_TYPES", "IN_TYPES", "add_fit_parsers", "normalize_argv",
-           "check_fit_options", "check_device", "positive_float", "nonnegative_float",
+__all__ = ["AXES", "add_fit_parsers", "normalize_argv", "check_fit_options", "check_device",
+           "file_fit_config", "resolve_mode", "positive_float", "nonnegative_float",
            "positive_int"]
 
 AXES = list(_ALL_AXES[:6])  # x y z -x -y -z (the "+x" spellings are accepted in Python only)
-OUT_TYPES = (".bvh", ".mot", ".npz", ".csv")  # what fit._export writes
-IN_TYPES = tuple(READERS)
 
 
 def _number(text: str, what: str) -> float:
@@ -130,8 +129,6 @@ def add_fit_parsers(sub: Any) -> None:
     f.add_argument("--online", action="store_true", help="fit causally frame by frame with "
                    "KinePoseStream (as a live stream would; --lag frames of delay)")
     f.add_argument("--lag", type=int, default=0, help="--online: frames of delay (default 0)")
-    from .fit_distributed import add_distributed_arguments
-
     add_distributed_arguments(f)
 
     fm = sub.add_parser("formats", help="list the keypoint formats and their defaults")
@@ -219,30 +216,19 @@ def check_fit_options(args: argparse.Namespace) -> None:
                          f"--up-axis {args.up_axis}")
 
 
-def check_device(name: str):
-    """The torch device named by ``--device``, or a ``ValueError`` saying why it cannot be
-    used here (unknown name, no CUDA in this torch build or machine, index out of range)."""
-    import torch
+def file_fit_config(args: argparse.Namespace) -> FileFitConfig:
+    """The :class:`~kinepose_torch.pipeline.FileFitConfig` of ``kinepose fit``'s arguments
+    (after :func:`check_fit_options`): the one place an argument becomes an option."""
+    from ..ik.options import FitOptions
 
-    try:
-        dev = torch.device(name)
-    except (RuntimeError, ValueError, TypeError):
-        raise ValueError(f"--device {name}: not a torch device (use cpu, cuda, cuda:N or "
-                         "mps)") from None
-    if dev.type == "cuda":
-        if not torch.cuda.is_available():
-            build = (f"built with CUDA {torch.version.cuda}" if torch.version.cuda
-                     else "a CPU-only build")
-            raise ValueError(f"--device {name}: CUDA is not available (torch "
-                             f"{torch.__version__}, {build}; no usable GPU found); use "
-                             "--device cpu, or install a CUDA build of torch (see README, "
-                             "Set up)")
-        if dev.index is not None and dev.index >= torch.cuda.device_count():
-            raise ValueError(f"--device {name}: only {torch.cuda.device_count()} CUDA "
-                             "device(s) here")
-    elif dev.type == "mps":
-        if not (getattr(torch.backends, "mps", None) and torch.backends.mps.is_available()):
-            raise ValueError(f"--device {name}: MPS is not available here; use --device cpu")
-    elif dev.type != "cpu":
-        raise ValueError(f"--device {name}: only cpu, cuda and mps are supported")
-    return dev
+    mode, patch = resolve_mode(args)
+    fit = FitOptions(mode=mode, method=args.method, warm_start=args.warm_start,
+                     patch_size=patch, temporal_weight=args.lam,
+                     min_confidence=args.min_confidence or 0.0)
+    return FileFitConfig(
+        format=args.format, skeleton=args.skeleton, fit=fit, online=args.online,
+        lag=args.lag, fps=args.fps, up_axis=args.up_axis, forward_axis=args.forward_axis,
+        handedness=args.handedness, units=args.units, key=args.key,
+        scale=not args.no_scale, save_skeleton=args.save_skeleton, out_units=args.out_units,
+        bvh_up=args.bvh_up, overwrite=args.force, device=args.device,
+        dtype="float64" if args.float64 else "float32")

@@ -4,7 +4,8 @@ Re-exported by ``import kinepose_torch`` (numpy/torch only: URDF import loads
 pytorch-kinematics and c3d reading the ``c3d`` package when called).
 """
 
-from .bvh import BvhMotion, read_bvh, skeleton_from_bvh, write_bvh
+from .bvh import BvhMotion, read_bvh, write_bvh
+from .bvh_skeleton import skeleton_from_bvh
 from .opensim import read_mot, write_mot, write_opensim
 from .osim_model import write_osim
 from .readers import read_keypoints

@@ -1,7 +1,6 @@
-"""BVH (Biovision hierarchy): reader, writer, and a skeleton from a BVH hierarchy.
-
-:func:`skeleton_from_bvh` lives in :mod:`.bvh_skeleton`, :func:`write_bvh` in
-:mod:`.bvh_write`; both are re-exported here.
+"""BVH (Biovision hierarchy): the reader; :func:`write_bvh` (:mod:`.bvh_write`) is
+re-exported here, :func:`~.bvh_skeleton.skeleton_from_bvh` (a skeleton from a BVH hierarchy,
+which reads files with this module) lives in :mod:`.bvh_skeleton`.
 
 BVH conventions used throughout: every joint's rest frame is the file's world frame; a joint's
 ``OFFSET`` is its position relative to its parent in the parent's frame; rotation channels
@@ -27,10 +26,9 @@ import torch
 from ..core.fk import forward_kinematics, tree_levels
 from ..core.rotations import rotmat_to_rotvec
 from ..core.units import unit_scale
-from .bvh_skeleton import skeleton_from_bvh
 from .bvh_write import write_bvh
 
-__all__ = ["BvhMotion", "read_bvh", "write_bvh", "skeleton_from_bvh", "unit_scale"]
+__all__ = ["BvhMotion", "read_bvh", "write_bvh", "unit_scale"]
 
 _CHANNELS = {c.lower(): c for c in ("Xposition", "Yposition", "Zposition",
                                     "Xrotation", "Yrotation", "Zrotation")}

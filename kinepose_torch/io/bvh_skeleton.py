@@ -4,8 +4,7 @@
 :class:`~kinepose_torch.core.config.SkeletonConfig`: rest positions from the summed OFFSETs, each
 joint's rotation channels as an intrinsic ``euler`` joint (BVH conventions as in :mod:`.bvh`),
 the root free, channel-less joints and End Sites fixed, and optionally one local loss vector
-per link. Re-exported by :mod:`.bvh`; it reads files with :func:`.bvh.read_bvh`, imported at
-call time so that :mod:`.bvh` can import this module without a cycle.
+per link. It reads files with :func:`.bvh.read_bvh` (:mod:`.bvh` does not import this module).
 """
 
 from __future__ import annotations
@@ -15,14 +14,12 @@ import os
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from ..core.config import SkeletonConfig, parse_skeleton_config
-
-if TYPE_CHECKING:
-    from .bvh import BvhMotion
+from .bvh import BvhMotion, read_bvh
 
 __all__ = ["skeleton_from_bvh"]
 
@@ -52,7 +49,6 @@ def skeleton_from_bvh(source: str | os.PathLike | BvhMotion,
         loss_vectors: Add ``targets`` (each joint -> a keypoint of the same name) and one
             local loss vector per parent -> child link of nonzero length (end sites included).
     """
-    from .bvh import BvhMotion, read_bvh  # at call time: bvh.py imports this module
 
     mot = source if isinstance(source, BvhMotion) else read_bvh(source)
     trans = mot.translations()

@@ -7,7 +7,7 @@ builds a :class:`FitFilesModule` over the sorted files of ``DIR`` and runs
 * :class:`ShardSampler` gives rank ``r`` of ``W`` the files ``r, r + W, r + 2W, ...`` — no
   padding, unlike ``DistributedSampler``, so every input is fitted and written exactly once.
 * ``predict_step`` fits a file exactly as the single-process ``kinepose fit`` does
-  (:func:`kinepose_torch.cli.fit.fit_path`: same reader, frame conversion, subject scaling
+  (:func:`kinepose_torch.pipeline.fit_file`: same reader, frame conversion, subject scaling
   and ``KinePose.fit`` options, one torch thread), so the outputs are identical.
 * A file that fails (unreadable, bad shape, existing output without ``--force``) is reported
   with its path and the rank goes on with its other files; the predict loop has no collective
@@ -20,7 +20,7 @@ builds a :class:`FitFilesModule` over the sorted files of ``DIR`` and runs
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -34,8 +34,8 @@ import torch
 from lightning.pytorch.callbacks import BasePredictionWriter
 from torch.utils.data import DataLoader, Dataset, Sampler
 
-from ..cli.fit import check_output, export_fitted, fit_path
 from ..io.atomic import atomic_write
+from ..pipeline import FileFitConfig, check_outputs, export, fit_file
 
 __all__ = ["FileList", "ShardSampler", "FitFilesModule", "FitWriter", "FileOutcome",
            "REPORT_DIR", "merge_reports"]
@@ -101,19 +101,22 @@ class FitFilesModule(L.LightningModule):
     Args:
         files: Input files (the order fixes which rank fits which file).
         out_dir: Output folder.
-        options: The ``kinepose fit`` options (``vars`` of its parsed arguments: ``format``,
-            ``mode``, ``lam``, ``method``, ``ext``, ``force``, ...).
+        config: The options of each file's fit (its ``device`` is replaced by the
+            module's).
+        ext: Output type (``bvh``, ``mot``, ``npz``, ``csv``).
     """
 
-    def __init__(self, files: list[str], out_dir: str, options: dict[str, Any]):
+    def __init__(self, files: list[str], out_dir: str, config: FileFitConfig,
+                 ext: str = "bvh"):
         super().__init__()
         self.files = [str(f) for f in files]
         self.out_dir = Path(out_dir)
-        self.options = dict(options)
+        self.config = config
+        self.ext = ext
 
     def output_for(self, path: str) -> Path:
         """``OUT/<stem>.<ext>``, as the single-process folder mode names it."""
-        return self.out_dir / f"{Path(path).stem}.{self.options['ext']}"
+        return self.out_dir / f"{Path(path).stem}.{self.ext}"
 
     def predict_dataloader(self) -> DataLoader:
         world = self.trainer.world_size if self._trainer is not None else 1
@@ -125,15 +128,15 @@ class FitFilesModule(L.LightningModule):
     def predict_step(self, batch: list[tuple[int, str]], batch_idx: int = 0
                      ) -> list[FileOutcome]:
         """Fit the files of ``batch``; a failure becomes an outcome with its error."""
-        args = argparse.Namespace(**{**self.options, "device": str(self.device)})
+        config = dataclasses.replace(self.config, device=str(self.device))
         outcomes = []
         for index, path in batch:
             out = self.output_for(path)
             o = FileOutcome(int(index), path, str(out))
             t0 = time.perf_counter()
             try:
-                check_output(out, args)
-                o.fitted = fit_path(Path(path), args)
+                check_outputs([out], [], config.overwrite)
+                o.fitted = fit_file(Path(path), config)
                 o.summary = {**o.fitted.summary, "fit_wall_s": time.perf_counter() - t0}
             except Exception as e:  # noqa: BLE001 - any failure of one file is reported
                 o.error = f"{type(e).__name__}: {e}"
@@ -145,14 +148,14 @@ class FitWriter(BasePredictionWriter):
     """Writes each fitted file atomically, reports failures, and one report per rank.
 
     Args:
-        options: The ``kinepose fit`` options (for the writers: ``force``, ``out_units``).
+        config: The options of the fit (for the writers: ``overwrite``, ``out_units``).
         out_dir: Output folder (the rank reports go to ``out_dir/.kinepose_fit/``).
         quiet: Do not print per-file failures to stderr.
     """
 
-    def __init__(self, options: dict[str, Any], out_dir: str | Path, quiet: bool = False):
+    def __init__(self, config: FileFitConfig, out_dir: str | Path, quiet: bool = False):
         super().__init__(write_interval="batch")
-        self.args = argparse.Namespace(**options)
+        self.config = config
         self.out_dir = Path(out_dir)
         self.quiet = quiet
         self.records: list[dict] = []
@@ -168,7 +171,7 @@ class FitWriter(BasePredictionWriter):
         for o in prediction:
             if o.error is None:
                 try:
-                    export_fitted(Path(o.output), o.fitted, self.args)
+                    export(Path(o.output), o.fitted, self.config)
                 except Exception as e:  # noqa: BLE001 - reported, the others go on
                     o.error = f"{type(e).__name__}: {e}"
             o.fitted = None  # free the motion: return_predictions=False keeps nothing else

@@ -14,7 +14,6 @@ database, so parallel workers never run one twice). Each run rewrites ``DIR/resu
 
 from __future__ import annotations
 
-import argparse
 import csv
 import functools
 import io
@@ -97,36 +96,21 @@ def synthetic_mpjas(cfg: SweepConfig, params: dict[str, Any]) -> tuple[float, di
 
 
 def link_error(cfg: SweepConfig, params: dict[str, Any]) -> tuple[float, dict]:
-    """Mean link-direction error (deg) of ``kinepose fit`` over a folder of clips."""
-    from ..cli.fit import fit_path, input_files
+    """Mean link-direction error (deg) of the file pipeline (as ``kinepose fit``) over a
+    folder of clips; ``data`` (but ``path``), ``fit`` and ``params`` are
+    :meth:`FileFitConfig.from_mapping` names."""
+    from ..pipeline import FileFitConfig, fit_file, input_files
 
-    args = _fit_namespace({**cfg.data, **cfg.fit, **params}, cfg.path)
+    options = {k: v for k, v in {**cfg.data, **cfg.fit, **params}.items() if k != "path"}
+    config = FileFitConfig.from_mapping(options, where=cfg.path)
     src = Path(cfg.data["path"])
     files = input_files(src) if src.is_dir() else [src]
     errs, t = [], 0.0
     for f in files:
-        fitted = fit_path(f, args)
+        fitted = fit_file(f, config)
         errs.append(fitted.summary["link_error_deg"])
         t += fitted.summary["fit_s"]
     return sum(errs) / len(errs), {"fit_s": t, "files": len(files)}
-
-
-def _fit_namespace(options: dict[str, Any], source: str) -> argparse.Namespace:
-    """``kinepose fit`` options (its parser's defaults, then ``options`` by dest name)."""
-    from ..cli.main import build_parser
-
-    args = build_parser().parse_args(["fit", "unused", "--out", "unused.npz"])
-    known = set(vars(args)) - {"command", "input", "out", "devices", "strategy", "num_nodes",
-                               "accelerator"}
-    opts = {("format" if k == "keypoint_format" else k): v for k, v in options.items()
-            if k != "path"}
-    bad = sorted(set(opts) - known)
-    if bad:
-        raise ValueError(f"{source}: {bad[0]}: not a `kinepose fit` option; known: "
-                         f"{sorted(known)}")
-    for k, v in opts.items():
-        setattr(args, k, v)
-    return args
 
 
 def train(cfg: SweepConfig, params: dict[str, Any], trial_dir: Path) -> tuple[float, dict]:
@@ -243,7 +227,10 @@ def run_sweep(config: str | Path, trials: int, out_dir: str | Path, workers: int
     if trials < 1 or workers < 1:
         raise ValueError(f"--trials / --workers: must be >= 1, got {trials} / {workers}")
     if cfg.objective == "link_error":
-        _fit_namespace({**cfg.data, **cfg.fit, **{n: None for n in cfg.space}}, cfg.path)
+        from ..pipeline import FileFitConfig
+
+        FileFitConfig.check_flat_names(
+            [k for k in {**cfg.data, **cfg.fit, **cfg.space} if k != "path"], cfg.path)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     storage = storage or f"sqlite:///{(out / 'study.db').resolve()}"

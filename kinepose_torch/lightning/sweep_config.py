@@ -22,10 +22,11 @@ Objective kinds:
   are ``KinePose.fit`` options (``temporal_weight``, ``mode``, ``patch_size``, ``method``,
   ``init``, ``warm_start``, ``max_iter``), ``algorithm`` (the paper's ``1a``, ``1b``,
   ``2_3``, ``2_5`` or ``seq``) or ``skeleton`` (a built-in name or YAML: the ROM set).
-* ``link_error``: mean link-direction error (deg) of ``kinepose fit`` over a folder of real
-  clips; ``data: {path: DIR, format: h36m17, ...}`` takes any ``kinepose fit`` option
-  (``up_axis``, ``units``, ``fps``, ...); parameters are ``kinepose fit`` options
-  (``lam``, ``mode``, ``patch``, ``method``, ``skeleton``, ...).
+* ``link_error``: mean link-direction error (deg) of the file pipeline (as ``kinepose fit``)
+  over a folder of real clips; ``data: {path: DIR, format: h36m17, ...}`` takes any
+  :class:`~kinepose_torch.pipeline.FileFitConfig` field (``up_axis``, ``units``, ``fps``,
+  ...); ``fit`` and the parameters are its fields or ``KinePose.fit`` options
+  (``temporal_weight``, ``mode``, ``patch_size``, ``method``, ``skeleton``, ...).
 * ``train``: trains with ``kinepose-lightning fit``; ``data: {config: PATH, metric:
   val_mpjas, args: [...]}``; parameters are dotted LightningCLI keys (``model.lr``).
 

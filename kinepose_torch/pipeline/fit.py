@@ -1,0 +1,197 @@
+"""Fit one keypoint file: read, check (units and up axis against the subject's anatomy),
+convert to the skeleton's frame, scale the skeleton to the subject and fit; nothing is
+written (:func:`~kinepose_torch.pipeline.export` writes, :mod:`.run` does both)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .config import DEFAULT_FPS, ON_BOUND_TOL, FileFitConfig, check_device
+
+__all__ = ["FittedClip", "fit_file", "bridged_frames"]
+
+
+@dataclass
+class FittedClip:
+    """What :func:`fit_file` computed for one file, ready for
+    :func:`~kinepose_torch.pipeline.export`.
+
+    Attributes:
+        skeleton: The (subject-scaled) chain the motion was fitted with.
+        result: The :class:`~kinepose_torch.ik.result.FitResult`.
+        root: ``(T, 3)`` root translation, metres (world pelvis, or on the floor).
+        canonical: ``(T, 17, 3)`` the keypoints in the canonical H36M-17 layout, metres.
+        quality: ``(T,)`` link-direction error per frame, degrees
+            (:func:`~kinepose_torch.eval.metrics.fit_quality`).
+        fps: Frame rate.
+        summary: Quality figures (``frames``, ``fit_s``, ``link_error_deg``, ...).
+        config: The subject-scaled ``SkeletonConfig`` (``None`` when not scaled).
+    """
+
+    skeleton: Any
+    result: Any
+    root: Any
+    canonical: Any
+    quality: Any
+    fps: float
+    summary: dict
+    config: Any = None
+
+
+def _frame_options(config: FileFitConfig, meta: dict[str, Any], fmt, path: Path
+                   ) -> tuple[str, str | None, str]:
+    from ..core.units import KEYPOINT_UNITS as UNITS
+
+    up = config.up_axis or fmt.default_up_axis
+    fwd = (config.forward_axis if config.forward_axis or config.up_axis
+           else fmt.default_forward_axis)
+    units = config.units or meta.get("units") or fmt.default_units or "m"
+    if units not in UNITS:
+        raise ValueError(f"{path}: the file gives its units as {units!r}, not one of "
+                         f"{', '.join(UNITS)}; pass --units")
+    return up, fwd, units
+
+
+def _check_anatomy(points, fmt, up: str, units: str, config: FileFitConfig, path: Path,
+                   notes: list[str]) -> None:
+    """Units and up axis against the subject (error unless the option was explicit)."""
+    from ..keypoints.anatomy import PLAUSIBLE_HEIGHT_M, check_frame
+
+    chk = check_frame(points, fmt, up, units)
+    lo, hi = PLAUSIBLE_HEIGHT_M
+    if chk.units_plausible is False:
+        h = chk.height
+        what = (f"the subject would be {h:.3g} m tall (ankle to head) with --units {units}, "
+                f"implausible for a person (expected {lo:g}-{hi:g} m)")
+        if chk.suggested_units:
+            what += f"; the file looks like {chk.suggested_units}: pass --units " \
+                    f"{chk.suggested_units}"
+        else:
+            what += "; no --units makes it plausible: check the data"
+        if config.units is None:
+            raise ValueError(f"{path}: {what} (or --units {units} to fit it anyway)")
+        notes.append(f"{what}; fitting anyway as --units {units} was given")
+    if chk.up_plausible is False:
+        what = (f"the data's up direction (hips to head) is {chk.up_angle_deg:.0f} deg from "
+                f"--up-axis {up} and closest to {chk.data_up_axis}: pass --up-axis "
+                f"{chk.data_up_axis}")
+        if config.up_axis is None:
+            raise ValueError(f"{path}: {what} (or --up-axis {up} if the subject really lies "
+                             "that way)")
+        notes.append(f"{what}; fitting anyway as --up-axis {up} was given")
+    if chk.mirrored and config.handedness is None:
+        notes.append(f"the keypoints look mirrored (agreement {chk.handedness:.2f}): the input "
+                     "axes are left-handed or left/right labels are swapped; pass "
+                     "--handedness left if the axes are left-handed")
+
+
+def _fps(config: FileFitConfig, meta: dict[str, Any]) -> tuple[float, str]:
+    from ..io.text_readers import fps_from_time
+
+    if config.fps is not None:
+        return float(config.fps), "--fps"
+    if meta.get("fps") is not None:
+        return float(meta["fps"]), "file"
+    if meta.get("time") is not None:
+        f = fps_from_time(meta["time"])
+        if f is not None:
+            return f, "time column"
+    return DEFAULT_FPS, "default; pass --fps"
+
+
+def bridged_frames(observed: Any) -> int:
+    """Frames in which no joint is observed (filled by the temporal term), from
+    :attr:`FitResult.observed` ``(T, J)`` bool tensor; 0 when the result carries no mask."""
+    if observed is None:
+        return 0
+    return int((~observed.reshape(-1, observed.shape[-1]).any(-1)).sum())
+
+
+def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = None
+             ) -> FittedClip:
+    """Read, check, convert, scale and fit one keypoint file; no output is written.
+
+    Args:
+        path: Keypoint file (any reader of :data:`~kinepose_torch.pipeline.IN_TYPES`).
+        config: The options of the fit.
+        notes: Collects the warnings worded for the command line (implausible but explicit
+            units or axes, mirrored input).
+    Returns:
+        :class:`FittedClip`.
+    Raises:
+        ValueError: unreadable or implausible input, bad options, or non-finite angles.
+    """
+    import torch
+
+    from ..core.skeleton import load_skeleton
+    from ..eval.metrics import fit_quality, on_bound, quality_line
+    from ..ik.fitter import KinePose
+    from ..io.bvh_keypoints import default_format
+    from ..io.placement import root_trajectory
+    from ..io.readers import read_keypoints
+    from ..keypoints.formats import as_format, joint_points, to_canonical
+    from ..keypoints.reference_frames import to_skeleton_frame
+
+    path = Path(path)
+    notes = [] if notes is None else notes
+    fmt = as_format(config.format or default_format(path))
+    device = check_device(config.device)
+    points, meta = read_keypoints(path, fmt, key=config.key)
+    up, fwd, units = _frame_options(config, meta, fmt, path)
+    _check_anatomy(points, fmt, up, units, config, path, notes)
+    pts = to_skeleton_frame(points, up_axis=up, forward_axis=fwd, units=units, fmt=fmt,
+                            handedness=config.handedness or "right", check=False)
+    fps, fps_from = _fps(config, meta)
+    dtype = config.torch_dtype
+    sk = load_skeleton(config.skeleton, dtype=dtype)
+    scale_report, cfg = None, None
+    if config.scale:
+        from ..core.skeleton import Skeleton
+        from ..keypoints.scaling import scale_skeleton
+
+        cfg, scale_report = scale_skeleton(sk, pts, fmt, units="m")
+        sk = Skeleton(cfg, dtype=dtype)
+    sk = sk.to(device)
+    opts = config.fit
+    mode = opts.mode
+    conf = meta.get("confidence")
+    kpt = torch.as_tensor(pts, dtype=torch.float64).to(device=device, dtype=dtype)
+    conf_t = None if conf is None else torch.as_tensor(conf)
+    if config.online:
+        from ..ik.stream import KinePoseStream
+
+        if opts.min_confidence and conf_t is not None:  # the stream takes no threshold
+            low = conf_t.to(kpt.device) < opts.min_confidence
+            kpt = torch.where(low[..., None], torch.full_like(kpt, math.nan), kpt)
+        stream = (KinePoseStream(sk, lag=config.lag, keypoint_format=fmt)
+                  if opts.temporal_weight is None else
+                  KinePoseStream(sk, lag=config.lag, keypoint_format=fmt,
+                                 temporal_weight=opts.temporal_weight))
+        res = stream.run(kpt, conf_t)
+        mode = "online"
+    else:
+        res = KinePose(sk).fit(kpt, keypoint_format=fmt, options=opts, confidence=conf_t)
+    if not bool(torch.isfinite(res.params).all()):
+        raise ValueError(f"{path}: the fit gave non-finite angles (nothing written); check the "
+                         "keypoints for extreme values")
+    # world-space input keeps its pelvis; root-relative input stands on the floor
+    root, _ = root_trajectory(res.positions.detach(), joint_points(sk, kpt, fmt)[:, 0])
+    canon = to_canonical(kpt, fmt)
+    quality = fit_quality(res.positions, canon, sk)
+    at = on_bound(res.params, sk, ON_BOUND_TOL)
+    q = quality[torch.isfinite(quality)]
+    summary = {"frames": res.num_frames, "fit_s": res.time_s,
+               "link_error_deg": float(q.mean()) if q.numel() else math.nan,
+               "quality": quality_line(quality),
+               "frames_on_bound": int(at.any(-1).sum()),
+               "frames_bridged": bridged_frames(res.observed),
+               "frames_on_bound_per_dof": {n: int(c) for n, c in
+                                           zip(sk.param_names, at.sum(0).tolist(), strict=True)
+                                           if c},
+               "mode": mode, "method": opts.method, "fps": fps, "fps_from": fps_from}
+    if scale_report is not None:
+        summary["scale"] = scale_report
+    return FittedClip(sk, res, root, canon, quality, fps, summary, cfg)

@@ -1,0 +1,85 @@
+"""One file end to end: check every output, fit once, write every output, then the
+subject-scaled skeleton; returns the summary the command line prints."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+from .config import FileFitConfig
+from .fit import fit_file
+from .outputs import check_outputs, export
+
+__all__ = ["fit_and_export"]
+
+
+def _check_config_outputs(outputs: list[Path], path: Path, config: FileFitConfig) -> None:
+    check_outputs(outputs, [path], config.overwrite)
+    if config.save_skeleton:
+        from ..io.atomic import check_writable
+
+        try:
+            check_writable(config.save_skeleton, config.overwrite)
+        except FileExistsError:
+            raise FileExistsError(f"--save-skeleton {config.save_skeleton} exists; pass "
+                                  "--force to overwrite it") from None
+    bvh_out = any(o.suffix.lower() == ".bvh" for o in outputs)
+    for opt, value in (("--out-units", config.out_units), ("--bvh-up", config.bvh_up)):
+        if value is not None and not bvh_out:
+            raise ValueError(f"{opt} {value} applies to .bvh outputs only")
+
+
+def fit_and_export(path: str | Path, outputs: Iterable[str | Path] | str | Path,
+                   config: FileFitConfig,
+                   on_warning: Callable[[str], Any] | None = None) -> dict:
+    """Fit one keypoint file once and write every output; returns a summary dict.
+
+    Every output (and ``config.save_skeleton``) is checked before the input is read; the
+    skeleton YAML is written after the outputs, so a failed fit leaves nothing behind.
+    Warnings (the units/axis notes, and any raised while reading or fitting) go to
+    ``on_warning`` once each, also when the fit fails, and are kept in
+    ``summary["warnings"]``. ``summary["line"]`` is the one-line report of ``kinepose fit``.
+
+    Raises:
+        ValueError, FileExistsError: bad options, input or outputs (nothing written).
+    """
+    path = Path(path)
+    outs = ([Path(outputs)] if isinstance(outputs, (str, Path))
+            else [Path(o) for o in outputs])
+    _check_config_outputs(outs, path, config)
+    t0 = time.perf_counter()
+    notes: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            fitted = fit_file(path, config, notes)
+            for out in outs:
+                export(out, fitted, config)
+        finally:
+            notes += [str(w.message) for w in caught
+                      if not issubclass(w.category, DeprecationWarning)]
+            if on_warning is not None:
+                for n in dict.fromkeys(notes):
+                    on_warning(n)
+    if config.save_skeleton and fitted.config is not None:
+        from ..keypoints.scaling import write_skeleton_yaml
+
+        write_skeleton_yaml(fitted.config, config.save_skeleton, overwrite=config.overwrite,
+                            comment=f"subject-scaled {fitted.config.name} from {path.name} "
+                                    "(kinepose fit --save-skeleton)")
+    summary = {"input": str(path), "outputs": [str(o) for o in outs], **fitted.summary,
+               "wall_s": time.perf_counter() - t0, "warnings": list(dict.fromkeys(notes))}
+    res = fitted.result
+    fps_from = summary["fps_from"]
+    fps_note = "" if fps_from in ("--fps", "file") else f", {fitted.fps:g} fps ({fps_from})"
+    summary["line"] = (f"{path.name}: {res.num_frames} frames -> "
+                       f"{', '.join(str(o) for o in outs)} in {summary['wall_s']:.2f} s "
+                       f"(fit {res.time_s:.2f} s, {res.fps:,.0f} frames/s, {summary['mode']}/"
+                       f"{config.fit.method}{fps_note}); {summary['quality']}; "
+                       f"{summary['frames_on_bound']} frames with a DOF on a ROM bound"
+                       + (f"; {summary['frames_bridged']} frames bridged (no keypoint observed)"
+                          if summary.get("frames_bridged") else ""))
+    return summary
