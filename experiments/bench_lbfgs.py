@@ -59,8 +59,8 @@ def main() -> None:
         "lbfgs m=10": lambda p: solve_lbfgs(p, max_iter=args.max_iter, history=10, stats=st),
         "lbfgs m=10 margin=0": lambda p: solve_lbfgs(p, max_iter=args.max_iter, history=10,
                                                      margin=0.0, stats=st),
-        "torch.optim.LBFGS sum": lambda p: solve_lbfgs(p, max_iter=args.max_iter,
-                                                       backend="torch", history=10, stats=st),
+        "torch.optim.LBFGS sum": lambda p: solve_lbfgs(
+            p, max_iter=args.max_iter, optimizer="torch.optim", history=10, stats=st),
         "slsqp": lambda p: solve_slsqp(p, max_iter=args.max_iter),
     }
     rows = []

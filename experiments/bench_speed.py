@@ -4,7 +4,7 @@ Rows (float32 input, one torch thread, best of ``--repeat`` wall times; load ave
 
 * ``offline``: the default fit (``mode="sequence"``, ``method="lm"``) of the real 900-frame
   VideoPose3D clip (``../shared/data/videopose3d_h36m17.npy``; a synthetic clip if absent),
-  ``backend="torch"`` vs ``backend="fused"``: wall s, frames/s, ratio, objective, link error.
+  ``backend="torch"`` vs ``backend="numba"``: wall s, frames/s, ratio, objective, link error.
 * ``short``: the fixed cost per call — a 30-frame default fit, one frame in frame mode, and
   the paper's 1b loop (warm-started frames) over 30 frames.
 * ``scaling``: fused, one synthetic sequence of 30 / 300 / 900 / 9,000 frames (ms per frame
@@ -60,7 +60,7 @@ def offline(model, repeat: int, log) -> list[dict]:
     sk = model.skeleton
     targets = sk.target_indices(list(kp.load_keypoint_format("h36m17").keypoints))
     rows, base = [], None
-    for be in ("torch", "fused"):
+    for be in ("torch", "numba"):
         wall, res = _best(lambda be=be: model.fit(pts, backend=be), repeat)
         link = float(link_direction_error(res.positions, pts, res.skeleton, targets).mean())
         row = {"what": f"{what}, sequence", "backend": be, "frames": pts.shape[0],
@@ -83,7 +83,7 @@ def short(model, repeat: int, log) -> list[dict]:
     for name, kw in cases.items():
         x = pts[:1] if name.startswith("1 frame") else pts
         base = None
-        for be in ("torch", "fused"):
+        for be in ("torch", "numba"):
             wall, res = _best(lambda x=x, be=be, kw=kw: model.fit(x, backend=be, **kw), repeat)
             row = {"what": name, "backend": be, "frames": x.shape[0], "time_s": wall,
                    "ms": 1e3 * wall, "objective": float(res.loss.mean())}
@@ -101,7 +101,7 @@ def scaling(model, repeat: int, log) -> list[dict]:
         data = generate_sequences(sk64, ("b",), 1, frames, extended=False,
                                   generator=torch.Generator().manual_seed(0))
         pts = data.keypoints[0].float()
-        wall, _ = _best(lambda pts=pts: model.fit(pts, backend="fused"),
+        wall, _ = _best(lambda pts=pts: model.fit(pts, backend="numba"),
                         1 if frames > 900 else repeat)
         rows.append({"frames": frames, "time_s": wall, "fps": frames / wall,
                      "ms_per_frame": 1e3 * wall / frames})
@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(1)
     model = kp.KinePose(kp.load_skeleton())
     warm, _ = _clip(5)
-    for be in ("torch", "fused"):  # compile / load the kernels outside the timings
+    for be in ("torch", "numba"):  # compile / load the kernels outside the timings
         model.fit(warm, backend=be)
         model.fit(warm[:1], mode="frame", backend=be)
 

@@ -99,16 +99,10 @@ def gen() -> torch.Generator:
     return torch.Generator().manual_seed(0)
 
 
-#: The analytic-init, frame and input kernels (not the fused LM's): what the torch-path
-#: comparisons switch off.
-SETUP_KERNELS = ("kinepose_torch.ik.init_kernels", "kinepose_torch.ik.frame_kernels",
-                 "kinepose_torch.ik.input_kernels")
-
-
 def without_setup_kernels(patch) -> None:
-    """Make :data:`SETUP_KERNELS` report unavailable, as without numba (``patch``: a pytest
-    ``MonkeyPatch`` or its ``context()``; undone with it)."""
-    from kinepose_torch.ik import kernel_support
+    """Make the analytic-init, frame and input kernels (not the fused LM's) report
+    unavailable, as without numba (``patch``: a pytest ``MonkeyPatch`` or its ``context()``;
+    undone with it)."""
+    from kinepose_torch.kernels import support
 
-    for name in SETUP_KERNELS:
-        patch.setitem(kernel_support._CACHE, name, False)
+    patch.setattr(support, "_OFF", support._OFF | {"setup"})

@@ -11,12 +11,12 @@ from kinepose_torch.ik.fast_eval import (
     forward_nograd,
     frame_losses_nograd,
 )
-from kinepose_torch.ik.initialization import numba_init_available
 from kinepose_torch.ik.losses import link_direction_loss
 from kinepose_torch.ik.problem import build_problem, frame_losses, problem_loss
+from kinepose_torch.kernels import numba_available
 from tests.conftest import random_params, without_setup_kernels
 
-needs_numba = pytest.mark.skipif(not numba_init_available(), reason="numba not installed")
+needs_numba = pytest.mark.skipif(not numba_available(), reason="numba not installed")
 
 
 def _chain(orders: dict[str, str], dtype: torch.dtype):

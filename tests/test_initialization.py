@@ -6,8 +6,9 @@ import pytest
 import torch
 
 from kinepose_torch.core.rotations import geodesic_angle
-from kinepose_torch.ik.initialization import analytic_init, numba_init_available
+from kinepose_torch.ik.initialization import analytic_init
 from kinepose_torch.ik.problem import build_problem
+from kinepose_torch.kernels import numba_available
 from tests.conftest import random_params
 
 
@@ -119,7 +120,7 @@ def _orders_chain(orders: dict[str, str]):
     return Skeleton(parse_skeleton_config(d), dtype=torch.float64)
 
 
-@pytest.mark.skipif(not numba_init_available(), reason="numba not installed")
+@pytest.mark.skipif(not numba_available(), reason="numba not installed")
 @pytest.mark.parametrize("orders", [{}, {"SpineLow": "ZXY", "SpineUp": "ZXY", "ShoulderL": "yzx",
                                          "HipR": "XZY", "Neck": "zyx", "ShoulderR": "YXZ"}],
                          ids=["kinepose19", "other_orders"])
@@ -161,6 +162,6 @@ def test_backend_checked(skeleton):
     # no data at all: the rest pose (clamped) on both paths
     rest = skeleton.rest_params((1,))
     torch.testing.assert_close(analytic_init(skeleton, z, w, zg, wg, backend="torch"), rest)
-    if numba_init_available():
+    if numba_available():
         torch.testing.assert_close(analytic_init(skeleton, z, w, zg, wg, backend="numba"),
                                    rest)

@@ -10,6 +10,7 @@ import kinepose_torch as kp
 from kinepose_torch.eval.metrics import mpjas
 from kinepose_torch.eval.synthetic import paper_sequences
 from kinepose_torch.ik.inputs import normalize_points, prepare_confidence, prepare_points
+from kinepose_torch.kernels import numba_available
 from tests.conftest import without_setup_kernels
 
 
@@ -147,8 +148,7 @@ def test_options_the_campaign_found_accepted(data):
             model.fit(points, **kw)
 
 
-@pytest.mark.skipif(not __import__("kinepose_torch.ik.initialization", fromlist=["x"])
-                    .numba_init_available(), reason="numba not installed")
+@pytest.mark.skipif(not numba_available(), reason="numba not installed")
 def test_normalize_kernel_equals_torch(data, monkeypatch):
     """The numba kernel of normalize_points gives the torch implementation's answer: far
     offsets, huge and tiny scales, missing keypoints and frames, coincident frames."""

@@ -70,13 +70,13 @@ def test_temporal_patch(sk):
 def test_lbfgs_memory_and_torch_backend(sk, frames):
     pr, _ = frames
     start = problem_loss(pr, pr.init)
-    for kw in ({"history": 10}, {"backend": "torch"}):
+    for kw in ({"history": 10}, {"optimizer": "torch.optim"}):
         st = {}
         out = solve_lbfgs(pr, max_iter=60, stats=st, **kw)
         assert in_box(sk, out.params) and st["evaluations"] > 0
         assert bool((out.loss < 0.5 * start).all())
-    with pytest.raises(ValueError, match="backend"):
-        solve_lbfgs(pr, backend="scipy")
+    with pytest.raises(ValueError, match="optimizer"):
+        solve_lbfgs(pr, optimizer="scipy")
 
 
 def test_problems_are_independent(sk, frames):

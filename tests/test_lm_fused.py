@@ -1,4 +1,4 @@
-"""The fused numba LM (``lm_fused``) against the torch reference ``solve_lm(backend="torch")``:
+"""The fused numba LM (``backend="numba"``) against the torch reference (``backend="torch"``):
 same schedule, float64, to ~1e-10 (frame mode, temporal, stitching, robust rounds, general
 Euler orders, rotated rest frames, shared DOF groups, missing keypoints)."""
 
@@ -13,11 +13,11 @@ from kinepose_torch import load_skeleton, parse_skeleton_config
 from kinepose_torch.core.skeleton import Skeleton
 from kinepose_torch.ik.problem import build_problem
 from kinepose_torch.ik.solvers.blocktri import blocktri_solve
-from kinepose_torch.ik.solvers.lm import solve_lm
-from kinepose_torch.ik.solvers.lm_fused import fused_available, fused_supported
+from kinepose_torch.ik.solvers.lm import lm_backend, solve_lm
+from kinepose_torch.kernels import numba_available
 from kinepose_torch.keypoints.formats import load_keypoint_format
 
-pytestmark = pytest.mark.skipif(not fused_available(), reason="numba not installed")
+pytestmark = pytest.mark.skipif(not numba_available(), reason="numba not installed")
 F64 = torch.float64
 
 
@@ -52,7 +52,7 @@ def _same(problem, **opts):
     for root in ("vector", "relative"):
         problem.root_temporal = root
         ref = solve_lm(problem, backend="torch", **opts)
-        fus = solve_lm(problem, backend="fused", **opts)
+        fus = solve_lm(problem, backend="numba", **opts)
         torch.testing.assert_close(fus.params, ref.params, rtol=0, atol=1e-9)
         torch.testing.assert_close(fus.loss, ref.loss, rtol=0, atol=1e-10)
         out = (ref, fus)
@@ -162,7 +162,7 @@ def test_float32_input_and_backend_option(sk64):
     init = gt + 0.2 * (2 * torch.rand(gt.shape, generator=gen, dtype=F64) - 1)
     sk32 = load_skeleton("kinepose19", dtype=torch.float32)
     problem = _problem(sk32, gt.float(), init.float(), lam=0.2)
-    assert fused_supported(problem)
+    assert lm_backend(problem) == "numba"
     out = solve_lm(problem)
     assert out.params.dtype == torch.float32 and out.params.shape == (2, 4, sk64.num_params)
     ref = solve_lm(problem, backend="torch")
@@ -170,11 +170,11 @@ def test_float32_input_and_backend_option(sk64):
     with pytest.raises(ValueError, match="backend"):
         solve_lm(problem, backend="cuda")
     with pytest.raises(ValueError, match="unknown option"):
-        solve_lm(problem, backend="fused", dampnig=1.0)
+        solve_lm(problem, backend="numba", dampnig=1.0)
 
 
 def test_thomas_solve_matches_cyclic_reduction():
-    from kinepose_torch.ik.solvers.lm_kernels_loop import blocktri_thomas
+    from kinepose_torch.kernels.lm_loop import blocktri_thomas
 
     gen = torch.Generator().manual_seed(4)
     m, p = 9, 7

@@ -1,10 +1,10 @@
 """Forward kinematics and ``L_frame`` without autograd, through numba where it pays.
 
-The fit pipeline evaluates the chain at a solution a few times per call (the solver's loss,
-the result's rotations and positions, the stream's basin test). For small batches the torch
-versions are dispatch-bound (~80 tensor operations per FK whatever the batch), so on CPU,
-with numba installed (the ``fast`` extra) and nothing that needs a gradient, they run the
-kernels of :mod:`.frame_kernels` (float64 inside, the caller's dtype out; tested equal to
+The fit pipeline evaluates the chain at a solution a few times per call (the solver's loss, the
+result's rotations and positions, the stream's basin test). For small batches the torch versions
+are dispatch-bound (~80 tensor operations per FK whatever the batch), so on CPU, with numba
+installed (the ``fast`` extra) and nothing that needs a gradient, they run the kernels of
+:mod:`kinepose_torch.kernels.frames` (float64 inside, the caller's dtype out; tested equal to
 torch). Otherwise, and always on CUDA or under autograd, the torch implementation runs.
 """
 
@@ -16,11 +16,12 @@ import numpy as np
 import torch
 
 from ..core.skeleton import FKOutput, Skeleton
-from .initialization import from_np, to_np64
-from .kernel_support import kernels_available
+from ..kernels.convert import from_np, to_np64
+from ..kernels.support import kernels_enabled
+from ..kernels.tables import fk_tables
 
 __all__ = ["fast_eval_applies", "numba_applies", "forward_nograd", "frame_losses_nograd",
-           "fk_tables", "temporal_energy_nograd", "keypoint_directions_nograd",
+           "temporal_energy_nograd", "keypoint_directions_nograd",
            "positions_nograd"]
 
 
@@ -33,8 +34,7 @@ def fast_eval_applies(skeleton: Skeleton, *tensors: torch.Tensor | None) -> bool
 
 def numba_applies(*tensors: torch.Tensor | None) -> bool:
     """:func:`fast_eval_applies` for tensors alone (no skeleton)."""
-    if not (kernels_available("kinepose_torch.ik.frame_kernels") and
-            kernels_available("kinepose_torch.ik.input_kernels")) or _traced():
+    if not kernels_enabled("setup") or _traced():
         return False
     need_grad = torch.is_grad_enabled() and any(t is not None and t.requires_grad
                                                 for t in tensors)
@@ -46,24 +46,6 @@ def _traced() -> bool:
     active = getattr(torch._C, "_are_functorch_transforms_active", None)
     compiling = getattr(getattr(torch, "compiler", None), "is_compiling", None)
     return bool((active is not None and active()) or (compiling is not None and compiling()))
-
-
-def fk_tables(sk: Skeleton) -> tuple:
-    """The FK kernel's tables (:mod:`.frame_kernels`), cached on the skeleton."""
-    def build() -> tuple:
-        def arr(t: torch.Tensor, dtype) -> np.ndarray:
-            return np.ascontiguousarray(t.detach().cpu().numpy().astype(dtype))
-
-        eax = np.array([["xyz".index(c) for c in o.lower()] for o in sk.euler_orders],
-                       dtype=np.int64).reshape(-1, 3)
-        intr = np.array([o.isupper() for o in sk.euler_orders], dtype=np.bool_)
-        return (np.array(sk.parents, dtype=np.int64), arr(sk.rest_local_rotations, np.float64),
-                arr(sk.rest_offsets, np.float64), arr(sk.param_index, np.int64),
-                arr(sk.fixed_values, np.float64), eax, intr, bool(sk.rotvec_root))
-
-    return sk.cached("fk_tables", build)
-
-
 
 
 def positions_nograd(skeleton: Skeleton, params: torch.Tensor) -> np.ndarray:
@@ -81,7 +63,7 @@ def _fk_arrays(skeleton: Skeleton, params: torch.Tensor
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Local and global rotations and positions of ``params (..., P)`` as float64 arrays
     ``(N, J, 3, 3)``, ``(N, J, 3, 3)``, ``(N, J, 3)`` (the numba kernel)."""
-    from .frame_kernels import fk_frames
+    from ..kernels.frames import fk_frames
 
     n, j_n = math.prod(params.shape[:-1]), skeleton.num_joints
     local, glob = np.empty((n, j_n, 3, 3)), np.empty((n, j_n, 3, 3))
@@ -113,7 +95,7 @@ def frame_losses_nograd(positions: torch.Tensor | np.ndarray, local_pairs: torch
     J, 3)`` by the numba kernel (the caller checks :func:`fast_eval_applies`); positions as
     a float64 array ``(N, J, 3)`` (from the FK kernel) take the targets' leading dims and
     dtype."""
-    from .frame_kernels import frame_losses
+    from ..kernels.frames import frame_losses
 
     if isinstance(positions, np.ndarray):
         lead, dt, pos = target_local.shape[:-2], target_local.dtype, positions
@@ -154,7 +136,7 @@ def temporal_energy_nograd(skeleton: Skeleton, params: torch.Tensor,
         temporal_weights: optional ``(B, M-1, J)`` or ``(B, M-1, 3J)`` step multipliers.
         relative: the root's change as its relative rotation (a ``"root"`` joint 0).
     """
-    from .frame_kernels import temporal_energy
+    from ..kernels.frames import temporal_energy
 
     b, m = params.shape[:2]
     j_n = skeleton.num_joints
@@ -185,7 +167,7 @@ def keypoint_directions_nograd(keypoints: torch.Tensor, local_keypoints: torch.T
                                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """:func:`~kinepose_torch.ik.losses.keypoint_directions` by the numba kernel (the caller
     checks :func:`numba_applies`): ``keypoints (..., K, 3)``, ``confidence (..., K)``."""
-    from .frame_kernels import keypoint_directions
+    from ..kernels.frames import keypoint_directions
 
     lead, k_n = keypoints.shape[:-2], keypoints.shape[-2]
     n, l_n, a_n = math.prod(lead), local_keypoints.shape[0], global_keypoints.shape[0]

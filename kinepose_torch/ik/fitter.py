@@ -51,12 +51,12 @@ from .gaps import fill_gaps, observed_joints, observed_params
 from .initialization import analytic_init
 from .inputs import normalize_points, prepare_confidence, prepare_points
 from .losses import motion_scale
-from .options import MODES, SOLVER_OPTIONS, FitOptions, OptionsBase
+from .options import MODES, SOLVER_OPTIONS, FitOptions, LMOptions, OptionsBase
 from .options import solver_options as make_solver_options
 from .problem import IKProblem, build_problem, frame_losses, problem_loss
 from .result import FitResult, SolverResult
 from .solvers import get_solver
-from .solvers.lm_fused import fused_supported
+from .solvers.lm import lm_backend
 from .temporal_weights import ROBUST_NOISE, temporal_angle_weights
 from .threads import torch_threads
 
@@ -225,9 +225,8 @@ class KinePose(nn.Module):
             params = run(dataclasses.replace(prob, init=start(prob))).reshape(B, T, -1)
             params = fill_gaps(sk, params, obs_p)
         elif opts.mode == "frame":
-            chain = (opts.method == "lm" and getattr(solver_opts, "backend", "") != "torch"
-                     and not getattr(solver_opts, "track_cost_history", True)
-                     and fused_supported(full) and opts.soft_rom == 0)
+            chain = (isinstance(solver_opts, LMOptions) and opts.soft_rom == 0
+                     and lm_backend(full, solver_opts) == "numba")
             params = fill_gaps(sk, self._warm_frames(full, start, run, T, chain), obs_p)
         else:
             frame_prob = full.as_frames()

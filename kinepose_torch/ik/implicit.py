@@ -44,8 +44,8 @@ from .fitter import REFERENCE_SPEED
 from .losses import motion_scale
 from .problem import IKProblem, build_problem
 from .solvers.blocktri import blocktri_solve
-from .solvers.lm import LMSetup
-from .solvers.lm_jacobian import root_jinv
+from .solvers.lm.jacobian import root_jinv
+from .solvers.lm.setup import LMSetup
 
 __all__ = ["SmoothObjective", "smooth_objective", "free_mask", "implicit_solve",
            "newton_polish", "default_ridge", "HESSIANS"]

@@ -25,9 +25,11 @@ import torch
 
 from ..core.rotations import euler_to_rotmat, euler_twin, rotmat_to_euler, rotmat_to_rotvec
 from ..core.skeleton import Skeleton
-from .kernel_support import kernels_available
+from ..kernels.convert import from_np, to_np64
+from ..kernels.support import use_numba
+from ..kernels.tables import chain_tables
 
-__all__ = ["analytic_init", "numba_init_available"]
+__all__ = ["analytic_init"]
 
 _REG = 1e-3  # weight of the "no rotation" regulariser
 _GLOBAL_W = 0.5  # weight of global (root-stemming) vectors in the root's fit
@@ -98,11 +100,6 @@ def _unit(x: torch.Tensor) -> torch.Tensor:
     return x / x.norm(dim=-1, keepdim=True).clamp_min(1e-12)
 
 
-def numba_init_available() -> bool:
-    """Whether the numba kernel of the analytic init imports (:mod:`.init_kernels`)."""
-    return kernels_available("kinepose_torch.ik.init_kernels")
-
-
 @torch.no_grad()
 def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: torch.Tensor,
                   target_global: torch.Tensor, weight_global: torch.Tensor,
@@ -115,46 +112,23 @@ def analytic_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: 
         weight_local: ``(..., L)`` their weights (0 = missing).
         target_global: ``(..., A, 3)`` unit target directions of the global vectors.
         weight_global: ``(..., A)`` their weights.
-        backend: ``"auto"`` (the numba kernel of :mod:`.init_kernels` for CPU tensors when
-            numba is installed, else torch), ``"torch"`` or ``"numba"``; the same result
-            (the kernel computes in float64).
+        backend: ``"auto"`` (the numba kernel of :mod:`kinepose_torch.kernels.analytic_init`
+            for CPU tensors when numba is installed, else torch), ``"torch"`` or
+            ``"numba"``; the same result (the kernel computes in float64).
     Returns:
         ``(..., P)`` parameters inside the ROM box.
     Raises:
         ValueError: unknown ``backend``, or ``"numba"`` without numba or on a CUDA tensor.
     """
-    if backend not in ("auto", "torch", "numba"):
-        raise ValueError(f"backend: 'auto', 'torch' or 'numba', got {backend!r}")
     cpu = target_local.device.type == "cpu"
-    if backend == "numba" and not (cpu and numba_init_available()):
-        raise ValueError("analytic_init: backend='numba' needs numba (pip install "
-                         "'kinepose_torch[fast]') and CPU tensors")
-    if backend == "numba" or (backend == "auto" and cpu and numba_init_available()):
+    if use_numba(backend, cpu, "setup", "analytic_init"):
         return _numba_init(skeleton, target_local, weight_local, target_global, weight_global)
     return _torch_init(skeleton, target_local, weight_local, target_global, weight_global)
 
 
-_NP_DTYPES = {torch.float32: np.float32, torch.float64: np.float64}
-
-
-def to_np64(x: torch.Tensor, shape: tuple) -> np.ndarray:
-    """A CPU tensor as a C-contiguous float64 array of ``shape`` (numpy casts and copies:
-    no tensor operation is dispatched for a tensor without grad)."""
-    a = (x.detach() if x.requires_grad else x).numpy()
-    return np.ascontiguousarray(a.reshape(shape), dtype=np.float64)
-
-
-def from_np(a: np.ndarray, dtype: torch.dtype, shape: tuple) -> torch.Tensor:
-    """A float64 array as a tensor of ``dtype`` and ``shape`` (cast by numpy)."""
-    a = a.reshape(shape)
-    if dtype in _NP_DTYPES:
-        return torch.from_numpy(np.ascontiguousarray(a, dtype=_NP_DTYPES[dtype]))
-    return torch.from_numpy(np.ascontiguousarray(a)).to(dtype)
-
-
 def _numba_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: torch.Tensor,
                 target_global: torch.Tensor, weight_global: torch.Tensor) -> torch.Tensor:
-    from .init_kernels import init_frames
+    from ..kernels.analytic_init import init_frames
 
     tabs = skeleton.cached("analytic_init_tables", lambda: _tables(skeleton))
     batch = target_local.shape[:-2]
@@ -168,8 +142,10 @@ def _numba_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: to
 
 
 def _tables(sk: Skeleton) -> tuple:
-    """The kernel's tables (:mod:`.init_kernels`) from the per-joint plan."""
+    """The kernel's tables (:mod:`kinepose_torch.kernels.analytic_init`): the chain's
+    (:func:`~kinepose_torch.kernels.tables.chain_tables`) and the per-joint plan."""
     plans = sk.cached("analytic_init_plan", lambda: _plan(sk))
+    chain = chain_tables(sk)
     j_n = sk.num_joints
     kind = np.zeros(j_n, dtype=np.int64)
     src = np.zeros(j_n, dtype=np.int64)
@@ -186,17 +162,12 @@ def _tables(sk: Skeleton) -> tuple:
     dof = sk.dof_mask.cpu().numpy().astype(np.bool_)
     lo, hi = np.zeros((j_n, 3)), np.zeros((j_n, 3))
     lower, upper = sk.lower.double().cpu().numpy(), sk.upper.double().cpu().numpy()
-    pidx = sk.param_index.cpu().numpy()
-    eax = np.zeros((j_n, 3), dtype=np.int64)
-    intr = np.zeros(j_n, dtype=np.bool_)
+    pidx = chain.param_index
     eq = np.zeros((j_n, 6), dtype=np.int64)
     one_axis = np.zeros(j_n, dtype=np.int64)
     done: dict[str, int] = {}
     for j in range(j_n):
-        order = sk.euler_orders[j]
-        eax[j] = ["xyz".index(c) for c in order.lower()]
-        intr[j] = order.isupper()
-        eq[j] = _euler_constants(order)
+        eq[j] = _euler_constants(sk.euler_orders[j])
         for a in range(3):
             if dof[j, a]:
                 lo[j, a], hi[j, a] = lower[pidx[j, a]], upper[pidx[j, a]]
@@ -220,13 +191,11 @@ def _tables(sk: Skeleton) -> tuple:
             if group is not None:
                 done[group] = j
         cs[j + 1] = len(c_src)
-    return (kind, np.array(sk.parents, dtype=np.int64), src,
-            np.ascontiguousarray(sk.rest_local_rotations.double().cpu().numpy()), cs,
+    return (kind, chain.parents, src, chain.rest_local, cs,
             np.array(c_src, dtype=np.int64), np.array(c_idx, dtype=np.int64),
             np.array(c_vec, dtype=np.float64).reshape(-1, 3), np.array(c_w, dtype=np.float64),
             h_on, h_i1, h_i2, h_axis, h_sign, dof, lo, hi,
-            np.ascontiguousarray(sk.fixed_values.double().cpu().numpy()), eax, intr, eq,
-            one_axis)
+            chain.fixed, chain.euler_axes, chain.intrinsic, eq, one_axis)
 
 
 def _euler_constants(order: str) -> list[int]:

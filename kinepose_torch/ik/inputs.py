@@ -97,14 +97,14 @@ def normalize_points(x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
     than 16 spreads from the origin, and the points are divided by a power of two (exact)
     when their spread (largest deviation from the centre) is outside ``2**+-20``.
 
-    Without autograd on CPU (numba installed) the kernel of :mod:`.input_kernels` does the
-    same float64 arithmetic.
+    Without autograd on CPU (numba installed) the kernel of :mod:`kinepose_torch.kernels.inputs`
+    does the same float64 arithmetic.
 
     Raises:
         ValueError: all keypoints coincide in every frame.
     """
     if x.dtype == torch.float64 and x.dim() == 4 and numba_applies(x):
-        from .input_kernels import normalize
+        from ..kernels.inputs import normalize
 
         arr = np.array(x.detach().numpy(), dtype=np.float64, order="C")  # a copy
         if normalize(arr, _COINCIDENT, _FAR, _SCALE_EXP):

@@ -24,6 +24,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
+from ..kernels.support import BACKENDS
+
 __all__ = [
     "MODES",
     "OptionsBase",
@@ -269,7 +271,8 @@ class LMOptions(OptionsBase):
             :attr:`~kinepose_torch.ik.result.SolverResult.cost_history` (torch backend).
         backend: ``"auto"`` (the fused numba kernels on CPU when numba is installed and no
             cost history is tracked, else torch), ``"torch"`` (the reference implementation,
-            CPU and CUDA) or ``"fused"`` (:mod:`~kinepose_torch.ik.solvers.lm_fused`).
+            CPU and CUDA) or ``"numba"`` (the kernels, :mod:`~kinepose_torch.ik.solvers.lm.fused`;
+            an error where they cannot run); :func:`~kinepose_torch.ik.solvers.lm.lm_backend`.
     """
 
     max_iter: int = 20
@@ -303,7 +306,7 @@ class LMOptions(OptionsBase):
         "huber": _num("float", 0),
         "robust_iter": _num("int", 1, optional=True),
         "track_cost_history": ("bool",),
-        "backend": ("choice", ("auto", "torch", "fused")),
+        "backend": ("choice", BACKENDS),
     }
 
 
@@ -313,7 +316,7 @@ class LBFGSOptions(OptionsBase):
 
     Attributes:
         max_iter: Iteration limit per problem on the paper's objective (>= 1;
-            ``backend="torch"``: for the batch), after the ``smooth_iter`` first phase.
+            ``optimizer="torch.optim"``: for the batch), after the ``smooth_iter`` first phase.
         history: L-BFGS memory ``m`` (>= 1); ``None``: dense BFGS, a ``(B, n, n)`` inverse
             Hessian with ``n = M * P``, where ``n <= dense_max``, else L-BFGS with memory
             :data:`~kinepose_torch.ik.solvers.lbfgs.AUTO_MEMORY` (20).
@@ -322,15 +325,16 @@ class LBFGSOptions(OptionsBase):
         margin: Widen each finite ROM range by this fraction on both sides before the
             sigmoid map (>= 0; 0 is the plain sigmoid, whose gradient vanishes at the bounds).
         smooth: Minimise squared angles instead of angles (the reported loss is the angles').
-        backend: ``"batched"`` (per-problem L-BFGS) or ``"torch"`` (:class:`torch.optim.LBFGS`
-            on the summed loss: one history and step length for the whole batch).
+        optimizer: ``"batched"`` (per-problem L-BFGS) or ``"torch.optim"``
+            (:class:`torch.optim.LBFGS` on the summed loss: one history and step length for
+            the whole batch). Both are torch (no numba kernels: no ``backend`` option).
         gtol: Stop when the largest gradient entry (in the unconstrained ``u``) is at most
             this (>= 0).
         penalty: Weight of the squared excess over the true box (>= 0, radians squared).
         max_ls: Line-search trials per iteration (>= 1).
         step0: Largest change of ``u`` on a first (steepest-descent) step (> 0).
         track_cost_history: Record every problem's objective after each iteration
-            (``backend="batched"`` only; the smooth phase's objective first).
+            (``optimizer="batched"`` only; the smooth phase's objective first).
         dense_max: Largest ``n = M * P`` solved by dense BFGS where ``history`` is None
             (>= 0).
         atol: A problem has converged once the paper's objective is at most ``atol``
@@ -346,7 +350,7 @@ class LBFGSOptions(OptionsBase):
         precondition: Start (L-)BFGS of one-frame problems (``"frames"``) or of all
             (``"all"``) from the inverse of the per-frame blocks of the Gauss-Newton matrix
             of the smooth objective (L-BFGS: ``H0`` of its two-loop recursion), recomputed
-            at the start of each phase (``backend="batched"`` only); ``"none"``: a scaled
+            at the start of each phase (``optimizer="batched"`` only); ``"none"``: a scaled
             identity. Each build costs ``3 P`` forward-mode passes (``P`` for one-frame
             problems). Measured: it makes frame fits faster and more accurate, temporal
             ones slower.
@@ -360,7 +364,7 @@ class LBFGSOptions(OptionsBase):
     tol: float | None = None
     margin: float = 1.0
     smooth: bool = False
-    backend: str = "batched"
+    optimizer: str = "batched"
     gtol: float = 1e-9
     penalty: float = 1.0
     max_ls: int = 25
@@ -378,7 +382,7 @@ class LBFGSOptions(OptionsBase):
         "tol": _num("float", 0, optional=True),
         "margin": _num("float", 0),
         "smooth": ("bool",),
-        "backend": ("choice", ("batched", "torch")),
+        "optimizer": ("choice", ("batched", "torch.optim")),
         "gtol": _num("float", 0),
         "penalty": _num("float", 0),
         "max_ls": _num("int", 1),

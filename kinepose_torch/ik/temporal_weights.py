@@ -227,7 +227,7 @@ def angle_variance(problem: IKProblem, params: torch.Tensor, noise: torch.Tensor
     """Per frame, the variance of each per-joint angle that the data alone leave, rad^2.
 
     The diagonal of ``(J^T S J)^-1`` per frame: ``J`` the Jacobian of the unit chain vectors
-    by the parameters at ``params`` (:func:`~kinepose_torch.ik.solvers.lm_jacobian.lm_state`),
+    by the parameters at ``params`` (:func:`~kinepose_torch.ik.solvers.lm.jacobian.lm_state`),
     ``S = diag(w_v / sigma_v^2)`` the vectors' confidence over their noise variance. A
     direction the data cannot see (the twist of a straight limb, a joint whose keypoints
     are missing or of no confidence) gets its ROM's variance (a uniform prior on the box,
@@ -243,7 +243,7 @@ def angle_variance(problem: IKProblem, params: torch.Tensor, noise: torch.Tensor
         ``(B, M, 3J)`` variances in the layout of ``params_to_angles(...).flatten(-2)``
         (root rows: the rotation increments; rows that are not DOFs: 0).
     """
-    from .solvers.lm_jacobian import LMLayout, lm_state
+    from .solvers.lm.jacobian import LMLayout, lm_state
 
     b, m, p_n = params.shape
     lay = LMLayout.of(problem)

@@ -1,11 +1,11 @@
 """L-BFGS on sigmoid-reparameterised ROM boxes: a batched solver and ``torch.optim`` baseline.
 
-The default backend runs ``B`` independent L-BFGS solves at once: per-problem histories
+The default optimizer runs ``B`` independent L-BFGS solves at once: per-problem histories
 ``(B, m, n)``, a per-problem two-loop recursion, per-problem step sizes from a batched weak
 Wolfe line search (bisection / doubling, Lewis & Overton 2013, which copes with the kinks of
 the angle losses), per-problem stopping tests; converged or failed problems freeze and drop
 out of the evaluations. A non-finite value in one problem only affects that problem.
-``backend="torch"`` runs :class:`torch.optim.LBFGS` (strong Wolfe) on the summed loss of all
+``optimizer="torch.optim"`` runs :class:`torch.optim.LBFGS` (strong Wolfe) on the summed loss of all
 problems: one history and one step length for the whole batch (the naive approach, kept for
 comparison).
 
@@ -345,7 +345,7 @@ def solve_lbfgs(problem: IKProblem, options: LBFGSOptions | None = None, *,
     histories = []
     with torch.no_grad():
         for phase, cap in phases:
-            if opt.backend == "batched":
+            if opt.optimizer == "batched":
                 use = opt.precondition == "all" or (
                     opt.precondition == "frames" and problem.frames == 1)
                 pre = (BlockPreconditioner(lsq.residuals, u, problem.frames, init.shape[-1],

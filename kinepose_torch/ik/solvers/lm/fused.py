@@ -1,17 +1,16 @@
 """The fused CPU hot path of the LM solver: :func:`solve_lm_fused`.
 
-The same solver as :func:`.lm.solve_lm` (same residuals, Jacobian, damping rule, active set,
-stopping test and IRLS schedule; tested against it to ~1e-10 in float64), compiled with
-numba into one loop per problem (:mod:`.lm_kernels`, :mod:`.lm_kernels_loop`): a structure
-of arrays per frame, the ~200 nonzero Jacobian 3-vectors accumulated straight into ``J^T J``,
-and the block-tridiagonal temporal system solved by block Thomas in one pass over time. It
-computes in float64 whatever the input dtype (returned in the input's dtype) and runs on one
-CPU thread; CUDA tensors, and autograd, stay with the torch reference (the solvers run
-under ``no_grad`` anyway).
+The same solver as the torch reference :mod:`.reference` (same residuals, Jacobian, damping rule,
+active set, stopping test and IRLS schedule; tested against it to ~1e-10 in float64), compiled with
+numba into one loop per problem (:mod:`kinepose_torch.kernels.lm_loop`): a structure of arrays per
+frame, the ~200 nonzero Jacobian 3-vectors accumulated straight into ``J^T J``, and the
+block-tridiagonal temporal system solved by block Thomas in one pass over time. It computes in
+float64 whatever the input dtype (returned in the input's dtype) and runs on one CPU thread; CUDA
+tensors, and autograd, stay with the torch reference (the solvers run under ``no_grad`` anyway).
 
-numba is optional (``pip install "kinepose_torch[fast]"``): :func:`fused_available` says
-whether it imports; :func:`.lm.solve_lm` falls back to the torch path without it. The first
-call compiles the kernels (cached on disk by numba, ~1 s to load afterwards).
+numba is optional (``pip install "kinepose_torch[fast]"``):
+:func:`~kinepose_torch.ik.solvers.lm.lm_backend` picks the torch path without it. The first
+call compiles the kernels (cached on disk by numba, loaded afterwards).
 """
 
 from __future__ import annotations
@@ -19,25 +18,22 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..kernel_support import kernels_available
-from ..options import LMOptions
-from ..problem import IKProblem, problem_loss
-from ..result import SolverResult, StopReason
-from .lm_jacobian import LMLayout
+from ....kernels.support import kernels_enabled
+from ....kernels.tables import chain_tables
+from ...options import LMOptions
+from ...problem import IKProblem, problem_loss
+from ...result import SolverResult, StopReason
+from .jacobian import LMLayout
+from .setup import LMSetup
+from .temporal import robust_floor
 
-__all__ = ["fused_available", "fused_supported", "solve_lm_fused", "FusedLayout",
-           "cached_lm_layout"]
-
-def fused_available() -> bool:
-    """Whether numba imports (the fused path can run)."""
-    return kernels_available("kinepose_torch.ik.solvers.lm_kernels_loop")
+__all__ = ["fused_applies", "solve_lm_fused", "FusedLayout", "cached_lm_layout"]
 
 
-def fused_supported(problem: IKProblem) -> bool:
-    """Whether :func:`solve_lm_fused` can take ``problem``: numba present, a CPU problem,
-    and a root of type ``"root"``."""
-    return (fused_available() and problem.init.device.type == "cpu"
-            and problem.skeleton.joint_types[0] == "root")
+def fused_applies(problem: IKProblem) -> bool:
+    """Whether the fused kernels can take ``problem``, numba aside: a CPU problem and a root
+    of type ``"root"``."""
+    return problem.init.device.type == "cpu" and problem.skeleton.joint_types[0] == "root"
 
 
 def cached_lm_layout(problem: IKProblem) -> LMLayout:
@@ -55,22 +51,15 @@ class FusedLayout:
 
     def __init__(self, problem: IKProblem, lay: LMLayout):
         sk = problem.skeleton
-        f64 = dict(dtype=np.float64)
 
         def arr(t: torch.Tensor, **kw) -> np.ndarray:
             return np.ascontiguousarray(t.detach().cpu().numpy(), **kw)
 
         j_n, p_n = sk.num_joints, sk.num_params
-        parents = np.array(sk.parents, dtype=np.int64)
         if any(p >= j for j, p in enumerate(sk.parents)):
             raise ValueError("solve_lm_fused: joints must be listed parents first")
-        rest = arr(sk.rest_local_rotations.double(), **f64)
-        pidx = arr(sk.param_index, dtype=np.int64)
-        eax = np.zeros((j_n, 3), dtype=np.int64)
-        intr = np.zeros(j_n, dtype=np.bool_)
-        for j, order in enumerate(sk.euler_orders):
-            eax[j] = ["xyz".index(c) for c in order.lower()]
-            intr[j] = order.isupper()
+        chain = chain_tables(sk)
+        parents, rest, pidx = chain.parents, chain.rest_local, chain.param_index
         kv = arr(lay.pair_vector, dtype=np.int64)
         if np.any(np.diff(kv) < 0):
             raise ValueError("solve_lm_fused: Jacobian pairs must be grouped by loss vector")
@@ -92,8 +81,8 @@ class FusedLayout:
             uvs.append(len(upar))
             for k in range(vs[v], vs[v + 1]):
                 kslot[k] = distinct.index(int(kpar[k]))
-        self.tables = (parents, rest, arr(sk.rest_offsets.double(), **f64), pidx,
-                       arr(sk.fixed_values.double(), **f64), eax, intr,
+        self.tables = (parents, rest, chain.offsets, pidx, chain.fixed, chain.euler_axes,
+                       chain.intrinsic,
                        arr(lay.pairs, dtype=np.int64), vs, kcol, kpar,
                        arr(lay.pair_from, dtype=np.int64), arr(lay.pair_to, dtype=np.int64),
                        np.ascontiguousarray(rest[0]), bool(lay.root_identity), dn_floor,
@@ -120,9 +109,9 @@ def _np(t: torch.Tensor | None, shape: tuple) -> np.ndarray:
 
 def solve_lm_fused(problem: IKProblem, options: LMOptions | None = None, *,
                    warm_chain: int = 0, **kwargs) -> SolverResult:
-    """:func:`.lm.solve_lm` through the fused numba kernels (same options and result;
-    ``num_threads`` and ``compact`` have no effect here: one thread, one problem at a time;
-    no ``cost_history``).
+    """:func:`~kinepose_torch.ik.solvers.lm.solve_lm` through the fused numba kernels (same
+    options and result; ``num_threads`` and ``compact`` have no effect here: one thread, one
+    problem at a time; no ``cost_history``).
 
     Args:
         problem: The problems (CPU).
@@ -134,16 +123,13 @@ def solve_lm_fused(problem: IKProblem, options: LMOptions | None = None, *,
         ValueError: unknown option or invalid value, a CUDA problem, numba missing,
             ``track_cost_history`` requested.
     """
-    from .lm import LMSetup
-    from .lm_temporal import robust_floor
-
     opt = LMOptions.from_kwargs(options, where="solve_lm", **kwargs)
-    if not fused_supported(problem):
+    if not (fused_applies(problem) and kernels_enabled("lm")):
         raise ValueError("solve_lm_fused: needs numba (pip install 'kinepose_torch[fast]'), a "
                          "CPU problem and a root joint of type 'root'")
     if opt.track_cost_history:
         raise ValueError("solve_lm_fused: track_cost_history needs backend='torch'")
-    from .lm_kernels_loop import solve_all
+    from ....kernels.lm_loop import solve_all
 
     max_iter = opt.max_iter
     with torch.no_grad():

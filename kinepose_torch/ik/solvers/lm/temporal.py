@@ -1,21 +1,16 @@
 """The LM's temporal pieces: root steps as relative rotations, the forward-difference
-temporal residuals' cost/gradient/normal-equation blocks, their Huber weights, and the
-per-vector robust floors of the IRLS rounds (see :mod:`.lm` for the objective)."""
+temporal residuals' cost/gradient/normal-equation blocks, and the per-vector robust floors
+of the IRLS rounds (see :mod:`kinepose_torch.ik.solvers.lm` for the objective)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import torch
 
-from ...core.rotations import rotmat_to_rotvec, rotvec_to_rotmat
-from ..problem import IKProblem
-from .lm_jacobian import FrameEvaluation, LMLayout, root_jinv
+from ....core.rotations import rotmat_to_rotvec, rotvec_to_rotmat
+from ...problem import IKProblem
+from .jacobian import FrameEvaluation, LMLayout, root_jinv
 
-if TYPE_CHECKING:
-    from .lm import LMSetup
-
-__all__ = ["root_steps", "temporal_terms", "temporal_huber_weights", "robust_floor"]
+__all__ = ["root_steps", "temporal_terms", "robust_floor"]
 
 
 def root_steps(root: torch.Tensor, previous: torch.Tensor | None = None
@@ -105,34 +100,6 @@ def temporal_terms(layout: LMLayout, frames: FrameEvaluation, b: int, m: int,
         g[:, 0, :3] += (j0.mT @ (w0 * phi0)[..., None])[..., 0]
         diag[:, 0, :3, :3] += j0.mT @ (w0[..., None] * j0)
     return cost, g, diag, upper
-
-
-def temporal_huber_weights(setup: LMSetup, x: torch.Tensor, huber: float):
-    """Huber weights ``(B, M-1, 3J)`` (and ``(B, 3J)`` for the stitch) of the temporal
-    differences: 1 for per-joint changes up to ``huber`` times the problem's median change,
-    ``threshold / |change|`` above (jumps, e.g. a knee straightening, cost linearly)."""
-    sk = setup.problem.skeleton
-    b, m = setup.num_problems, setup.frames_per_problem
-    a = sk.params_to_angles(x).reshape(b, m, -1, 3)
-    nrm = (a[:, 1:] - a[:, :-1]).norm(dim=-1)  # (B, M-1, J)
-    prev = setup.previous_angles
-    n0 = None if prev is None else (a[:, 0] - prev.reshape(b, -1, 3)).norm(dim=-1)
-    if setup.problem.root_temporal == "relative":
-        lp = None if prev is None else rotvec_to_rotmat(prev[:, :3])
-        phi, phi0 = root_steps(rotvec_to_rotmat(a[..., 0, :]), lp)
-        nrm[..., 0] = phi.norm(dim=-1)  # the root: angle of the relative rotation
-        if n0 is not None and phi0 is not None:
-            n0[..., 0] = phi0.norm(dim=-1)
-    pool = n0 if m == 1 and n0 is not None else nrm.reshape(b, -1)  # one-frame patch: stitch
-    moving = torch.where(pool > 1e-9, pool, torch.nan)
-    med = (torch.nan_to_num(moving.nanmedian(dim=-1).values, nan=1.0) if moving.shape[-1]
-           else moving.new_ones(b))  # 1 if nothing moves
-    thr = (huber * med).clamp_min(1e-6)[:, None, None]
-    tw = (thr / nrm.clamp_min(1e-12)).clamp(max=1.0).repeat_interleave(3, -1)
-    twp = None
-    if n0 is not None:
-        twp = (thr[:, 0] / n0.clamp_min(1e-12)).clamp(max=1.0).repeat_interleave(3, -1)
-    return tw, twp
 
 
 def robust_floor(problem: IKProblem, eps: float, base: torch.Tensor) -> torch.Tensor:

@@ -1,15 +1,16 @@
-"""Numba kernel of the analytic initialisation (:func:`~.initialization.analytic_init`).
+"""Numba kernel of the analytic initialisation
+(:func:`~kinepose_torch.ik.initialization.analytic_init`).
 
-The same computation as the torch implementation in :mod:`.initialization`, frame by frame
-in float64 (tested equal to it, ``tests/test_initialization.py``): per joint, top-down, the
-regularised Kabsch fit of its rest vectors to the targets (the nearest rotation from Horn's
-quaternion, as roma, with a Jacobi eigensolver), projected onto the joint's DOFs
-(the exact 1-DOF angle, or Cardan angles with the twin solution tried) and clamped into its
-ROM. A Python loop over joints costs the torch path some 200 small tensor operations per
-call whatever the batch; here one call does all frames. Importing this module needs
-``numba`` (the ``fast`` extra); :mod:`.initialization` falls back to torch without it.
+The same computation as the torch implementation in :mod:`kinepose_torch.ik.initialization`, frame
+by frame in float64 (tested equal to it, ``tests/test_initialization.py``): per joint, top-down,
+the regularised Kabsch fit of its rest vectors to the targets (the nearest rotation from Horn's
+quaternion, as roma, with a Jacobi eigensolver), projected onto the joint's DOFs (the exact 1-DOF
+angle, or Cardan angles with the twin solution tried) and clamped into its ROM. A Python loop over
+joints costs the torch path some 200 small tensor operations per call whatever the batch; here one
+call does all frames. Importing this module needs ``numba`` (the ``fast`` extra);
+:mod:`kinepose_torch.ik.initialization` falls back to torch without it.
 
-Tables (:func:`init_tables`, from the per-joint plan of :mod:`.initialization`), per joint
+Tables (from the per-joint plan of :mod:`kinepose_torch.ik.initialization`), per joint
 ``j``: ``kind[j]`` (0 identity, 1 root rotation vector, 2 one-DOF projection, 3 Cardan
 projection, 4 copy of joint ``src[j]``'s angles: a DOF group), ``parent``, ``rest (J, 3, 3)``
 (rest local rotations), constraints ``cs[j]:cs[j+1]`` into ``c_src`` (0 local, 1 global
@@ -24,11 +25,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from .rotation_kernels import euler_to_rotmat, mm, rotmat_to_quat, rotmat_to_rotvec
-
-_jit = njit(cache=True, nogil=True, error_model="numpy")
+from .jit import jit
+from .rotations import euler_to_rotmat, mm, rotmat_to_quat, rotmat_to_rotvec
 
 _REG = 1e-3  # as .initialization
 _HINGE_SIN_STRAIGHT = 0.03
@@ -36,14 +35,14 @@ _HINGE_SIN_BENT = 0.15
 _EULER_EPS = 1e-7  # roma's gimbal-lock tolerance
 
 
-@_jit
+@jit
 def _mtv(a, v, out):
     """``out = a^T v`` for a 3 x 3 matrix and a 3-vector."""
     for i in range(3):
         out[i] = a[0, i] * v[0] + a[1, i] * v[1] + a[2, i] * v[2]
 
 
-@_jit
+@jit
 def _wrap(a):
     if a < -math.pi:
         a += 2 * math.pi
@@ -52,7 +51,7 @@ def _wrap(a):
     return a
 
 
-@_jit
+@jit
 def _euler(r, eq, out):
     """Cardan angles (in the order's letters) of a rotation matrix: roma's
     ``rotmat_to_euler`` (scipy's algorithm on Markley's quaternion)."""
@@ -87,7 +86,7 @@ def _euler(r, eq, out):
         out[t] = _wrap(out[t])
 
 
-@_jit
+@jit
 def _jacobi_top(a, v):
     """Unit eigenvector of the largest eigenvalue of a symmetric 4 x 4 matrix ``a``
     (overwritten), by cyclic Jacobi rotations; ``v (4, 4)`` scratch. Returns (w, x, y, z)."""
@@ -133,7 +132,7 @@ def _jacobi_top(a, v):
     return w / n, x / n, y / n, z / n
 
 
-@_jit
+@jit
 def _nearest_rotation(m, out, s4, v4):
     """The rotation maximising ``tr(R^T m)`` (special orthogonal Procrustes): Horn's
     quaternion, the top eigenvector of his symmetric 4 x 4 matrix (as roma)."""
@@ -161,13 +160,13 @@ def _nearest_rotation(m, out, s4, v4):
         1 - 2 * (x * x + y * y)
 
 
-@_jit
+@jit
 def _clamp_axes(ang, j, dof, lo, hi, fixed, out):
     for a in range(3):
         out[a] = min(max(ang[a], lo[j, a]), hi[j, a]) if dof[j, a] else fixed[j, a]
 
 
-@_jit
+@jit
 def _frame(tl, wl, tg, wg, tabs, angles, g, sc, s4, v4):
     """One frame: joint angles ``angles (J, 3)``; ``g (J, 3, 3)`` global frames, ``sc (4, 3,
     3)``, ``s4, v4 (4, 4)`` scratch."""
@@ -274,7 +273,7 @@ def _frame(tl, wl, tg, wg, tabs, angles, g, sc, s4, v4):
         mm(frame, rot, g[j])
 
 
-@_jit
+@jit
 def _wrap_twin(a):
     """``remainder(a + pi, 2 pi) - pi`` (torch's remainder: the sign of the divisor)."""
     two = 2 * math.pi
@@ -282,7 +281,7 @@ def _wrap_twin(a):
     return r - math.pi
 
 
-@_jit
+@jit
 def init_frames(tl, wl, tg, wg, tabs, out):
     """All frames: angles ``out (N, J, 3)`` from ``tl (N, L, 3)``, ``wl (N, L)``, ``tg (N, A,
     3)``, ``wg (N, A)`` (float64)."""

@@ -1,40 +1,36 @@
-"""Numba kernels of the fused LM (:mod:`.lm_fused`): one frame's FK, residuals, sparse
-Jacobian and normal equations, the temporal blocks, a block-Thomas solve over time and the
-whole LM schedule (least squares, then IRLS rounds) per problem, all in float64.
+"""Numba kernels of the fused LM (:mod:`kinepose_torch.ik.solvers.lm.fused`): one frame's FK,
+residuals, sparse Jacobian and normal equations, the temporal blocks, a block-Thomas solve over
+time and the whole LM schedule (least squares, then IRLS rounds) per problem, all in float64.
 
-Same mathematics, step for step, as the torch reference :func:`.lm.solve_lm` (see its module
-docstring); the differences are of implementation only: structure of arrays per frame, the
-Jacobian kept as its ~200 nonzero (loss vector, column) 3-vectors and accumulated straight
-into the upper triangle of ``J^T J``, the temporal off-diagonal blocks stored as a diagonal
-plus the 3 x 3 root block, and the block-tridiagonal system solved by block Thomas (block
-Cholesky forward, back substitution) in one pass over the frames. Importing this module
-needs ``numba`` (the ``fast`` extra); :mod:`.lm_fused` checks for it.
+Same mathematics, step for step, as the torch reference
+:func:`kinepose_torch.ik.solvers.lm.solve_lm` (see its module docstring); the differences are of
+implementation only: structure of arrays per frame, the Jacobian kept as its ~200 nonzero (loss
+vector, column) 3-vectors and accumulated straight into the upper triangle of ``J^T J``, the
+temporal off-diagonal blocks stored as a diagonal plus the 3 x 3 root block, and the
+block-tridiagonal system solved by block Thomas (block Cholesky forward, back substitution) in one
+pass over the frames. Importing this module needs ``numba`` (the ``fast`` extra); :mod:`.support`
+checks for it.
 
-Layout arrays (built by :class:`.lm_fused.FusedLayout`): ``parents (J,)``, ``rest_local
-(J, 3, 3)``, ``offsets (J, 3)``, ``pidx (J, 3)`` (param of each joint angle, ``P`` = none),
-``fixed (J, 3)``, ``eax (J, 3)`` (axis of each Euler letter), ``intr (J,)`` (intrinsic order),
-``pairs (V, 2)``, ``vs (V + 1,)`` (each vector's Jacobian pairs ``vs[v]:vs[v+1]``), ``kcol
+Layout arrays (built by :class:`kinepose_torch.ik.solvers.lm.fused.FusedLayout`): ``parents (J,)``,
+``rest_local (J, 3, 3)``, ``offsets (J, 3)``, ``pidx (J, 3)`` (param of each joint angle, ``P`` =
+none), ``fixed (J, 3)``, ``eax (J, 3)`` (axis of each Euler letter), ``intr (J,)`` (intrinsic
+order), ``pairs (V, 2)``, ``vs (V + 1,)`` (each vector's Jacobian pairs ``vs[v]:vs[v+1]``), ``kcol
 (K,)`` (``3 * joint + axis``), ``kpar (K,)`` (parameter), ``ia, ib (K,)`` (the joints whose
 position difference the column turns), ``root_rest (3, 3)``, ``root_identity``, ``dn_floor``,
 ``kind (J,)`` (bit 0: extrinsic ``"xyz"``, bit 1: identity rest rotation), and each vector's
-distinct parameters ``upar[uvs[v]:uvs[v+1]]`` (increasing) with ``kslot (K,)`` the slot of
-each pair among them (a DOF shared by two joints gets one Jacobian column, the sum).
+distinct parameters ``upar[uvs[v]:uvs[v+1]]`` (increasing) with ``kslot (K,)`` the slot of each
+pair among them (a DOF shared by two joints gets one Jacobian column, the sum).
 """
 
 from __future__ import annotations
 
 import math
 
-from numba import njit
-
-from ..rotation_kernels import cos_sin, elementary, mm, rotvec_to_rotmat
-
-# reassociation lets the small dot products vectorise; no nnan/ninf: NaN tests must work
-_jit = njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "nsz", "arcp"},
-            error_model="numpy")
+from .jit import jit_fastmath
+from .rotations import cos_sin, elementary, mm, rotvec_to_rotmat
 
 
-@_jit
+@jit_fastmath
 def _euler(ang, eax, intr, rot, axes, e1, e2, e3, tmp):
     """Local rotation ``rot`` and axis rows ``axes[c]`` (storage axis c) of one joint."""
     elementary(eax[0], ang[eax[0]], e1)
@@ -56,7 +52,7 @@ def _euler(ang, eax, intr, rot, axes, e1, e2, e3, tmp):
             axes[eax[2], c] = 1.0 if c == eax[2] else 0.0
 
 
-@_jit
+@jit_fastmath
 def _euler_xyz(ang, rot, axes):
     """Closed form of :func:`_euler` for extrinsic ``"xyz"`` (``R = Rz Ry Rx``)."""
     cx, sx = cos_sin(ang[0])
@@ -71,8 +67,8 @@ def _euler_xyz(ang, rot, axes):
     axes[2, 0], axes[2, 1], axes[2, 2] = 0.0, 0.0, 1.0
 
 
-@_jit
-def _jinv(phi, rr, identity, out, tmp, k):
+@jit_fastmath
+def jinv(phi, rr, identity, out, tmp, k):
     """Inverse left Jacobian of SO(3) at ``phi``, times ``rr^T`` unless ``identity``."""
     th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
     th = math.sqrt(max(th2, 1e-12))
@@ -94,7 +90,7 @@ def _jinv(phi, rr, identity, out, tmp, k):
                 out[i, j] = tmp[i, 0] * rr[j, 0] + tmp[i, 1] * rr[j, 1] + tmp[i, 2] * rr[j, 2]
 
 
-@_jit
+@jit_fastmath
 def frame_eval(x, tl, sw, lay, g, h, ang, jr, root, r_out, ws):
     """Cost of one frame; writes ``g (P,)`` = J^T r, ``h (P, P)`` = J^T J (zeroed first),
     ``ang (3J,)`` angles, ``jr (3, 3)``, ``root (3, 3)`` local root rotation, ``r_out (V, 3)``.
@@ -176,5 +172,5 @@ def frame_eval(x, tl, sw, lay, g, h, ang, jr, root, r_out, ws):
     for i in range(p_n):
         for m in range(i + 1, p_n):
             h[m, i] = h[i, m]
-    _jinv(x[0:3], root_rest, root_identity, jr, tmp, e2)
+    jinv(x[0:3], root_rest, root_identity, jr, tmp, e2)
     return cost

@@ -1,4 +1,5 @@
-"""Numba kernels of one frame's forward kinematics and ``L_frame`` (:mod:`.fast_eval`).
+"""Numba kernels of one frame's forward kinematics and ``L_frame``
+(:mod:`kinepose_torch.ik.fast_eval`).
 
 The same computation as :meth:`~kinepose_torch.core.skeleton.Skeleton.forward` and
 :func:`~kinepose_torch.ik.losses.link_direction_loss`, frame by frame in float64 (tested
@@ -9,7 +10,7 @@ the angle ``atan2(|d x t|, d . t)`` and the weighted mean per group. For the sma
 a streaming step or a one-frame fit the torch versions cost some 80 tensor operations each
 whatever the batch. Importing this module needs ``numba`` (the ``fast`` extra).
 
-Tables (:func:`.fast_eval.fk_tables`): ``parents (J,)``, ``rest (J, 3, 3)`` rest local
+Tables (:func:`.tables.fk_tables`): ``parents (J,)``, ``rest (J, 3, 3)`` rest local
 rotations, ``offsets (J, 3)``, ``pidx (J, 3)`` (parameter of each joint angle, ``P`` =
 none), ``fixed (J, 3)``, ``eax (J, 3)`` (axis of each Euler letter), ``intr (J,)``
 (intrinsic order), ``rotvec_root``.
@@ -20,14 +21,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from .rotation_kernels import euler_to_rotmat, mm, relative_rotvec, rotvec_to_rotmat
-
-_jit = njit(cache=True, nogil=True, error_model="numpy")
+from .jit import jit
+from .rotations import euler_to_rotmat, mm, relative_rotvec, rotvec_to_rotmat
 
 
-@_jit
+@jit
 def fk_frames(params, tabs, local, glob, pos):
     """``local, glob (N, J, 3, 3)`` and ``pos (N, J, 3)`` of ``params (N, P)`` (float64)."""
     parents, rest, offsets, pidx, fixed, eax, intr, rotvec_root = tabs
@@ -59,7 +58,7 @@ def fk_frames(params, tabs, local, glob, pos):
                         g[k, 2] * o[2]
 
 
-@_jit
+@jit
 def _group_loss(pos, pairs, t, w, squared, eps, tiny_norm):
     num = 0.0
     den = 0.0
@@ -81,7 +80,7 @@ def _group_loss(pos, pairs, t, w, squared, eps, tiny_norm):
     return num / max(den, eps)
 
 
-@_jit
+@jit
 def frame_losses(pos, local_pairs, global_pairs, tl, tg, wl, wg, squared, eps, tiny_norm,
                  out):
     """``L_frame`` ``out (N,)`` of positions ``pos (N, J, 3)`` against unit targets ``tl (N,
@@ -94,7 +93,7 @@ def frame_losses(pos, local_pairs, global_pairs, tl, tg, wl, wg, squared, eps, t
         out[n] = loss
 
 
-@_jit
+@jit
 def _log_rel(a, b, ra, rb, rel, out):
     """``out = log(R(a) R(b)^T)`` (rotation vectors ``a``, ``b``; shortest arc, as roma)."""
     rotvec_to_rotmat(a, ra)
@@ -102,7 +101,7 @@ def _log_rel(a, b, ra, rb, rel, out):
     relative_rotvec(rb, ra, out, rel)
 
 
-@_jit
+@jit
 def temporal_energy(angles, prev, use_prev, relative, tw, has_tw, tiny_norm, out):
     """``E_dTheta`` (Eq. 8) per problem, ``out (B,)``, of ``angles (B, M, J, 3)``: changes by
     central differences (one-sided at the ends) over the frames, ``prev (B, J, 3)`` prepended
@@ -147,7 +146,7 @@ def temporal_energy(angles, prev, use_prev, relative, tw, has_tw, tiny_norm, out
         out[b] = total / n
 
 
-@_jit
+@jit
 def _unit_pair(kp, conf, a, b, fmax, tiny, t_out):
     """Unit vector ``kp[b] - kp[a]`` into ``t_out`` (0 if of zero length); its weight."""
     for c in range(3):
@@ -166,7 +165,7 @@ def _unit_pair(kp, conf, a, b, fmax, tiny, t_out):
     return conf[a] * conf[b] if nz else 0.0
 
 
-@_jit
+@jit
 def keypoint_directions(kp, conf, has_conf, local_kp, global_kp, fmax, tiny, tl, tg, wl, wg):
     """Unit target directions and weights of the loss vectors, ``tl (N, L, 3)``, ``tg (N, A,
     3)``, ``wl (N, L)``, ``wg (N, A)``, from keypoints ``kp (N, K, 3)`` (NaN = missing;

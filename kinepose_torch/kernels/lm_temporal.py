@@ -1,7 +1,7 @@
-"""Numba kernels of the fused LM, part 3: the temporal and soft-ROM terms of one problem
-(forward differences of the Euler angles, the root's relative-rotation steps, their Huber
-weights, the soft-ROM penalty), as :mod:`.lm_temporal` and ``LMSetup.evaluate`` compute them
-in torch (see :mod:`.lm_kernels_loop` for the LM loop that calls them).
+"""Numba kernels of the fused LM, part 3: the temporal and soft-ROM terms of one problem (forward
+differences of the Euler angles, the root's relative-rotation steps, their Huber weights, the
+soft-ROM penalty), as :mod:`kinepose_torch.ik.solvers.lm.temporal` and ``LMSetup.evaluate`` compute
+them in torch (see :mod:`.lm_loop` for the LM loop that calls them).
 """
 
 from __future__ import annotations
@@ -10,11 +10,12 @@ import math
 
 import numpy as np
 
-from ..rotation_kernels import relative_rotvec
-from .lm_kernels import _jinv, _jit
+from .jit import jit_fastmath
+from .lm_frame import jinv
+from .rotations import relative_rotvec
 
 
-@_jit
+@jit_fastmath
 def temporal_blocks(ang, jr, c2, c2p, prev, has_prev, tw, twp, apar, g, d, ud, ur, rel):
     """Add the temporal cost's gradient / diagonal blocks to ``g (M, P)``, ``d (M, P, P)``;
     write ``ud (M-1, P)``, ``ur (M-1, 3, 3)``; return the cost. ``rel``: the root's steps
@@ -72,7 +73,7 @@ def temporal_blocks(ang, jr, c2, c2p, prev, has_prev, tw, twp, apar, g, d, ud, u
     return cost
 
 
-@_jit
+@jit_fastmath
 def root_relative_blocks(root, lp, has_prev, c2, c2p, tw, twp, rr, identity, g, d, ur):
     """The root's temporal residuals as relative rotations ``log(L_{m+1} L_m^T)`` (as
     ``lm_temporal.temporal_terms(relative=True)``): Jacobians by the global increments of
@@ -87,10 +88,10 @@ def root_relative_blocks(root, lp, has_prev, c2, c2p, tw, twp, rr, identity, g, 
     phi, mphi, wp = np.empty(3), np.empty(3), np.empty(3)
     for m in range(m_n - 1):
         relative_rotvec(root[m], root[m + 1], phi, t)
-        _jinv(phi, rr, identity, jb, tmp, k)
+        jinv(phi, rr, identity, jb, tmp, k)
         for c in range(3):
             mphi[c] = -phi[c]
-        _jinv(mphi, rr, identity, ja, tmp, k)  # minus the Jacobian by frame m
+        jinv(mphi, rr, identity, ja, tmp, k)  # minus the Jacobian by frame m
         for c in range(3):
             w = c2 * tw[m, c]
             cost += w * phi[c] * phi[c]
@@ -110,7 +111,7 @@ def root_relative_blocks(root, lp, has_prev, c2, c2p, tw, twp, rr, identity, g, 
                 ur[m, i, kk] = u
     if has_prev:
         relative_rotvec(lp, root[0], phi, t)
-        _jinv(phi, rr, identity, jb, tmp, k)
+        jinv(phi, rr, identity, jb, tmp, k)
         for c in range(3):
             w = c2p * twp[c]
             cost += w * phi[c] * phi[c]
@@ -125,7 +126,7 @@ def root_relative_blocks(root, lp, has_prev, c2, c2p, tw, twp, rr, identity, g, 
     return cost
 
 
-@_jit
+@jit_fastmath
 def soft_rom_terms(x, c, lo, hi, g, d):
     """The soft-ROM penalty ``c * excess^2`` per parameter past ``[lo, hi]`` (the hard
     ROM, ``(P,)``; the root's entries infinite): adds to ``g (M, P)``, ``d (M, P, P)``;
@@ -141,7 +142,7 @@ def soft_rom_terms(x, c, lo, hi, g, d):
     return cost
 
 
-@_jit
+@jit_fastmath
 def huber_weights(ang, prev, has_prev, huber, tw, twp, rel, root, lp):
     """Huber weights of the temporal differences (as ``lm_temporal.temporal_huber_weights``;
     ``rel``: the root's change is the angle of its relative rotation, from ``root (M, 3,

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import torch
 
-from ...core.rotations import euler_axis_frames, rotvec_to_rotmat
-from ..problem import IKProblem
+from ....core.rotations import euler_axis_frames, rotvec_to_rotmat
+from ...problem import IKProblem
 
 __all__ = ["LMLayout", "FrameEvaluation", "evaluate_frames", "lm_state", "root_jinv"]
 

@@ -1,6 +1,6 @@
 """Numba 3 x 3 rotation primitives shared by every kernel module (the fused LM's
-:mod:`.solvers.lm_kernels`, the analytic init's :mod:`.init_kernels`, the set-up and result
-kernels of :mod:`.frame_kernels`): products, elementary and Cardan rotations, rotation
+:mod:`.lm_frame`, the analytic init's :mod:`.analytic_init`, the set-up and result
+kernels of :mod:`.frames`): products, elementary and Cardan rotations, rotation
 vector <-> matrix (Rodrigues, first order below 1e-6; Markley's quaternion then the shortest
 arc, as roma), the relative rotation of two frames. Float64 in, ``out`` arrays written in
 place. Importing this module needs ``numba`` (the ``fast`` extra).
@@ -10,13 +10,10 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from .jit import jit
 
-__all__ = ["jit", "cos_sin", "mm", "elementary", "euler_to_rotmat", "rotvec_to_rotmat",
+__all__ = ["cos_sin", "mm", "elementary", "euler_to_rotmat", "rotvec_to_rotmat",
            "rotmat_to_quat", "rotmat_to_rotvec", "relative_rotvec"]
-
-#: The kernels' compile options (cached on disk; exact IEEE arithmetic).
-jit = njit(cache=True, nogil=True, error_model="numpy")
 
 
 @jit

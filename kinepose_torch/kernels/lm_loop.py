@@ -1,7 +1,7 @@
 """Numba kernels of the fused LM, part 2: the problem evaluation, block-Thomas solve, the
-LM loop and the IRLS schedule per problem (see :mod:`.lm_kernels` for the frame evaluation
-and the layout, :mod:`.lm_kernels_temporal` for the temporal and soft-ROM terms,
-:func:`.lm.solve_lm` for the mathematics this reproduces step by step).
+LM loop and the IRLS schedule per problem (see :mod:`.lm_frame` for the frame evaluation
+and the layout, :mod:`.lm_temporal` for the temporal and soft-ROM terms,
+:func:`kinepose_torch.ik.solvers.lm.solve_lm` for the mathematics this reproduces step by step).
 
 Temporal off-diagonal blocks ``U_m`` (frames ``m``, ``m+1``) are a diagonal ``ud (M-1, P)``
 plus the root block ``ur (M-1, 3, 3)`` (``ud[:, :3]`` unused): that is all the forward
@@ -15,17 +15,18 @@ import math
 
 import numpy as np
 
-from ..rotation_kernels import mm, rotmat_to_rotvec, rotvec_to_rotmat
-from .lm_kernels import _jit, frame_eval
-from .lm_kernels_temporal import (
+from .jit import jit_fastmath
+from .lm_frame import frame_eval
+from .lm_temporal import (
     huber_weights,
     root_relative_blocks,
     soft_rom_terms,
     temporal_blocks,
 )
+from .rotations import mm, rotmat_to_rotvec, rotvec_to_rotmat
 
 
-@_jit
+@jit_fastmath
 def evaluate(x, tl, sw, tem, lay, st, ws):
     """Cost of a problem ``x (M, P)``; normal equations into ``st`` = (g, d, ud, ur, ang, jr,
     root, r). ``tem`` = (temporal, c2, c2p, prev, has_prev, tw, twp, apar, rel, lp, soft,
@@ -49,7 +50,7 @@ def evaluate(x, tl, sw, tem, lay, st, ws):
     return total
 
 
-@_jit
+@jit_fastmath
 def spd_inverse(a, n, row):
     """In-place inverse of the symmetric positive definite ``a[:n, :n]`` (both triangles
     read and written) by the sweep operator: Gauss-Jordan without pivoting, backward stable
@@ -80,7 +81,7 @@ def spd_inverse(a, n, row):
     return True
 
 
-@_jit
+@jit_fastmath
 def _matvec(a, x, out):
     n = x.shape[0]
     for i in range(n):
@@ -90,7 +91,7 @@ def _matvec(a, x, out):
         out[i] = s
 
 
-@_jit
+@jit_fastmath
 def blocktri_thomas(a, ud, ur, b, y, row):
     """Solve the SPD block-tridiagonal system ``a (M, P, P)`` (full symmetric blocks;
     overwritten by the inverses ``S_m^-1`` of the forward Schur complements), upper
@@ -143,7 +144,7 @@ def blocktri_thomas(a, ud, ur, b, y, row):
     return True
 
 
-@_jit
+@jit_fastmath
 def _retract(x, step, root, rr, identity, lower, upper, out, t1, t2, rv):
     for m in range(x.shape[0]):
         rotvec_to_rotmat(step[m, :3], t1)
@@ -159,7 +160,7 @@ def _retract(x, step, root, rr, identity, lower, upper, out, t1, t2, rv):
             out[m, p] = max(min(x[m, p] + step[m, p], upper[p]), lower[p])
 
 
-@_jit
+@jit_fastmath
 def lm_run(x, tl, sw, tem, lay, bounds, opt, st, stn, ws, lin):
     """The LM loop of one problem from ``x (M, P)`` (updated in place); returns
     ``(iterations, stop code)`` (0 converged, 1 iteration limit, 2 damping limit: the
@@ -232,7 +233,7 @@ def lm_run(x, tl, sw, tem, lay, bounds, opt, st, stn, ws, lin):
     return it, code
 
 
-@_jit
+@jit_fastmath
 def solve_all(xs, tls, sws, temporal, c2s, c2ps, prevs, hasp, tw0s, apar, lay, bounds, opt,
               robust, reps, huber, robust_cap, chain, iters_out, code_out, rel, soft):
     """The whole schedule (least squares, then ``robust`` IRLS rounds of at most

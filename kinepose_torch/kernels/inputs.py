@@ -9,12 +9,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-_jit = njit(cache=True, nogil=True, error_model="numpy")
+from .jit import jit
 
 
-@_jit
+@jit
 def normalize(x, coincident, far_spreads, scale_exp):
     """In place on ``x (N, T, K, 3)`` float64 (NaN = missing): per sequence, subtract the
     centre (lower median of the finite coordinates per axis) where it lies more than
