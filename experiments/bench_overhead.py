@@ -59,7 +59,7 @@ STAGES = {"checks + format mapping": [("ik/fitter.py", "_checked"),
           "problem build": [("ik/problem.py", "build_problem")],
           "analytic init": [("ik/initialization.py", "analytic_init")],
           "adaptive temporal weights": [("ik/temporal_weights.py", "temporal_angle_weights")],
-          "LM solve": [("solvers/lm.py", "solve_lm")]}
+          "LM solve": [("solvers/lm/solve.py", "solve_lm")]}
 TOTAL = ("ik/fitter.py", "_fit")
 
 

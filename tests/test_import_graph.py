@@ -117,14 +117,8 @@ def test_graph_is_read():
     assert "kinepose_torch.pipeline" in GRAPH["kinepose_torch.lightning.predict"]
 
 
-#: Circles being taken apart in their own step (the LM modules become one package); this set
-#: may only shrink.
-PENDING = {("kinepose_torch.ik.solvers.lm", "kinepose_torch.ik.solvers.lm_fused",
-            "kinepose_torch.ik.solvers.lm_temporal")}
-
-
 def test_no_import_cycles():
-    assert {tuple(c) for c in _cycles(GRAPH)} <= PENDING
+    assert _cycles(GRAPH) == []
 
 
 def test_cycle_finder_finds_one():
