@@ -37,3 +37,17 @@ def test_atomic_path_failure_and_no_clobber(tmp_path):
         tmp.write_bytes(b"new")
     assert out.read_bytes() == b"new"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["late.png", "plot.png"]
+
+
+def test_unwritable_folder_names_the_output_not_the_temporary_file(tmp_path, monkeypatch):
+    import tempfile
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(tmp_path / ".x.bvh.abc.tmp.bvh"))
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(PermissionError) as e:
+        with atomic_path(tmp_path / "x.bvh"):
+            pass
+    assert str(tmp_path / "x.bvh") in str(e.value) and ".tmp" not in str(e.value)
+    assert "Errno" not in str(e.value)

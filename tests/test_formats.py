@@ -163,7 +163,7 @@ def test_bad_format_yaml(tmp_path, text, match):
 
 
 def test_unknown_format_name_and_bad_points_shape():
-    with pytest.raises(ValueError, match="unknown keypoint 'nope'"):
+    with pytest.raises(ValueError, match="unknown keypoint format 'nope'"):
         load_keypoint_format("nope")
     with pytest.raises(ValueError, match=r"points: expected shape \(\.\.\., 33, 3\)"):
         to_canonical(np.zeros((2, 17, 3)), "mediapipe33")

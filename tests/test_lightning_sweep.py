@@ -21,7 +21,7 @@ TINY = {"name": "tiny", "sampler": {"type": "random", "seed": 1},
         "heartbeat": {"interval": 1, "grace": 2},
         "objective": {"kind": "synthetic_mpjas",
                       "data": {"set": "ablation", "frames": 6, "seed": 0},
-                      "fit": {"mode": "frame", "max_iter": 3}},
+                      "fit": {"mode": "patch", "patch_size": 3, "max_iter": 3}},
         "space": {"temporal_weight": {"type": "float", "low": 0.0, "high": 1.0},
                   "init": {"type": "categorical", "choices": ["analytic", "rest"]}}}
 
@@ -112,3 +112,17 @@ def test_shipped_sweep_configs_parse():
     grid = load_sweep_config(ROOT / "configs" / "sweeps" / "lambda_ablation.yaml")
     assert grid.sampler == "grid"
     assert len(grid.space["temporal_weight"].grid_values()) == 8
+
+
+def test_resumed_sweep_never_repeats_a_trial(tmp_path):
+    """Before: a resumed study restarted the sampler's stream, so with a fixed seed the new
+    trials repeated the first run's (trials 0, 2 and 3 identical)."""
+    from kinepose_torch.lightning.sweep import sampler_seed
+
+    cfg = _write(tmp_path, {**TINY, "space": {"temporal_weight": TINY["space"]["temporal_weight"]}})
+    out = tmp_path / "resume"
+    for _ in range(3):
+        assert run_sweep(cfg, 1, out, log=lambda *_: None)["complete"] >= 1
+    values = [float(r["temporal_weight"]) for r in _csv(out / "results.csv")]
+    assert len(values) == 3 and len(set(values)) == 3
+    assert sampler_seed(1, 0, 0) == 1 and sampler_seed(1, 0, 3) != sampler_seed(1, 0, 4)

@@ -198,3 +198,17 @@ def test_fit_restores_threads_on_error_and_success(points, monkeypatch):
     assert seen == [other] and torch.get_num_threads() == before
     with pytest.raises(ValueError, match="num_threads"):
         model.fit(pts, num_threads=0)
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    (dict(mode="sequence", warm_start=True), "warm_start: applies to mode='frame'"),
+    (dict(mode="patch", init="previous"), "init: 'previous' applies to mode='frame'"),
+    (dict(mode="frame", temporal_weight=0.3), "temporal_weight: mode='frame' has no temporal"),
+    (dict(mode="frame", preoptimize=True), "preoptimize: the frame-mode pre-fit"),
+])
+def test_contradicting_fit_options_are_errors(kwargs, needle):
+    with pytest.raises(ValueError, match=needle):
+        FitOptions(**kwargs)
+    sk = kp.load_skeleton()
+    with pytest.raises(ValueError, match=needle):
+        kp.KinePose(sk).fit(torch.zeros(2, 17, 3), **kwargs)

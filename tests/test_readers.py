@@ -329,7 +329,7 @@ def test_text_files_that_are_not_utf8(tmp_path):
 
 @pytest.mark.parametrize(("text", "match"), [
     ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
-    ('{"fps": null, "frames": [[[1, 2, 3]]]}', None),
+    ('{"fps": null, "frames": [[[1, 2, 3]]]}', "key 'fps' is null"),
     ('{"fps": true, "frames": [[[1, 2, 3]]]}', "frame rate"),
     ('{"fps": 0, "frames": [[[1, 2, 3]]]}', "frame rate"),
     ('{"fps": "50", "frames": [[[1, 2, 3]]]}', "frame rate"),
@@ -409,3 +409,36 @@ def test_markers_that_are_not_joint_centres_get_a_mapping_hint(tmp_path, pts):
     _write_trc(tmp_path / "m.trc", pts, markers)
     with pytest.raises(ValueError, match=r"markers are not joint centres.*--format my\.yaml"):
         read_keypoints(tmp_path / "m.trc", "h36m17")
+
+
+@pytest.mark.parametrize("fps", [30.0, 29.97, 60.0, 25.0, 120.0])
+def test_frame_rate_from_a_rounded_time_column_is_exact(fps):
+    from kinepose_torch.io.text_readers import fps_from_time
+
+    t = np.round(np.arange(600) / fps, 5)  # written with 5 decimals: 0.03333, 0.06667, ...
+    got = fps_from_time(t)
+    assert got == pytest.approx(fps, rel=1e-4)
+    assert abs(1 / got - 1 / fps) * 600 < 1e-5  # no drift over the clip
+    assert fps_from_time(np.arange(50) * 0.0123) == pytest.approx(1 / 0.0123, rel=1e-12)
+    assert fps_from_time(np.array([0.0, 0.1, 0.1])) is None
+
+
+def test_csv_time_column_30fps_gives_exact_frame_time(tmp_path):
+    k = load_keypoint_format("h36m17").keypoints
+    p = tmp_path / "walk.csv"
+    rows = [",".join(["time"] + [f"{n}_{a}" for n in k for a in "xyz"])]
+    rng = np.random.default_rng(0)
+    for f in range(90):
+        rows.append(",".join([f"{f / 30:.5f}"] + [f"{v:.4f}" for v in rng.normal(size=51)]))
+    p.write_text("\n".join(rows) + "\n")
+    from kinepose_torch.io.text_readers import fps_from_time
+
+    _, meta = read_keypoints(p, "h36m17")
+    assert fps_from_time(meta["time"]) == 30.0
+
+
+def test_json_null_fps_is_refused(tmp_path):
+    p = tmp_path / "mp.json"
+    p.write_text(json.dumps({"fps": None, "frames": [[[0.0, 0.0, 0.0]] * 17]}))
+    with pytest.raises(ValueError, match="key 'fps' is null"):
+        read_keypoints(p)

@@ -134,3 +134,23 @@ def test_atomic_write_errors(tmp_path):
     with atomic_write(tmp_path / "b.bin", "wb") as fh:
         fh.write(b"\x00\x01")
     assert (tmp_path / "b.bin").read_bytes() == b"\x00\x01"
+
+
+@pytest.mark.parametrize("writer", ["bvh", "npz", "csv"])
+def test_writers_refuse_non_finite_motion(tmp_path, writer):
+    """A writer never writes a file that its reader would reject (NaN parameters)."""
+    from kinepose_torch import load_skeleton
+    from kinepose_torch.io.bvh import write_bvh
+
+    sk = load_skeleton("kinepose19", dtype=torch.float64)
+    params = torch.zeros(5, sk.num_params, dtype=torch.float64)
+    params[3, 7] = float("nan")
+    write = {"bvh": write_bvh, "npz": write_npz, "csv": write_motion_csv}[writer]
+    out = tmp_path / f"m.{writer}"
+    with pytest.raises(ValueError, match=r"params: non-finite values .* frame 3.*nothing written"):
+        write(out, sk, fps=30.0, params=params)
+    root = torch.zeros(5, 3, dtype=torch.float64)
+    root[0, 1] = float("inf")
+    with pytest.raises(ValueError, match="root_positions: non-finite"):
+        write(out, sk, fps=30.0, params=torch.zeros_like(params), root_positions=root)
+    assert list(tmp_path.iterdir()) == []

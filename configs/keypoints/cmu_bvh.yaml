@@ -1,8 +1,9 @@
 # Joints of the CMU Graphics Lab motion-capture BVH files (the 31-joint skeleton of the
 # cmu-mocap BVH conversion, e.g. 01_01.bvh), in the order `kinepose_torch.io.read_bvh` lists
 # them: file order, End Sites as `<parent>_End` right after their parent's subtree.
-# Positions from `BvhMotion.joint_positions()` are in the files' units (about 0.0564 m per
-# unit: 1/0.45 inch), Y up, subject facing +Z.
+# Positions from `BvhMotion.joint_positions()` are in the files' units (0.0564444 m per
+# unit: 1/0.45 inch, the scale the cmu-mocap conversion documents), Y up, subject facing +Z;
+# `metres_per_unit` turns them into metres.
 name: cmu_bvh
 description: CMU mocap BVH joints (Y up, ~0.0564 m per unit)
 source: CMU Graphics Lab Motion Capture Database, BVH conversion (Hips, LHipJoint, ...)
@@ -41,3 +42,4 @@ anterior: [[LeftFoot, LeftToeBase], [RightFoot, RightToeBase]]
 default_up_axis: y
 default_forward_axis: z
 default_units: normalized
+metres_per_unit: 0.0564444

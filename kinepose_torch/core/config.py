@@ -102,8 +102,13 @@ def resolve_config(name_or_path: str | Path, kind: str) -> Path:
         return p
     cand = config_dir() / kind / f"{name_or_path}.yaml"
     if not cand.is_file():
+        import difflib
+
         known = sorted(f.stem for f in (config_dir() / kind).glob("*.yaml"))
-        raise ValueError(f"unknown {kind[:-1]} {name_or_path!r}; built-in: {known}")
+        close = difflib.get_close_matches(str(name_or_path).lower(), known, n=1, cutoff=0.6)
+        hint = f"did you mean {close[0]!r}? " if close else ""
+        what = {"keypoints": "keypoint format", "skeletons": "skeleton"}.get(kind, kind[:-1])
+        raise ValueError(f"unknown {what} {name_or_path!r}; {hint}built-in: {known}")
     return cand
 
 

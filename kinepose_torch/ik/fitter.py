@@ -110,8 +110,13 @@ class KinePose(nn.Module):
             fmt = as_format(fmt)
             names = list(fmt.keypoints)
         if kp.shape[-2] != len(names):
+            from ..keypoints.layout import formats_with
+
+            like = formats_with(int(kp.shape[-2]))
+            hint = (f"; {kp.shape[-2]} keypoints look like {like[0]!r}: pass "
+                    f"keypoint_format={like[0]!r}" if like else "")
             raise ValueError(f"points: {kp.shape[-2]} keypoints per frame but the keypoint "
-                             f"format has {len(names)} ({', '.join(names[:4])}, ...)")
+                             f"format has {len(names)} ({', '.join(names[:4])}, ...){hint}")
         needed = set(self.skeleton.config.targets.values())
         if isinstance(fmt, KeypointFormat) and not needed <= set(names):
             missing_for(self.skeleton, fmt)  # raises, naming what the format lacks
@@ -129,7 +134,8 @@ class KinePose(nn.Module):
             init: str | None = None, num_threads: int | None = _UNSET,
             max_iter: int | None = None, temporal: str | None = None,
             soft_rom: float | None = None, min_confidence: float | None = None,
-            root_temporal: str | None = None, **solver_kwargs: Any) -> FitResult:
+            root_temporal: str | None = None, outlier_threshold: float | None = None,
+            **solver_kwargs: Any) -> FitResult:
         """Fit the skeleton to keypoint sequences.
 
         Options come as objects or as the loose keywords of earlier versions; a loose keyword
@@ -151,7 +157,8 @@ class KinePose(nn.Module):
                 ``SLSQPOptions``; its type sets the method when ``method`` is not given) or
                 a mapping of option names.
             mode, method, warm_start, patch_size, temporal_weight, preoptimize, init,
-                num_threads, temporal, soft_rom, min_confidence, root_temporal: Fields of
+                num_threads, temporal, soft_rom, min_confidence, root_temporal,
+                outlier_threshold: Fields of
                 :class:`~kinepose_torch.ik.options.FitOptions`.
             max_iter: The solver's iteration cap (solver default if None).
             **solver_kwargs: Further fields of the method's options class (e.g.
@@ -166,7 +173,7 @@ class KinePose(nn.Module):
         given = dict(mode=mode, method=method, warm_start=warm_start, patch_size=patch_size,
                      temporal_weight=temporal_weight, preoptimize=preoptimize, init=init,
                      temporal=temporal, soft_rom=soft_rom, min_confidence=min_confidence,
-                     root_temporal=root_temporal)
+                     root_temporal=root_temporal, outlier_threshold=outlier_threshold)
         changes: dict[str, Any] = {k: v for k, v in given.items() if v is not None}
         if num_threads is not _UNSET:
             changes["num_threads"] = num_threads
@@ -193,6 +200,7 @@ class KinePose(nn.Module):
             low = conf < opts.min_confidence
             kp = torch.where(low[..., None], torch.full_like(kp, float("nan")), kp)
         kp, conf, names = self.canonical_keypoints(kp, conf, keypoint_format)
+        kp, outliers = self._reject_outliers(kp, names, opts.outlier_threshold)
         kp = self._finish_points(kp, dtype, lead)
         conf = None if conf is None else conf.to(kp.dtype)
         sk = self.skeleton_for(kp.dtype, kp.device)
@@ -276,7 +284,9 @@ class KinePose(nn.Module):
                          time_s=time.perf_counter() - t0, method=opts.method, mode=opts.mode,
                          joint_names=list(sk.joint_names), skeleton=sk, options=opts,
                          solver_options=solver_opts, solves=tuple(solves),
-                         observed=shaped(observed, 2))
+                         observed=shaped(observed, 2), keypoints=shaped(kp, 3),
+                         keypoint_names=tuple(names),
+                         outliers=None if outliers is None else shaped(outliers, 2))
 
     # ------------------------------------------------------------------ algorithms
     def _warm_frames(self, full: IKProblem, start: Callable, run: Callable, T: int,
@@ -313,6 +323,27 @@ class KinePose(nn.Module):
         return torch.cat(sols, dim=1)
 
     # ------------------------------------------------------------------ input checks
+    def _reject_outliers(self, kp: torch.Tensor, names: list[str], threshold: float
+                         ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Keypoints ``(B, T, K, 3)`` with the outliers of
+        :func:`~kinepose_torch.keypoints.outliers.detect_outliers` set missing, and their
+        ``(B, T, K)`` mask (``None`` when ``threshold`` is 0)."""
+        if threshold <= 0:
+            return kp, None
+        from ..keypoints.outliers import OutlierOptions, detect_outliers
+
+        sk = self.skeleton
+        try:
+            pairs = sk.target_indices(names).to(kp.device)[sk.local_pairs.to(kp.device)]
+        except ValueError:
+            pairs = None  # canonical_keypoints checked the layout; a loss vector without a
+            # target is reported by the fit itself
+        with torch.no_grad():
+            mask = detect_outliers(kp, pairs, OutlierOptions(threshold=threshold))
+        if bool(mask.any()):
+            kp = torch.where(mask[..., None], torch.full_like(kp, float("nan")), kp)
+        return kp, mask
+
     def _checked(self, points, confidence):
         """Keypoints ``(B, T, K, 3)`` float64 (checked:
         :func:`~kinepose_torch.ik.inputs.prepare_points`), the working dtype, confidence

@@ -76,8 +76,13 @@ def prepare_points(points, dtype: torch.dtype
     x = _as_tensor(points, "points", dtype)
     out_dtype = dtype if isinstance(points, np.ndarray) else x.dtype
     if x.dim() < 3 or x.shape[-1] != 3:
+        hint = ""
+        if x.dim() >= 2 and x.shape[-1] == 2:
+            from ..keypoints.layout import describe_shape
+
+            hint = f": {describe_shape(tuple(x.shape[-3:]))}"
         raise ValueError(f"points: expected shape (..., T, K, 3), e.g. (T, K, 3) or "
-                         f"(B, T, K, 3), got {tuple(x.shape)}")
+                         f"(B, T, K, 3), got {tuple(x.shape)}{hint}")
     if x.numel() == 0:
         raise ValueError(f"points: empty input of shape {tuple(x.shape)}")
     lead = tuple(x.shape[:-3])

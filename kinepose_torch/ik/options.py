@@ -178,6 +178,12 @@ class FitOptions(OptionsBase):
         root_temporal: The root's change in the temporal term: ``"relative"`` (the relative
             rotation, no flip where the rotation vector wraps) or ``"vector"`` (the
             rotation-vector difference, quadratic in the parameters).
+        outlier_threshold: Keypoints further than this many robust scales from a robust
+            local fit of their own trajectory (or ending a link whose length changes
+            suddenly) count as missing and are bridged like gaps
+            (:mod:`kinepose_torch.keypoints.outliers`; reported in ``FitResult.outliers``);
+            0 turns the test off. Default 6: no keypoint of the shared real clips is
+            rejected (largest score 2.3 on VideoPose3D, 3.7 over 169 mocap clips).
     """
 
     mode: str = "sequence"
@@ -192,12 +198,14 @@ class FitOptions(OptionsBase):
     soft_rom: float = 0.0
     min_confidence: float = 0.0
     root_temporal: str = "relative"
+    outlier_threshold: float = 6.0
 
     _spec: ClassVar[dict[str, tuple]] = {
         "temporal": ("choice", ("adaptive", "paper")),
         "soft_rom": _num("float", 0),
         "min_confidence": _num("float", 0),
         "root_temporal": ("choice", ("relative", "vector")),
+        "outlier_threshold": _num("float", 0),
         "mode": ("choice", MODES),
         "warm_start": ("bool",),
         "patch_size": _num("int", 1),
@@ -217,6 +225,20 @@ class FitOptions(OptionsBase):
                              f"method={self.method!r}")
         if self.preoptimize is not None:
             _flag("FitOptions", "preoptimize", self.preoptimize)
+        # options that another one makes meaningless are errors, not silently ignored
+        if self.warm_start and self.mode != "frame":
+            raise ValueError(f"FitOptions.warm_start: applies to mode='frame', not "
+                             f"mode={self.mode!r}; drop one of them")
+        if self.init == "previous" and self.mode != "frame":
+            raise ValueError(f"FitOptions.init: 'previous' applies to mode='frame', not "
+                             f"mode={self.mode!r}; use 'analytic' or 'rest'")
+        if self.temporal_weight is not None and self.mode == "frame":
+            raise ValueError(f"FitOptions.temporal_weight: mode='frame' has no temporal term "
+                             f"(got temporal_weight={self.temporal_weight:g}); use mode "
+                             "'patch' or 'sequence', or drop it")
+        if self.preoptimize is not None and self.mode == "frame":
+            raise ValueError("FitOptions.preoptimize: the frame-mode pre-fit applies to the "
+                             "temporal modes, not mode='frame'; drop it")
 
     @property
     def resolved_temporal_weight(self) -> float:

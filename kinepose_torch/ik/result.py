@@ -9,7 +9,9 @@ modelled on theseus' ``NonlinearOptimizerInfo``.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -152,6 +154,42 @@ class FitResult:
     solver_options: Any = None
     solves: tuple[SolverResult, ...] = field(default=(), repr=False)
     observed: torch.Tensor | None = field(default=None, repr=False)
+    keypoints: torch.Tensor | None = field(default=None, repr=False)
+    keypoint_names: tuple[str, ...] | None = field(default=None, repr=False)
+    outliers: torch.Tensor | None = field(default=None, repr=False)
+
+    @functools.cached_property
+    def quality(self) -> Any:
+        """The quality report (:class:`~kinepose_torch.eval.quality.FitQuality`, computed
+        once on first access with the default thresholds and no frame rate; for a batch a
+        tuple of reports, one per sequence in row-major order of ``...``). For per-second
+        figures, ground truth or other thresholds call
+        :func:`~kinepose_torch.eval.quality.evaluate_fit`."""
+        from ..eval.quality import evaluate_fit
+
+        if not self.batch_shape:
+            return evaluate_fit(self)
+        return tuple(evaluate_fit(self.sequence(i))
+                     for i in range(int(torch.tensor(self.batch_shape).prod())))
+
+    def sequence(self, index: int) -> FitResult:
+        """The result of one sequence of a batch (``index`` into the flattened ``...``)."""
+        lead = self.batch_shape
+        if not lead:
+            raise ValueError("sequence: the result holds one sequence, not a batch")
+        n = int(torch.tensor(lead).prod())
+        if not 0 <= index < n:
+            raise ValueError(f"sequence: index must lie in [0, {n}), got {index}")
+        nd = len(lead)
+
+        def pick(x: Any) -> Any:
+            return x.reshape((n,) + tuple(x.shape[nd:]))[index] if torch.is_tensor(x) else x
+
+        changes = {f: pick(getattr(self, f)) for f in (
+            "params", "angles", "local_rotations", "global_rotations", "positions",
+            "frame_loss", "loss", "iterations", "converged", "stop_code", "observed",
+            "keypoints", "outliers")}
+        return dataclasses.replace(self, solves=(), **changes)
 
     @property
     def batch_shape(self) -> tuple[int, ...]:

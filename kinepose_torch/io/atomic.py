@@ -35,7 +35,7 @@ def check_writable(path: str | os.PathLike, overwrite: bool = False) -> Path:
     if not p.parent.is_dir():
         raise ValueError(f"output folder {p.parent} does not exist (for {p})")
     if p.exists() and not overwrite:
-        raise FileExistsError(f"{p} exists; pass overwrite=True (CLI: --force) to replace it")
+        raise FileExistsError(f"{p} exists; pass overwrite=True to replace it")
     if not os.access(p.parent, os.W_OK | os.X_OK):
         raise ValueError(f"output folder {p.parent} is not writable (for {p})")
     return p
@@ -59,7 +59,11 @@ def atomic_path(path: str | os.PathLike, overwrite: bool = False) -> Iterator[Pa
         ValueError: see :func:`check_writable`.
     """
     p = check_writable(path, overwrite)
-    fd, name = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".tmp{p.suffix}", dir=p.parent)
+    try:
+        fd, name = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".tmp{p.suffix}",
+                                    dir=p.parent)
+    except OSError as e:  # the temporary file is ours: name the user's path, not it
+        raise PermissionError(f"{p}: cannot write in {p.parent} ({e.strerror or e})") from None
     os.close(fd)
     tmp = Path(name)
     umask = os.umask(0)
@@ -68,16 +72,19 @@ def atomic_path(path: str | os.PathLike, overwrite: bool = False) -> Iterator[Pa
     try:
         yield tmp
         if overwrite:
-            os.replace(tmp, p)
+            try:
+                os.replace(tmp, p)
+            except OSError as e:
+                raise PermissionError(f"{p}: cannot replace it ({e.strerror or e})") from None
         else:
             try:
                 os.link(tmp, p)  # fails if p appeared meanwhile: never clobber
             except FileExistsError:
-                raise FileExistsError(f"{p} exists; pass overwrite=True (CLI: --force) to "
-                                      "replace it") from None
+                raise FileExistsError(f"{p} exists; pass overwrite=True to replace "
+                                      "it") from None
             except OSError:  # file systems without hard links
                 if p.exists():
-                    raise FileExistsError(f"{p} exists; pass overwrite=True (CLI: --force) to "
+                    raise FileExistsError(f"{p} exists; pass overwrite=True to "
                                           "replace it") from None
                 os.replace(tmp, p)
     finally:

@@ -97,6 +97,10 @@ def _split_array(arr: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray | 
     if np.iscomplexobj(arr):
         raise ValueError(f"{where}: complex array (dtype {arr.dtype}); keypoints are real "
                          "(x, y, z) coordinates")
+    if arr.ndim in (2, 3) and arr.shape[-1] == 2 and np.issubdtype(arr.dtype, np.number):
+        from ..keypoints.layout import describe_shape
+
+        raise ValueError(f"{where}: shape {arr.shape}: {describe_shape(arr.shape)}")
     if (arr.ndim != 3 or arr.shape[-1] not in (3, 4) or arr.dtype == bool
             or not np.issubdtype(arr.dtype, np.number)):
         raise ValueError(f"{where}: expected a numeric (T, K, 3) array, got shape "
@@ -207,7 +211,10 @@ def _read_json(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, .
 def _parse_json(path: Path, data: Any) -> tuple[Any, ...]:
     meta: dict[str, Any] = {}
     if isinstance(data, dict):
-        if data.get("fps") is not None:
+        if "fps" in data:
+            if data["fps"] is None:
+                raise ValueError(f"{path}: key 'fps' is null; give the frame rate as a number "
+                                 "or leave the key out")
             meta["fps"] = check_fps(data["fps"], f"{path}: key 'fps'")
         if "frames" not in data:
             raise ValueError(f"{path}: key 'frames' missing (or give a list of frames)")
@@ -352,8 +359,13 @@ def read_keypoints(path: str | Path, format: str | KeypointFormat | None = None,
             raise ValueError(f"{path}: lacks keypoints of format {fmt.name!r}: "
                              f"{_short(lack, 200)}{hint}")
         if pts.shape[1] != fmt.num_keypoints:
+            from ..keypoints.layout import formats_with
+
+            like = formats_with(int(pts.shape[1]))
+            hint = (f"; looks like {like[0]!r}: pass format={like[0]!r}" if len(like) == 1
+                    else f"; formats with {pts.shape[1]}: {like}" if like else "")
             raise ValueError(f"{path}: {pts.shape[1]} keypoints per frame, format {fmt.name!r} "
-                             f"has {fmt.num_keypoints}")
+                             f"has {fmt.num_keypoints}{hint}")
         if names is not None and names != list(fmt.keypoints):
             extra["file_keypoint_names"] = names  # same count: taken as the format's order
         names = list(fmt.keypoints)

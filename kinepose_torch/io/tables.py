@@ -85,14 +85,21 @@ def motion_arrays(skeleton: Skeleton, params: MotionArray, angles: MotionArray,
     for one sequence (``(T, J, 3, 3)`` rotations; any array-like or tensor in).
 
     Raises:
-        ValueError: an input is not numeric, none is given, or there is not exactly one time
-            axis.
+        ValueError: an input is not numeric or not finite (NaN / inf), none is given, or
+            there is not exactly one time axis.
     """
     sk = float64_skeleton(skeleton)
-    arrays = complete_motion(sk, params=_tensor(params, "params"), angles=_tensor(angles, "angles"),
-                             local_rotations=_tensor(local_rotations, "local_rotations"),
-                             global_rotations=_tensor(global_rotations, "global_rotations"),
-                             root_positions=_tensor(root_positions, "root_positions"))
+    given = {"params": _tensor(params, "params"), "angles": _tensor(angles, "angles"),
+             "local_rotations": _tensor(local_rotations, "local_rotations"),
+             "global_rotations": _tensor(global_rotations, "global_rotations"),
+             "root_positions": _tensor(root_positions, "root_positions")}
+    for name, x in given.items():  # a writer never writes a file its reader rejects
+        if x is not None and not bool(torch.isfinite(x).all()):
+            bad = ~torch.isfinite(x.reshape(x.shape[0], -1) if x.dim() > 1 else x[:, None])
+            frame = int(bad.any(-1).nonzero()[0, 0]) if x.dim() > 0 else 0
+            raise ValueError(f"{name}: non-finite values (NaN or inf), first in frame {frame} "
+                             f"({int(bad.any(-1).sum())} frame(s)); nothing written")
+    arrays = complete_motion(sk, **given)
     if arrays["local_rotations"].dim() != 4:
         raise ValueError("motion arrays must have one time axis: (T, J, 3, 3) rotations, "
                          f"got {tuple(arrays['local_rotations'].shape)}")

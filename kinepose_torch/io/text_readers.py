@@ -39,16 +39,34 @@ def read_text(path: Path) -> str:
 
 
 def fps_from_time(time: np.ndarray) -> float | None:
-    """Frame rate from a time column ``(T,)`` in seconds: ``1 / median step`` when the
-    times are finite and increase; ``None`` otherwise (or for one frame)."""
+    """Frame rate from a time column ``(T,)`` in seconds; ``None`` when the times are not
+    finite and increasing (or for one frame).
+
+    Times are written rounded (``0.03333`` for 1/30 s), so neither one step nor the median
+    step is the frame rate. The estimate is ``(T - 1) / (t[-1] - t[0])``; when a round rate
+    near it (an integer, or the NTSC ``N * 1000 / 1001``) reproduces every time to the
+    precision the column was written in, that rate is returned exactly (a 30 fps column of
+    5 decimals gives 30, not 30.003).
+    """
     t = np.asarray(time, dtype=float)
     if t.size < 2 or not np.isfinite(t).all():
         return None
     dt = np.diff(t)
     if not (dt > 0).all():
         return None
-    fps = 1.0 / float(np.median(dt))
-    return fps if math.isfinite(fps) and fps > 0 else None
+    span = float(t[-1] - t[0])
+    fps = (t.size - 1) / span
+    if not (math.isfinite(fps) and fps > 0):
+        return None
+    decimals = next((d for d in range(13) if np.allclose(t * 10.0 ** d, np.round(t * 10.0 ** d),
+                                                         rtol=0, atol=1e-6)), None)
+    if decimals is not None:
+        half = 0.5 * 10.0 ** -decimals * (1 + 1e-6)
+        k = np.arange(t.size)
+        for cand in (round(fps), round(fps * 1.001) * 1000 / 1001):
+            if cand > 0 and np.abs(t - (t[0] + k / cand)).max() <= 2 * half:
+                return float(cand)
+    return fps
 
 
 def _float(text: str, where: str) -> float:

@@ -16,6 +16,7 @@ A format YAML has these keys (unknown keys raise a ``ValueError`` naming them)::
     default_up_axis: -y               # x, y, z, -x, -y, -z
     default_forward_axis: -z          # or null (completed by reference_frames.default_forward)
     default_units: m                  # m, cm, mm or normalized
+    metres_per_unit: 0.0564           # optional: the documented scale of normalized data
 
 The canonical layout is Human3.6M-17 (VideoPose3D / MotionBERT order), see
 :data:`CANONICAL_NAMES`; :func:`to_canonical` maps any format onto it.
@@ -44,7 +45,7 @@ CANONICAL_NAMES: tuple[str, ...] = (
     "Head", "LShoulder", "LElbow", "LWrist", "RShoulder", "RElbow", "RWrist")
 AXES = ("x", "y", "z", "-x", "-y", "-z", "+x", "+y", "+z")
 _KEYS = {"name", "description", "source", "keypoints", "derived", "targets", "anterior",
-         "default_up_axis", "default_forward_axis", "default_units"}
+         "default_up_axis", "default_forward_axis", "default_units", "metres_per_unit"}
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,8 @@ class KeypointFormat:
             mean defines it; evaluated in insertion order.
         default_up_axis: Up axis of data in this format (``"z"``, ``"-y"``, ...).
         default_units: Units of data in this format (``"m"``, ``"mm"``, ``"normalized"``...).
+        metres_per_unit: The documented length of one data unit, metres, for a format whose
+            data are ``"normalized"`` (e.g. CMU BVH: 0.0564); ``None``: none documented.
         targets: Canonical (H36M-17) name -> own keypoint or derived name.
         default_forward_axis: Subject's forward axis, ``None`` if not fixed by the format.
         anterior: ``[from, to]`` name pairs whose vector points forward (handedness check).
@@ -70,6 +73,7 @@ class KeypointFormat:
     derived: dict[str, tuple[str, ...]] = field(default_factory=dict)
     default_up_axis: str = "z"
     default_units: str = "m"
+    metres_per_unit: float | None = None
     targets: dict[str, str] = field(default_factory=dict)
     default_forward_axis: str | None = None
     anterior: tuple[tuple[str, str], ...] = ()
@@ -122,6 +126,11 @@ def _validate(fmt: KeypointFormat, where: str) -> None:
                      ("default_forward_axis", fmt.default_forward_axis)):
         if val is not None and val not in AXES:
             raise ValueError(f"{where}: key '{key}' must be one of {AXES[:6]}, got {val!r}")
+    mpu = fmt.metres_per_unit
+    if mpu is not None and (isinstance(mpu, bool) or not isinstance(mpu, (int, float))
+                            or not 0 < mpu < float("inf")):
+        raise ValueError(f"{where}: key 'metres_per_unit' must be a positive number, got "
+                         f"{mpu!r}")
     if fmt.default_units not in KEYPOINT_UNITS:
         raise ValueError(f"{where}: key 'default_units' must be one of {KEYPOINT_UNITS}, "
                          f"got {fmt.default_units!r}")
@@ -158,6 +167,7 @@ def parse_keypoint_format(data: Any, source: str = "<format>", default_name: str
             name=str(data.get("name", default_name)), keypoints=kps, derived=derived,
             default_up_axis=str(data.get("default_up_axis", "z")),
             default_units=str(data.get("default_units", "m")),
+            metres_per_unit=data.get("metres_per_unit"),
             targets={str(k): str(v) for k, v in targets_raw.items()},
             default_forward_axis=None if fwd is None else str(fwd),
             anterior=tuple(tuple(p) if isinstance(p, list) else (p,) for p in anterior),

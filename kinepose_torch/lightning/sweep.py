@@ -32,7 +32,8 @@ from ..eval.synthetic import PAPER_ALGORITHMS
 from ..io.atomic import atomic_write
 from .sweep_config import SweepConfig, load_sweep_config
 
-__all__ = ["run_sweep", "make_objective", "write_results", "open_study", "ALGORITHMS",
+__all__ = ["run_sweep", "make_objective", "write_results", "open_study", "sampler_seed",
+           "ALGORITHMS",
            "load_sweep_config"]
 
 #: The paper's algorithm names -> ``KinePose.fit`` options.
@@ -166,16 +167,32 @@ def open_study(cfg: SweepConfig, storage: str, worker: int = 0) -> optuna.Study:
         kwargs["engine_kwargs"] = {"connect_args": {"timeout": 60}}
     rdb = optuna.storages.RDBStorage(storage, heartbeat_interval=cfg.heartbeat_interval,
                                      grace_period=cfg.grace_period, **kwargs)
-    seed = cfg.seed + worker
-    sampler: optuna.samplers.BaseSampler
-    if cfg.sampler in ("random", "grid"):  # grid points are enqueued (see _enqueue_grid)
-        sampler = optuna.samplers.RandomSampler(seed=seed)
-    else:
-        sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=4)
     direction = (optuna.study.StudyDirection.MAXIMIZE if cfg.direction == "maximize"
                  else optuna.study.StudyDirection.MINIMIZE)
-    return optuna.create_study(storage=rdb, study_name=cfg.name, direction=direction,
-                               sampler=sampler, load_if_exists=True)
+    study = optuna.create_study(storage=rdb, study_name=cfg.name, direction=direction,
+                                sampler=_sampler(cfg, cfg.seed + worker), load_if_exists=True)
+    done = len(study.get_trials(deepcopy=False))
+    if done:  # a resumed study: a fresh stream, not the first run's proposals again
+        study.sampler = _sampler(cfg, sampler_seed(cfg.seed, worker, done))
+    return study
+
+
+def sampler_seed(seed: int, worker: int, trials_so_far: int) -> int:
+    """The sampler seed of a worker that joins a study holding ``trials_so_far`` trials:
+    the config's ``seed + worker`` for a new study; otherwise one drawn from all three
+    (:class:`numpy.random.SeedSequence`), so a resumed sweep with a fixed seed proposes new
+    points instead of repeating the first run's (reproducible for the same study state)."""
+    import numpy as np
+
+    if trials_so_far == 0:
+        return seed + worker
+    return int(np.random.SeedSequence([seed, worker, trials_so_far]).generate_state(1)[0])
+
+
+def _sampler(cfg: SweepConfig, seed: int) -> optuna.samplers.BaseSampler:
+    if cfg.sampler in ("random", "grid"):  # grid points are enqueued (see _enqueue_grid)
+        return optuna.samplers.RandomSampler(seed=seed)
+    return optuna.samplers.TPESampler(seed=seed, n_startup_trials=4)
 
 
 def _enqueue_grid(study: optuna.Study, cfg: SweepConfig, trials: int) -> int:
