@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 HEAVY = ("scipy", "matplotlib", "lightning", "pytorch_lightning", "pytorch_kinematics", "optuna",
-         "jsonargparse")
+         "jsonargparse", "roma", "numba", "opensim", "viser", "bpy")
 
 
 def test_import_loads_no_heavy_modules():
@@ -19,6 +19,26 @@ def test_import_loads_no_heavy_modules():
         "print('ok')\n"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "ok"
+
+
+def test_a_fit_loads_no_roma_nor_dynamo():
+    """roma's import loads ``torch._dynamo`` (seconds); a default fit never needs it."""
+    code = (
+        "import sys, torch, kinepose_torch as kp\n"
+        "from tests.conftest import h36m_keypoints\n"
+        "from kinepose_torch.keypoints.formats import load_keypoint_format\n"
+        "sk = kp.load_skeleton('kinepose19')\n"
+        "names = load_keypoint_format('h36m17').keypoints\n"
+        "x = h36m_keypoints(sk, 0.1 * torch.ones(8, sk.num_params), names)\n"
+        "for mode in ('sequence', 'frame'):\n"
+        "    kp.KinePose(sk).fit(x, mode=mode)\n"
+        "bad = sorted(m for m in ('roma', 'torch._dynamo') if m in sys.modules)\n"
+        "assert not bad, bad\n"
+        "print('ok')\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "ok"
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from kinepose_torch.core.rotations import (
     geodesic_angle,
     rotmat_to_euler,
     rotmat_to_rotvec,
+    rotmat_to_unitquat,
     rotvec_to_rotmat,
     safe_norm,
 )
@@ -245,3 +247,34 @@ def test_rotvec_to_rotmat_smooth_matches_scipy_and_second_derivatives_at_identit
     want = torch.stack([torch.stack([(k[i] @ k[j] + k[j] @ k[i])[0, 1] / 2 for j in range(3)])
                         for i in range(3)])
     torch.testing.assert_close(hess, want)
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_maps_equal_roma(dtype):
+    """The maps written out in core/rotations (so that roma, which loads torch._dynamo, stays
+    off the import path) give roma's values and gradients bit for bit."""
+    import roma
+
+    g = torch.Generator().manual_seed(5)
+    v = (2 * torch.randn(300, 3, generator=g, dtype=torch.float64)).to(dtype)
+    v[:5] *= 1e-8  # first-order branch
+    v[5:10] *= (math.pi - 1e-6) / v[5:10].norm(dim=-1, keepdim=True)  # near pi
+    v[10] = 0
+    rot = roma.rotvec_to_rotmat(v)
+    pairs = [(lambda x: rotvec_to_rotmat(x), roma.rotvec_to_rotmat, v),
+             (lambda x: rotmat_to_rotvec(x), roma.rotmat_to_rotvec, rot),
+             (lambda x: rotmat_to_unitquat(x), roma.rotmat_to_unitquat, rot)]
+    pairs += [(lambda x, o=o: rotmat_to_euler(x, o), lambda x, o=o: roma.rotmat_to_euler(o, x),
+               rot) for o in ("xyz", "ZXY", "yzx", "XZY", "zxz", "YXY")]
+    for ours, theirs, x in pairs:
+        a, b = x.clone().requires_grad_(), x.clone().requires_grad_()
+        ya, yb = ours(a), theirs(b)
+        assert torch.equal(ya, yb)
+        w = torch.linspace(-1, 1, ya.numel(), dtype=dtype).reshape(ya.shape)
+        (ya * w).sum().backward()
+        (yb * w).sum().backward()
+        torch.testing.assert_close(a.grad, b.grad, rtol=0, atol=0, equal_nan=True)
+    assert rotvec_to_rotmat(torch.zeros(3)).shape == (3, 3)
+    assert rotmat_to_euler(torch.eye(3).expand(2, 4, 3, 3)).shape == (2, 4, 3)
+    with pytest.raises(ValueError, match="order"):
+        rotmat_to_euler(torch.eye(3), "xxy")

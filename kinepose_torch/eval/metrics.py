@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 import torch
 
-from ..core.rotations import angle_between, geodesic_angle, safe_norm
+from ..core.rotations import angle_between, geodesic_angle, rotmat_to_unitquat, safe_norm
 from ..core.skeleton import Skeleton
 from ..ik.losses import link_vectors
 from ..ik.problem import rom_excess
@@ -128,9 +128,7 @@ def mpjas(pred_rot: torch.Tensor, gt_rot: torch.Tensor,
 
 
 def _quat_parts(rel: torch.Tensor, axis: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    import roma
-
-    q = roma.rotmat_to_unitquat(rel)  # XYZW
+    q = rotmat_to_unitquat(rel)  # XYZW
     v, w = q[..., :3], q[..., 3]
     a = axis / safe_norm(axis, keepdim=True).clamp_min(torch.finfo(axis.dtype).tiny)
     va = (v * a).sum(-1)

@@ -43,7 +43,7 @@ from typing import Any
 
 import torch
 
-from ..core.rotations import euler_to_rotmat
+from ..core.rotations import euler_to_rotmat, rotmat_to_unitquat
 from ..core.skeleton import Skeleton
 from ..keypoints.formats import load_keypoint_format
 from .synthetic_keypoints import keypoints_from_fk, realistic_keypoints
@@ -220,11 +220,9 @@ def _root_rotvecs(yaw_pitch_roll: torch.Tensor) -> torch.Tensor:
     The unit quaternions' signs are made continuous in time (cumulative sign flips), then
     ``angle = 2 atan2(|v|, w)`` lies in ``[0, 2 pi]``: no jump where the angle crosses pi.
     """
-    import roma
-
     ypr = yaw_pitch_roll
     rot = euler_to_rotmat(torch.stack([ypr[..., 2], ypr[..., 1], ypr[..., 0]], -1), "xyz")
-    q = roma.rotmat_to_unitquat(rot)  # (N, T, 4) XYZW
+    q = rotmat_to_unitquat(rot)  # (N, T, 4) XYZW
     dots = (q[:, 1:] * q[:, :-1]).sum(-1)
     flips = torch.cat([torch.ones_like(dots[:, :1]), torch.where(dots < 0, -1.0, 1.0)], 1)
     q = q * torch.cumprod(flips, 1)[..., None]

@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import roma
 import torch
 
 from ..core.rotations import euler_to_rotmat, euler_twin, rotmat_to_euler, rotmat_to_rotvec
@@ -92,6 +91,8 @@ def _kabsch(v: torch.Tensor, t: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
     Args:
         v: ``(C, 3)`` rest vectors; t: ``(..., C, 3)`` targets (same frame); w: ``(..., C)``.
     """
+    import roma  # on first use (it loads torch._dynamo)
+
     m = torch.einsum("...c,cj,...ci->...ij", w, v, t)  # sum_c w_c t_c v_c^T
     return roma.special_procrustes(m + _REG * torch.eye(3, dtype=m.dtype, device=m.device))
 
