@@ -42,7 +42,12 @@ def find_chromium() -> str | None:
 class Browser:
     """One headless chromium with one page (use as a context manager)."""
 
-    def __init__(self, width: int = 1280, height: int = 900, offline: bool = False):
+    def __init__(self, width: int = 1280, height: int = 900, offline: bool = False,
+                 local_only: bool = False):
+        """``offline``: the network is off (DevTools' offline emulation: only ``file://``
+        and ``data:`` load); ``local_only``: no host name resolves, so only addresses given
+        as 127.0.0.1 are reached (for a page served on this machine). Every request the page
+        makes is recorded in :attr:`requests` either way."""
         from websockets.sync.client import connect
 
         exe = find_chromium()
@@ -55,7 +60,7 @@ class Browser:
                 "--disable-sync", "--mute-audio", f"--user-data-dir={self._profile}",
                 f"--window-size={width},{height}", "--remote-debugging-port=0",
                 "--remote-allow-origins=*", "about:blank"]
-        if offline:  # no name resolves: anything not file:// or 127.0.0.1 fails
+        if offline or local_only:  # no name resolves: only file:// and 127.0.0.1
             args.insert(1, "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1")
         self._proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         port_file = Path(self._profile) / "DevToolsActivePort"

@@ -12,7 +12,8 @@ import functools
 import sys
 from pathlib import Path
 
-from ..pipeline import FileFitConfig, fit_and_export, input_files, output_names
+from ..core.progress import is_quiet, progress
+from ..pipeline import OUT_TYPES, FileFitConfig, fit_and_export, input_files, output_names
 from .errors import describe_error, print_warning
 
 __all__ = ["fit_folder"]
@@ -27,7 +28,7 @@ def fit_folder(src: Path, outs: list[Path], exts: list[str], config: FileFitConf
     out = Path(outs[0])
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: {src} is a folder, so --out must be a folder too")
-    if out.suffix.lower() in (".bvh", ".mot", ".npz", ".csv") and not out.exists():
+    if out.suffix.lower() in OUT_TYPES and not out.exists():
         raise ValueError(f"--out {out}: {src} is a folder, so --out must be a folder (use "
                          f"--ext {out.suffix[1:]} for the output type)")
     if config.save_skeleton:
@@ -41,20 +42,30 @@ def fit_folder(src: Path, outs: list[Path], exts: list[str], config: FileFitConf
               "after the whole file name", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     failed: list[str] = []
-    for p in files:
-        outputs = [out / f"{names[p]}.{e}" for e in exts]
-        try:
-            s = fit_and_export(p, outputs, config, on_warning=functools.partial(print_warning, p))
-        except KeyboardInterrupt:
-            raise
-        except Exception as e:  # one bad file must not end the batch
-            failed.append(p.name)
-            msg = describe_error(e)
-            msg = msg[len(str(p)) + 2:] if msg.startswith(f"{p}: ") else msg
-            print(f"kinepose fit: {p.name}: error: {msg}", file=sys.stderr)
-            continue
-        print(s["line"])
+    bar = progress(total=len(files), desc="kinepose fit", unit="file")
+    try:
+        for p in files:
+            bar.set_postfix_str(p.name, refresh=False)
+            outputs = [out / f"{names[p]}.{e}" for e in exts]
+            try:
+                s = fit_and_export(p, outputs, config,
+                                   on_warning=functools.partial(print_warning, p))
+            except KeyboardInterrupt:
+                raise
+            except Exception as e:  # one bad file must not end the batch
+                failed.append(p.name)
+                msg = describe_error(e)
+                msg = msg[len(str(p)) + 2:] if msg.startswith(f"{p}: ") else msg
+                bar.write(f"kinepose fit: {p.name}: error: {msg}", file=sys.stderr)
+                continue
+            finally:
+                bar.update(1)
+            if not is_quiet():
+                bar.write(s["line"], file=sys.stdout)
+    finally:
+        bar.close()
     done = len(files) - len(failed)
     tail = f"; failed: {', '.join(failed)}" if failed else ""
-    print(f"fitted {done}/{len(files)} files into {out}{tail}")
+    if not is_quiet() or failed:
+        print(f"fitted {done}/{len(files)} files into {out}{tail}")
     return 1 if failed else 0

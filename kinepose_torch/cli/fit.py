@@ -15,6 +15,7 @@ import argparse
 import functools
 from pathlib import Path
 
+from ..core.progress import is_quiet
 from .errors import print_warning
 from .options import check_device, check_fit_options, file_fit_config
 
@@ -57,6 +58,8 @@ def fit_command(args: argparse.Namespace) -> int:
 
     summary = fit_and_export(src, single_outputs(src, args), config,
                              on_warning=functools.partial(print_warning, src))
+    if is_quiet():
+        return 0 if summary else 1
     print(summary["line"])
     top = sorted(summary["frames_on_bound_per_dof"].items(), key=lambda kv: -kv[1])[:5]
     if top:

@@ -26,7 +26,8 @@ __all__ = ["FileFitConfig", "DEFAULT_FPS", "IN_TYPES", "OUT_TYPES", "ON_BOUND_TO
 
 DEFAULT_FPS = 50.0  # when neither the config nor the file gives a frame rate
 ON_BOUND_TOL = 1e-4  # rad: a parameter this close to a ROM bound counts as on it
-OUT_TYPES = (".bvh", ".mot", ".npz", ".csv")  # what :func:`pipeline.export` writes
+OUT_TYPES = (".bvh", ".mot", ".npz", ".csv", ".glb", ".gltf", ".fbx")  # what
+# :func:`pipeline.export` writes (.glb/.gltf need pygltflib, .fbx also Blender's bpy)
 IN_TYPES = tuple(READERS)
 HANDEDNESS = ("right", "left")
 DTYPES = ("float32", "float64")

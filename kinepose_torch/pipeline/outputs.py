@@ -12,7 +12,21 @@ from .config import IN_TYPES, OUT_TYPES, FileFitConfig
 if TYPE_CHECKING:
     from .fit import FittedClip
 
-__all__ = ["check_outputs", "input_files", "output_names", "export"]
+__all__ = ["check_outputs", "input_files", "output_names", "export", "fit_metadata"]
+
+
+def fit_metadata(fitted: FittedClip, config: FileFitConfig) -> dict:
+    """What ran, JSON-ready: the fit's method, mode, time and summary figures, and the
+    config (for the ``.npz`` ``metadata``; ``kinepose report`` shows it)."""
+    import dataclasses
+    import json
+
+    summary = {k: v for k, v in fitted.summary.items() if k != "line"}
+    res = fitted.result
+    info = {"method": res.method, "mode": summary.get("mode", res.mode),
+            "fit_s": float(res.time_s), "stop_reason": str(res.stop_reason),
+            "summary": summary, "config": dataclasses.asdict(config)}
+    return json.loads(json.dumps(info, default=str))
 
 
 def check_outputs(outputs: Iterable[str | Path], inputs: Iterable[str | Path] = (),
@@ -39,12 +53,30 @@ def check_outputs(outputs: Iterable[str | Path], inputs: Iterable[str | Path] = 
         if key in ins:
             raise ValueError(f"--out {out}: is the input file; choose another name")
         seen[key] = out
+        _check_writer_available(out)
         companions = [out.with_suffix(".osim")] if out.suffix.lower() == ".mot" else []
         for p in [out] + companions:  # a .mot comes with its OpenSim model
             try:
                 check_writable(p, overwrite)
             except FileExistsError:
                 raise FileExistsError(f"{p} exists; pass --force to overwrite it") from None
+
+
+def _check_writer_available(out: Path) -> None:
+    """The optional packages a suffix needs, checked before any work (ImportError)."""
+    import importlib.util
+
+    suffix = out.suffix.lower()
+    if suffix in (".glb", ".gltf", ".fbx") and importlib.util.find_spec("pygltflib") is None:
+        raise ImportError(f"--out {out}: glTF/FBX output needs pygltflib: pip install "
+                          "'kinepose_torch[gltf]'")
+    if suffix == ".fbx":
+        from ..io.blender import blender_python
+
+        if blender_python() is None:
+            raise ImportError(f"--out {out}: FBX is written by Blender's exporter: make a "
+                              "Python 3.11 environment with `pip install \"bpy<5.1\"` and set "
+                              "KINEPOSE_BLENDER_PYTHON to its python (see docs/viewer.md)")
 
 
 def input_files(src: str | Path) -> list[Path]:
@@ -80,7 +112,9 @@ def output_names(files: list[Path]) -> dict[Path, str]:
 
 def export(out: str | Path, fitted: FittedClip, config: FileFitConfig) -> None:
     """Write a fitted clip by the suffix of ``out`` (``.bvh``, ``.mot`` + ``.osim``, ``.npz``,
-    ``.csv``), atomically; ``config`` gives ``overwrite``, ``out_units`` and ``bvh_up``."""
+    ``.csv``, ``.glb`` / ``.gltf``, ``.fbx`` through Blender), atomically; ``config`` gives
+    ``overwrite``, ``out_units`` and ``bvh_up``. A ``.npz`` also stores what ran (the
+    config and the fit's summary) as its ``metadata``."""
     out = Path(out)
     sk, res, root = fitted.skeleton, fitted.result, fitted.root
     kw = dict(fps=fitted.fps, params=res.params, overwrite=config.overwrite)
@@ -101,7 +135,15 @@ def export(out: str | Path, fitted: FittedClip, config: FileFitConfig) -> None:
                   extra={"frame_loss": res.frame_loss.detach().cpu().numpy(),
                          "keypoints": fitted.canonical.detach().cpu().numpy(),
                          "link_error_deg": fitted.quality.detach().cpu().double().numpy()},
-                  **kw)
+                  metadata=fit_metadata(fitted, config), **kw)
+    elif suffix in (".glb", ".gltf"):
+        from ..io.gltf import write_gltf
+
+        write_gltf(out, sk, root_positions=root, **kw)
+    elif suffix == ".fbx":
+        from ..io.blender import write_fbx
+
+        write_fbx(out, sk, root_positions=root, **kw)
     else:
         from ..io.tables import write_motion_csv
 
