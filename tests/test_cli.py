@@ -165,7 +165,8 @@ def test_unavailable_device_bad_fps_and_conflicts_are_clear_errors(clip, tmp_pat
         assert "--fps: must be a positive number" in _err(capsys)
     conflicts = [(["--patch", "5", "--mode", "frame"], "--patch 5 applies to --mode patch"),
                  (["--warm-start", "--mode", "sequence"], "--warm-start applies"),
-                 (["--temporal", "--mode", "frame"], "--temporal"),
+                 (["--temporal-fit", "--mode", "frame"], "--temporal-fit"),
+                 (["--temporal", "paper", "--mode", "frame"], "--temporal"),
                  (["--lambda", "0.3", "--mode", "frame"], "--lambda 0.3"),
                  (["--no-scale", "--save-skeleton", str(tmp_path / "s.yaml")], "--no-scale"),
                  (["--out-units", "cm"], "--out-units cm applies to .bvh"),

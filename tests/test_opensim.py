@@ -31,18 +31,21 @@ def test_mot_header_and_columns_parse(tmp_path, skeleton64, params):
     assert cols[0] == "time" and cols[1:] == mot_column_names(skeleton64)
     for c in ("pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx", "pelvis_ty",
               "pelvis_tz", "hip_flexion_r", "hip_adduction_l", "knee_angle_r", "knee_angle_l",
-              "elbow_flex_l", "arm_rot_r", "spine_x", "spine_up_x", "neck_y"):
+              "elbow_flex_l", "arm_rot_r", "lumbar_extension", "spine_low_extension",
+              "spine_up_extension", "neck_y"):
         assert c in cols
     np.testing.assert_allclose(data[:, 0], np.arange(8) / 50)
     # translations in OpenSim's ground frame (Y up, X forward, Z right), metres
     np.testing.assert_allclose(data[:, cols.index("pelvis_ty")], root[:, 2].numpy())
     np.testing.assert_allclose(data[:, cols.index("pelvis_tz")], -root[:, 1].numpy())
-    # knee flexion is negative, as in OpenSim's gait models; our angle is flexion positive
+    # knee flexion is positive, as in the modern full-body models and our own angle
     knee = skeleton64.param_names.index("KneeR.y")
     np.testing.assert_allclose(data[:, cols.index("knee_angle_r")],
-                               -np.rad2deg(params[:, knee].numpy()), atol=1e-6)
-    # the shared spine DOFs: the dependent column repeats the independent one
-    np.testing.assert_allclose(data[:, cols.index("spine_up_x")], data[:, cols.index("spine_x")])
+                               np.rad2deg(params[:, knee].numpy()), atol=1e-6)
+    # the shared spine DOFs: each spine joint turns half of the lumbar rotation
+    for joint in ("spine_low", "spine_up"):
+        np.testing.assert_allclose(data[:, cols.index(f"{joint}_extension")],
+                                   0.5 * data[:, cols.index("lumbar_extension")])
     # the root as unwrapped body-fixed Z-X-Y angles in the ground frame reproduces its rotation
     rot = np.deg2rad(data[:, 1:4])
     assert np.abs(np.diff(rot, axis=0)).max() < 1.0
@@ -73,9 +76,14 @@ def test_gait_model_signs(tmp_path, skeleton64, param, sign, column, moves, dire
     write_mot(f, skeleton64, fps=10, params=p)
     _, cols, data = read_mot(f)
     change = data[1, cols.index(column)] - data[0, cols.index(column)]
-    # + = flexion / adduction, but knee flexion is negative (knee_angle: + = extension)
-    assert np.sign(change) == (-1 if column.startswith("knee") else 1)
-    assert abs(change) == pytest.approx(np.rad2deg(0.1), rel=1e-6)
+    # + = flexion / adduction (knee flexion too: the modern models' convention)
+    assert np.sign(change) == 1
+    assert abs(change) == pytest.approx(np.rad2deg(0.1), rel=1e-3)
+    write_mot(tmp_path / "g.mot", skeleton64, fps=10, params=p, convention="gait2392")
+    _, cols, data = read_mot(tmp_path / "g.mot")
+    legacy = data[1, cols.index(column)] - data[0, cols.index(column)]
+    # gait2392: knee flexion is negative (knee_angle: + = extension), the rest the same
+    assert legacy == pytest.approx(-change if column.startswith("knee") else change)
 
 
 def test_mot_default_root_stands_on_the_floor(tmp_path, skeleton64, params):

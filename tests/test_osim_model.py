@@ -55,19 +55,24 @@ def test_model_structure_without_opensim(tmp_path, skeleton64):
     model = root.find("Model")
     assert root.get("Version") == "40000" and model is not None
     bodies = [b.get("name") for b in model.iter("Body")]
-    assert bodies == skeleton64.joint_names  # one body per chain joint, named after it
+    # one body per chain joint, named after it, and the reference bodies of the lumbar
+    # (thorax to pelvis) and arm (humerus to thorax) coordinates
+    assert sorted(bodies) == sorted([*skeleton64.joint_names, "lumbar", "arm_r", "arm_l"])
     names = [c.get("name") for c in model.iter("Coordinate")]
     assert names == [c.name for c in opensim_coordinates(skeleton64)]
     ranges = {c.get("name"): [float(v) for v in c.find("range").text.split()]
               for c in model.iter("Coordinate")}
-    np.testing.assert_allclose(ranges["knee_angle_r"], [-2.4, 0.0])  # ROM, gait sign
+    np.testing.assert_allclose(ranges["knee_angle_r"], [0.0, 2.4])  # ROM, flexion positive
     joints = {j.get("name"): j.tag for j in model.find("JointSet").find("objects")}
     assert joints["ground_Pelvis"] == "CustomJoint" and joints["KneeR_AnkleR"] == "WeldJoint"
-    assert list(joints) == osim_joint_names(skeleton64)
+    virtual = {"Pelvis_lumbar", "SpineUp_arm_r", "SpineUp_arm_l"}
+    assert set(joints) - set(osim_joint_names(skeleton64)) == virtual
+    assert [j for j in joints if j not in virtual] == osim_joint_names(skeleton64)
     coupled = {cc.find("dependent_coordinate_name").text:
                cc.find("independent_coordinate_names").text
                for cc in model.iter("CoordinateCouplerConstraint")}
-    assert coupled == {f"spine_up_{a}": f"spine_{a}" for a in "xyz"}
+    assert coupled == {f"spine_{s}_{a}": f"lumbar_{a}" for s in ("low", "up")
+                       for a in ("extension", "bending", "rotation")}
     with pytest.raises(FileExistsError):
         write_osim(f, skeleton64)
     with pytest.raises(ValueError, match="unknown joint"):
@@ -98,6 +103,7 @@ def _opensim_positions(osim, model_path, mot_path, body_names):
 
 @pytest.mark.parametrize("scaled", [False, True])
 def test_opensim_fk_of_the_mot_reproduces_our_positions(tmp_path, skeleton64, motion, scaled):
+    """Also for the chain with feet (ankle, subtalar) in either convention."""
     osim = pytest.importorskip("opensim")
     sk = _scaled(skeleton64) if scaled else skeleton64
     p, root = motion
@@ -120,10 +126,10 @@ def test_opensim_coupler_and_ranges(tmp_path, skeleton64, motion):
     state = model.initSystem()
     cs = model.getCoordinateSet()
     knee = cs.get("knee_angle_r")
-    assert knee.getRangeMin() == pytest.approx(-2.4) and knee.getRangeMax() == pytest.approx(0)
+    assert knee.getRangeMin() == pytest.approx(0) and knee.getRangeMax() == pytest.approx(2.4)
     assert knee.get_clamped() and not cs.get("pelvis_tx").get_clamped()
-    cs.get("spine_x").setValue(state, 0.03, False)
-    model.assemble(state)  # the coupler drives the dependent coordinate
-    assert cs.get("spine_up_x").getValue(state) == pytest.approx(0.03, abs=1e-6)
+    cs.get("lumbar_extension").setValue(state, 0.06, False)
+    model.assemble(state)  # the coupler drives the dependent coordinate (half the lumbar)
+    assert cs.get("spine_up_extension").getValue(state) == pytest.approx(0.03, abs=1e-6)
     header, cols, data = read_mot(mot)
     assert cols[1:] == [cs.get(i).getName() for i in range(cs.getSize())]

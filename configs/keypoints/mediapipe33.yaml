@@ -37,6 +37,10 @@ targets:
   RShoulder: right_shoulder
   RElbow: right_elbow
   RWrist: right_wrist
+  RHeel: right_heel
+  RBigToe: right_foot_index
+  LHeel: left_heel
+  LBigToe: left_foot_index
 anterior: [[mid_ear, nose], [left_heel, left_foot_index], [right_heel, right_foot_index]]
 default_up_axis: -y
 default_forward_axis: -z

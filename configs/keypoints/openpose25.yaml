@@ -32,6 +32,12 @@ targets:
   RShoulder: RShoulder
   RElbow: RElbow
   RWrist: RWrist
+  RHeel: RHeel
+  RBigToe: RBigToe
+  RSmallToe: RSmallToe
+  LHeel: LHeel
+  LBigToe: LBigToe
+  LSmallToe: LSmallToe
 anterior: [[mid_ear, Nose], [LHeel, LBigToe], [RHeel, RBigToe]]
 default_up_axis: -y
 default_forward_axis: -z

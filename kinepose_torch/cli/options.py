@@ -16,6 +16,7 @@ from typing import Any
 from ..core.units import KEYPOINT_UNITS, UNIT_M
 from ..ik.fitter import MODES
 from ..ik.solvers import METHODS
+from ..io.opensim_coords import CONVENTIONS
 from ..io.placement import UP_CHOICES
 from ..keypoints.formats import AXES as _ALL_AXES
 from ..pipeline.config import IN_TYPES, OUT_TYPES, FileFitConfig, check_device
@@ -75,21 +76,35 @@ def add_fit_parsers(sub: Any) -> None:
                     "fit) or, for a folder, an output folder.")
     f.add_argument("input", help="keypoint file or folder")
     f.add_argument("--out", required=True, action="append",
-                   help="output file (.bvh/.mot/.npz/.csv/.glb/.gltf/.fbx), repeatable: "
-                        "--out a.bvh --out a.npz writes both from one fit; or an output "
+                   help="output file (.bvh/.mot/.npz/.csv/.trc/.glb/.gltf/.fbx), repeatable: "
+                        "--out a.bvh --out a.mot writes both from one fit (a .mot comes with "
+                        "its .osim model; a .trc holds the fitted joint centres); or an output "
                         "folder")
     f.add_argument("--ext", action="append", choices=[e[1:] for e in OUT_TYPES], default=None,
                    help="output type(s) when --out is a folder, repeatable (default bvh)")
     f.add_argument("--format", default=None,
                    help="keypoint format of the input: a name (see `kinepose formats`) or a "
                         "format YAML (e.g. a marker-to-keypoint mapping for .trc/.c3d); "
-                        "default h36m17, for .bvh chosen from its joint names")
-    f.add_argument("--skeleton", default="kinepose19",
-                   help="built-in skeleton name or skeleton YAML path (default kinepose19)")
+                        "default: chosen from the file's keypoint names (Pose2Sim, OpenCap, "
+                        "OpenPose, MediaPipe, BVH joints, ...), else h36m17")
+    f.add_argument("--skeleton", default=None,
+                   help="built-in skeleton name or skeleton YAML path (default: "
+                        "kinepose19_feet when the format has foot keypoints, else kinepose19)")
+    f.add_argument("--static", default=None,
+                   help="static trial (a keypoint file) to scale the skeleton from, instead "
+                        "of the motion itself")
+    f.add_argument("--convention", choices=CONVENTIONS, default="opensim",
+                   help=".mot coordinates: opensim (Rajagopal, LaiUhlrich 2022, Pose2Sim "
+                        "models: knee flexion positive; default) or gait2392 (legacy "
+                        "gait2392/2354: knee flexion negative)")
     f.add_argument("--mode", choices=MODES, default=None,
                    help="algorithm: frame (paper 1a/1b), patch (paper 2), sequence (default)")
-    f.add_argument("--temporal", action="store_true",
-                   help="temporal fit: patches with --patch M, else the whole sequence")
+    f.add_argument("--temporal-fit", dest="temporal_fit", action="store_true",
+                   help="a temporal fit (patches with --patch M, else the whole sequence; the "
+                        "default): refuses --mode frame")
+    f.add_argument("--temporal", choices=("adaptive", "paper"), default=None,
+                   help="temporal weighting, as the API's temporal=: adaptive (per frame and "
+                        "joint from the data; default) or paper (the paper's uniform Eq. 8/10)")
     f.add_argument("--warm-start", action="store_true", help="frame mode: start from the "
                    "previous frame (paper 1b)")
     f.add_argument("--patch", type=positive_int, default=None,
@@ -179,7 +194,7 @@ def normalize_argv(argv: list[str], parser: argparse.ArgumentParser) -> list[str
 
 
 def resolve_mode(args: argparse.Namespace) -> tuple[str, int]:
-    """``(mode, patch size)`` from ``--mode``, ``--patch``, ``--temporal``, ``--warm-start``."""
+    """``(mode, patch size)`` from ``--mode``, ``--patch``, ``--warm-start``."""
     mode = args.mode
     if mode is None:
         mode = "patch" if args.patch else ("frame" if args.warm_start else "sequence")
@@ -199,9 +214,15 @@ def check_fit_options(args: argparse.Namespace) -> None:
     if args.warm_start and mode != "frame":
         raise ValueError(f"--warm-start applies to --mode frame, not --mode {mode}; drop one "
                          "of them")
-    if args.temporal and mode == "frame":
-        raise ValueError("--temporal asks for a temporal fit, --mode frame/--warm-start for a "
-                         "frame-by-frame one; drop one of them")
+    if args.temporal_fit and mode == "frame":
+        raise ValueError("--temporal-fit asks for a temporal fit, --mode frame/--warm-start "
+                         "for a frame-by-frame one; drop one of them")
+    if args.temporal is not None and mode == "frame":
+        raise ValueError(f"--temporal {args.temporal} weights the temporal term; --mode frame "
+                         "has none (use --mode patch or sequence, or drop --temporal)")
+    if args.static is not None and args.no_scale:
+        raise ValueError("--static scales the skeleton from a static trial; with --no-scale "
+                         "nothing is scaled (drop one of them)")
     if args.lam is not None and mode == "frame":
         raise ValueError(f"--lambda {args.lam:g} is the temporal weight; --mode frame has no "
                          "temporal term (use --mode patch or sequence, or drop --lambda)")
@@ -225,9 +246,11 @@ def file_fit_config(args: argparse.Namespace) -> FileFitConfig:
     mode, patch = resolve_mode(args)
     fit = FitOptions(mode=mode, method=args.method, warm_start=args.warm_start,
                      patch_size=patch, temporal_weight=args.lam,
-                     min_confidence=args.min_confidence or 0.0)
+                     min_confidence=args.min_confidence or 0.0,
+                     **({} if args.temporal is None else {"temporal": args.temporal}))
     return FileFitConfig(
-        format=args.format, skeleton=args.skeleton, fit=fit, online=args.online,
+        format=args.format, skeleton=args.skeleton, static=args.static,
+        convention=args.convention, fit=fit, online=args.online,
         lag=args.lag, fps=args.fps, up_axis=args.up_axis, forward_axis=args.forward_axis,
         handedness=args.handedness, units=args.units, key=args.key,
         scale=not args.no_scale, save_skeleton=args.save_skeleton, out_units=args.out_units,

@@ -232,14 +232,15 @@ def fit_quality(positions: torch.Tensor, keypoints: torch.Tensor, skeleton: Skel
         positions: ``(..., T, J, 3)`` fitted joint positions.
         keypoints: ``(..., T, K, 3)`` keypoints the fit consumed.
         skeleton: The chain.
-        keypoint_names: The ``K`` names (default the canonical H36M-17 layout).
+        keypoint_names: The ``K`` names (default the canonical layout the skeleton's targets
+            need: H36M-17, with the foot points for a chain with feet).
     Returns:
         ``(..., T)`` degrees.
     """
     if keypoint_names is None:
-        from ..keypoints.formats import CANONICAL_NAMES
+        from ..keypoints.formats import canonical_names_for
 
-        keypoint_names = CANONICAL_NAMES
+        keypoint_names = canonical_names_for(skeleton)
     targets = skeleton.target_indices(list(keypoint_names))
     return link_direction_error(positions, keypoints, skeleton, targets, empty=float("nan"))
 

@@ -38,10 +38,10 @@ from torch import nn
 
 from ..core.skeleton import Skeleton
 from ..keypoints.formats import (
-    CANONICAL_NAMES,
     KeypointFormat,
     as_format,
     canonical_confidence,
+    canonical_names_for,
     missing_for,
     to_canonical,
 )
@@ -120,9 +120,10 @@ class KinePose(nn.Module):
         needed = set(self.skeleton.config.targets.values())
         if isinstance(fmt, KeypointFormat) and not needed <= set(names):
             missing_for(self.skeleton, fmt)  # raises, naming what the format lacks
-            kp = to_canonical(kp, fmt)
-            conf = None if conf is None else canonical_confidence(conf, fmt)
-            names = list(CANONICAL_NAMES)
+            layout = canonical_names_for(self.skeleton)  # with the foot points if targeted
+            kp = to_canonical(kp, fmt, layout)
+            conf = None if conf is None else canonical_confidence(conf, fmt, layout)
+            names = list(layout)
         return kp, conf, names
 
     def fit(self, points, *, keypoint_format: str | KeypointFormat | list[str] | None = None,

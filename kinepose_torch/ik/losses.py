@@ -223,6 +223,7 @@ class KinePoseLoss(nn.Module):
                       int(kps.max()) + 1 if kps.numel() else 0)  # J, K the indices need
         # set by from_skeleton when keypoints need converting to the canonical layout
         self.keypoint_format: KeypointFormat | None = None
+        self.layout: tuple[str, ...] = ()  # canonical layout of a converted format
 
     @classmethod
     def from_skeleton(cls, skeleton, keypoint_format=None, squared: bool = False
@@ -240,17 +241,19 @@ class KinePoseLoss(nn.Module):
         Raises:
             ValueError: the format cannot supply a keypoint the loss vectors need.
         """
-        from ..keypoints.formats import CANONICAL_NAMES, as_format, missing_for
+        from ..keypoints.formats import as_format, canonical_names_for, missing_for
 
         fmt = as_format(keypoint_format or skeleton.config.keypoint_format or "h36m17")
         names = list(fmt.keypoints)
         convert = not set(skeleton.config.targets.values()) <= set(names)
+        layout = canonical_names_for(skeleton)
         if convert:
             missing_for(skeleton, fmt)  # raises, naming what the format lacks
-            names = list(CANONICAL_NAMES)
+            names = list(layout)
         loss = cls(skeleton.local_pairs, skeleton.global_pairs,
                    skeleton.target_indices(names), squared=squared)
         loss.keypoint_format = fmt if convert else None
+        loss.layout = layout
         return loss
 
     def _check_shapes(self, positions: torch.Tensor, keypoints: torch.Tensor,
@@ -286,9 +289,10 @@ class KinePoseLoss(nn.Module):
         if self.keypoint_format is not None:
             from ..keypoints.formats import canonical_confidence, to_canonical
 
-            keypoints = to_canonical(keypoints, self.keypoint_format)
+            keypoints = to_canonical(keypoints, self.keypoint_format, self.layout)
             if confidence is not None:
-                confidence = canonical_confidence(confidence, self.keypoint_format)
+                confidence = canonical_confidence(confidence, self.keypoint_format,
+                                                  self.layout)
         self._check_shapes(positions, keypoints, confidence)
         kp = keypoints.to(positions.dtype)
         tl, tg, wl, wg = keypoint_directions(kp, self.local_kp, self.global_kp, confidence)

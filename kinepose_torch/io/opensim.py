@@ -13,10 +13,14 @@ Layout written by :func:`write_mot` (tab separated)::
 
 Columns: ``time`` (s), then one per OpenSim coordinate of the skeleton
 (:func:`~kinepose_torch.io.opensim_coords.opensim_coordinates`: the root's free joint in
-OpenSim's ground frame, Y up, then every DOF, named and signed as in OpenSim's gait models
-where they apply — ``knee_angle_r`` is negative in flexion). Angles in degrees, unwrapped
-across frames; translations in metres. :func:`write_opensim` writes the ``.mot`` and the
-matching ``.osim`` model (:mod:`.osim_model`, same stem) whose coordinates are these columns.
+OpenSim's ground frame, Y up, then every coordinate, named, sequenced and signed as in
+OpenSim's full-body models — ``convention="opensim"`` (default: Rajagopal, LaiUhlrich 2022,
+Pose2Sim; knee flexion positive) or ``"gait2392"`` (legacy; knee flexion negative)).
+Angles in degrees, unwrapped across frames; translations in metres. The ``time`` column is
+``start_time + frame / fps`` (``start_time`` 0 by default; the CLI passes the input's
+first time stamp) or the input's own ``time`` stamps. :func:`write_opensim` writes the
+``.mot`` and the matching ``.osim`` model (:mod:`.osim_model`, same stem) whose
+coordinates are these columns.
 """
 
 from __future__ import annotations
@@ -32,16 +36,16 @@ from ..core.motion import check_fps
 from ..core.skeleton import Skeleton
 from ..core.units import unit_scale
 from .atomic import atomic_write, check_writable
-from .opensim_coords import coordinate_values, opensim_coordinates
+from .opensim_coords import check_convention, coordinate_values, opensim_coordinates
 from .placement import root_trajectory
 from .tables import MotionArray, motion_arrays
 
-__all__ = ["write_mot", "read_mot", "mot_column_names", "write_opensim"]
+__all__ = ["write_mot", "read_mot", "mot_column_names", "write_opensim", "frame_times"]
 
 
-def mot_column_names(skeleton: Skeleton) -> list[str]:
+def mot_column_names(skeleton: Skeleton, convention: str = "opensim") -> list[str]:
     """Coordinate column names of :func:`write_mot` (without ``time``), see the module doc."""
-    return [c.name for c in opensim_coordinates(skeleton)]
+    return [c.name for c in opensim_coordinates(skeleton, convention)]
 
 
 def _metres(skeleton: Skeleton) -> float:
@@ -49,11 +53,34 @@ def _metres(skeleton: Skeleton) -> float:
     return 1.0 if units in ("unknown", "normalized") else unit_scale(units, "m")
 
 
+def frame_times(t_len: int, fps: float, time: MotionArray = None, start_time: float = 0.0
+                ) -> np.ndarray:
+    """``(T,)`` time stamps of a written motion (s): ``time`` as given, else
+    ``start_time + arange(T) / fps``.
+
+    Raises:
+        ValueError: ``time`` of another length, not finite or not increasing;
+            ``start_time`` not finite.
+    """
+    if time is None:
+        if not np.isfinite(start_time):
+            raise ValueError(f"start_time: must be finite, got {start_time!r}")
+        return float(start_time) + np.arange(t_len, dtype=np.float64) / fps
+    t = np.asarray(time.detach().cpu() if torch.is_tensor(time) else time, dtype=np.float64)
+    if t.shape != (t_len,):
+        raise ValueError(f"time: expected ({t_len},) time stamps, got shape {t.shape}")
+    if not np.isfinite(t).all() or (t_len > 1 and not (np.diff(t) > 0).all()):
+        raise ValueError("time: time stamps must be finite and increasing")
+    return t
+
+
 def write_mot(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
               params: MotionArray = None, angles: MotionArray = None,
               local_rotations: MotionArray = None, global_rotations: MotionArray = None,
               root_positions: MotionArray = None, column_names: Sequence[str] | None = None,
-              name: str | None = None, overwrite: bool = False) -> None:
+              name: str | None = None, convention: str = "opensim",
+              time: MotionArray = None, start_time: float = 0.0,
+              overwrite: bool = False) -> None:
     """Write joint angles as an OpenSim ``.mot`` table (layout in the module doc), atomically.
 
     Give one of ``params (T, P)``, ``angles (T, J, 3)``, ``local_rotations`` /
@@ -70,14 +97,18 @@ def write_mot(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
         column_names: Override the coordinate column names (length as
             :func:`mot_column_names`).
         name: First header line (default: the file stem).
+        convention: ``"opensim"`` (default) or ``"gait2392"`` (see the module doc).
+        time: optional ``(T,)`` time stamps (s), e.g. the input file's time column.
+        start_time: Time of the first frame when ``time`` is not given (s).
         overwrite: Replace an existing file.
     Raises:
-        ValueError: bad names or motion arrays; FileExistsError: ``path`` exists and
+        ValueError: bad names, motion arrays or time stamps; FileExistsError: ``path`` exists and
             ``overwrite`` is False.
     """
     fps = check_fps(fps)
     check_writable(path, overwrite)
-    coords = opensim_coordinates(skeleton)
+    check_convention(convention)
+    coords = opensim_coordinates(skeleton, convention)
     cols = [c.name for c in coords]
     if column_names is not None:
         if len(column_names) != len(cols):
@@ -95,8 +126,8 @@ def write_mot(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
                              _metres(skeleton))
     deg = torch.tensor([c.kind != "root_translation" for c in coords])
     vals = torch.where(deg, torch.rad2deg(vals), vals)
-    time = torch.arange(t_len, dtype=torch.float64)[:, None] / fps
-    data = torch.cat([time, vals], dim=1).numpy()
+    stamps = frame_times(t_len, fps, time, start_time)
+    data = torch.cat([torch.as_tensor(stamps)[:, None], vals], dim=1).numpy()
     header = [name or Path(path).stem, "version=1", f"nRows={t_len}",
               f"nColumns={len(cols) + 1}", "inDegrees=yes", "endheader",
               "\t".join(["time"] + cols)]
@@ -109,7 +140,8 @@ def write_opensim(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
                   params: MotionArray = None, angles: MotionArray = None,
                   local_rotations: MotionArray = None, global_rotations: MotionArray = None,
                   root_positions: MotionArray = None, markers: dict[str, str] | None = None,
-                  overwrite: bool = False) -> Path:
+                  convention: str = "opensim", time: MotionArray = None,
+                  start_time: float = 0.0, overwrite: bool = False) -> Path:
     """Write the ``.mot`` at ``path`` and the matching model ``<stem>.osim`` beside it.
 
     Arguments as :func:`write_mot`; ``markers`` as
@@ -127,8 +159,9 @@ def write_opensim(path: str | os.PathLike, skeleton: Skeleton, *, fps: float,
     check_writable(model, overwrite)
     write_mot(path, skeleton, fps=fps, params=params, angles=angles,
               local_rotations=local_rotations, global_rotations=global_rotations,
-              root_positions=root_positions, overwrite=overwrite)
-    write_osim(model, skeleton, markers=markers, overwrite=overwrite)
+              root_positions=root_positions, convention=convention, time=time,
+              start_time=start_time, overwrite=overwrite)
+    write_osim(model, skeleton, markers=markers, convention=convention, overwrite=overwrite)
     return model
 
 

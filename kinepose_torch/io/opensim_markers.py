@@ -21,7 +21,8 @@ __all__ = ["write_trc"]
 
 
 def write_trc(path: str | os.PathLike, points, names: Sequence[str], *, fps: float,
-              frame: str = "opensim", units: str = "m", overwrite: bool = False) -> None:
+              frame: str = "opensim", units: str = "m", time=None, start_time: float = 0.0,
+              overwrite: bool = False) -> None:
     """Write marker trajectories as a ``.trc`` (OpenSim's marker format), atomically.
 
     Args:
@@ -33,6 +34,8 @@ def write_trc(path: str | os.PathLike, points, names: Sequence[str], *, fps: flo
         frame: ``"opensim"`` (default: turned into OpenSim's Y-up ground frame) or ``"z"``
             (written as given).
         units: Length units written in the header (``m``, ``mm``, ...).
+        time: optional ``(T,)`` time stamps (s) for the ``Time`` column (e.g. the input's).
+        start_time: Time of the first frame when ``time`` is not given (s).
         overwrite: Replace an existing file.
     Raises:
         ValueError: shapes or names that do not match; FileExistsError: ``path`` exists and
@@ -47,6 +50,9 @@ def write_trc(path: str | os.PathLike, points, names: Sequence[str], *, fps: flo
         raise ValueError(f"names: expected {pts.shape[1]} names without whitespace, got {names}")
     if frame not in ("opensim", "z"):
         raise ValueError(f"frame must be 'opensim' or 'z', got {frame!r}")
+    from .opensim import frame_times
+
+    stamps = frame_times(pts.shape[0], fps, time, start_time)
     check_writable(path, overwrite)
     if frame == "opensim":
         pts = pts @ world_rotation("opensim").numpy().T
@@ -60,6 +66,6 @@ def write_trc(path: str | os.PathLike, points, names: Sequence[str], *, fps: flo
     rows = []
     for t in range(t_len):
         vals = ["" if not np.isfinite(v) else f"{v:.6f}" for v in pts[t].reshape(-1)]
-        rows.append(f"{t + 1}\t{t / fps:.6f}\t" + "\t".join(vals))
+        rows.append(f"{t + 1}\t{stamps[t]:.6f}\t" + "\t".join(vals))
     with atomic_write(path, "w", overwrite=overwrite) as fh:
         fh.write("\n".join(head + rows) + "\n")

@@ -14,7 +14,10 @@
   rest orientation, turning in the joint's Euler sequence about its rest axes (axes signed
   as the coordinates, :mod:`.opensim_coords`); an axis that is not a DOF is a constant (its
   fixed value); a ``fixed`` joint is a ``WeldJoint``. Coordinate ranges are the ROMs
-  (clamped), names the ``.mot`` columns.
+  (clamped), names the ``.mot`` columns. A ball joint of :mod:`.opensim_coords` (hips,
+  shoulders, lumbar) turns instead in body-fixed Z-X-Y about its anatomical axes (parent
+  and child frames oriented as the anatomical frames at rest), as the gait models'
+  ``hip_r`` / ``acromial_r`` / ``back`` joints; its ranges are not clamped.
 * **Shared DOFs** become ``CoordinateCouplerConstraint``\\ s.
 * **Mass.** The model is kinematic: every body has a nominal 1 kg and 0.01 kg m^2 (OpenSim
   needs mass to build it); do not use it for dynamics.
@@ -24,17 +27,24 @@
 
 from __future__ import annotations
 
+import math
 import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import torch
 
-from ..core.rotations import rotmat_to_euler
 from ..core.skeleton import Skeleton
 from ..core.units import unit_scale
 from .atomic import atomic_write, check_writable
-from .opensim_coords import ROOT_AXES, Coordinate, opensim_coordinates, rotation_sequence
+from .opensim_coords import (
+    BALL_AXES,
+    ROOT_AXES,
+    Coordinate,
+    anatomical_frames,
+    opensim_coordinates,
+    rotation_sequence,
+)
 from .placement import world_rotation
 
 __all__ = ["write_osim", "osim_joint_names"]
@@ -90,13 +100,48 @@ def _offset_frame(frames: ET.Element, name: str, parent: str, translation, orien
 
 
 def _xyz_body_fixed(rot: torch.Tensor) -> list[float]:
-    """OpenSim's ``orientation`` (body-fixed X-Y-Z angles, radians) of a rotation matrix."""
-    return rotmat_to_euler(rot, "XYZ").tolist()
+    """OpenSim's ``orientation`` (body-fixed X-Y-Z angles, radians) of a rotation matrix,
+    exact also at gimbal lock (the middle angle at +-90 deg, e.g. a frame turned by 90 deg
+    about two axes: there the first and last angles are one, taken as the first)."""
+    r = rot.to(torch.float64)
+    sb = float(r[0, 2].clamp(-1.0, 1.0))
+    b = math.atan2(sb, math.hypot(float(r[0, 0]), float(r[0, 1])))
+    if abs(sb) < 1.0 - 1e-9:
+        return [math.atan2(-float(r[1, 2]), float(r[2, 2])), b,
+                math.atan2(-float(r[0, 1]), float(r[0, 0]))]
+    return [math.atan2(float(r[2, 1]), float(r[1, 1])), b, 0.0]
+
+
+def _virtual_joint(jointset: ET.Element, bodyset: ET.Element, coords: list[Coordinate],
+                   parent_body: str, orientation: torch.Tensor, offset) -> None:
+    """A massless reference body on ``parent_body`` turned by ``coords`` (Z-X-Y, each a
+    plain rotation): the owner of coordinates that the chain's joints follow in part."""
+    name = "_".join(coords[0].name.split("_")[:1] + coords[0].name.split("_")[2:])
+    body = _sub(bodyset, "Body", name=name)
+    _sub(body, "mass", "0")
+    _sub(body, "mass_center", "0 0 0")
+    _sub(body, "inertia", "0 0 0 0 0 0")
+    jt = _sub(jointset, "CustomJoint", name=f"{parent_body}_{name}")
+    _sub(jt, "socket_parent_frame", f"{name}_in_{parent_body}")
+    _sub(jt, "socket_child_frame", f"{name}_offset")
+    ce = _sub(jt, "coordinates")
+    for c in coords:
+        _coordinate(ce, c, clamped=False)
+    frames = _sub(jt, "frames")
+    _offset_frame(frames, f"{name}_in_{parent_body}", f"/bodyset/{parent_body}", offset,
+                  _xyz_body_fixed(orientation))
+    _offset_frame(frames, f"{name}_offset", f"/bodyset/{name}", (0, 0, 0), (0, 0, 0))
+    st = _sub(jt, "SpatialTransform")
+    for c in sorted(coords, key=lambda c: c.axis):
+        _axis_element(st, f"rotation{c.axis + 1}", [c.sign * v for v in BALL_AXES[c.axis]],
+                      c.name)
+    for k in range(3):
+        _axis_element(st, f"translation{k + 1}", _AXES[k], None)
 
 
 def write_osim(path: str | os.PathLike, skeleton: Skeleton, *,
                markers: dict[str, str] | None = None, name: str | None = None,
-               overwrite: bool = False) -> None:
+               convention: str = "opensim", overwrite: bool = False) -> None:
     """Write ``skeleton`` as an OpenSim model (layout in the module doc), atomically.
 
     Args:
@@ -105,6 +150,8 @@ def write_osim(path: str | os.PathLike, skeleton: Skeleton, *,
             lengths: pass the subject-scaled one).
         markers: optional marker name -> joint name; a marker at each such joint's centre.
         name: Model name (default: the skeleton's).
+        convention: ``"opensim"`` or ``"gait2392"`` (:mod:`.opensim_coords`), as the
+            ``.mot``'s.
         overwrite: Replace an existing file.
     Raises:
         ValueError: an unknown joint in ``markers``; FileExistsError: ``path`` exists and
@@ -117,7 +164,7 @@ def write_osim(path: str | os.PathLike, skeleton: Skeleton, *,
         raise ValueError(f"markers: unknown joint(s) {unknown}; joints: {skeleton.joint_names}")
     units = skeleton.config.units
     m_per = 1.0 if units in ("unknown", "normalized") else unit_scale(units, "m")
-    coords = opensim_coordinates(skeleton)
+    coords = opensim_coordinates(skeleton, convention)
     by_joint: dict[int, list[Coordinate]] = {}
     for c in coords:
         by_joint.setdefault(c.joint, []).append(c)
@@ -127,6 +174,10 @@ def write_osim(path: str | os.PathLike, skeleton: Skeleton, *,
     offsets = torch.as_tensor(skeleton.rest_offsets, dtype=f64).cpu() * m_per
     fixed = torch.as_tensor(skeleton.fixed_values, dtype=f64).cpu()
     c_os = world_rotation("opensim")
+    anat = anatomical_frames(skeleton)
+    rest_pos = skeleton.forward_kinematics(torch.eye(3, dtype=f64).repeat(
+        skeleton.num_joints, 1, 1).to(skeleton.lower.device, skeleton.lower.dtype)
+    )[1].to(f64).cpu()
     bodies = skeleton.joint_names
     jnames = osim_joint_names(skeleton)
 
@@ -170,6 +221,12 @@ def write_osim(path: str | os.PathLike, skeleton: Skeleton, *,
             for k, c in enumerate(tr):
                 _axis_element(st, f"translation{k + 1}", _AXES[k], c.name)
             continue
+        virtual = [c for c in own if c.kind == "ball" and c.virtual]
+        if virtual:
+            ref = virtual[0].reference
+            at = rest[ref].T @ (rest_pos[j] - rest_pos[ref]) * m_per  # in the reference body
+            _virtual_joint(jointset, bodyset, virtual, bodies[ref],
+                           rest[ref].T @ c_os.T @ anat[ref], at.tolist())
         pname = f"{bodies[j]}_in_{bodies[par]}"
         kind = "WeldJoint" if skeleton.joint_types[j] == "fixed" else "CustomJoint"
         jt = _sub(jointset, kind, name=jnames[j])
@@ -177,9 +234,22 @@ def write_osim(path: str | os.PathLike, skeleton: Skeleton, *,
         _sub(jt, "socket_child_frame", f"{bodies[j]}_offset")
         if kind == "CustomJoint":
             ce = _sub(jt, "coordinates")
-            for c in own:
-                _coordinate(ce, c, clamped=True)
+            for c in (c for c in own if c not in virtual):
+                _coordinate(ce, c, clamped=c.kind != "ball")
         frames = _sub(jt, "frames")
+        ball = [c for c in own if c.kind == "ball" and not c.virtual]
+        if ball:  # parent and child frames: the anatomical frames at rest
+            _offset_frame(frames, pname, f"/bodyset/{bodies[par]}", offsets[j].tolist(),
+                          _xyz_body_fixed(rest[par].T @ c_os.T @ anat[par]))
+            _offset_frame(frames, f"{bodies[j]}_offset", f"/bodyset/{bodies[j]}", (0, 0, 0),
+                          _xyz_body_fixed(rest[j].T @ c_os.T @ anat[j]))
+            st = _sub(jt, "SpatialTransform")
+            for c in sorted(ball, key=lambda c: c.axis):
+                axis = [c.sign * v for v in BALL_AXES[c.axis]]
+                _axis_element(st, f"rotation{c.axis + 1}", axis, c.name, scale=1.0 / c.scale)
+            for k in range(3):
+                _axis_element(st, f"translation{k + 1}", _AXES[k], None)
+            continue
         _offset_frame(frames, pname, f"/bodyset/{bodies[par]}", offsets[j].tolist(),
                       _xyz_body_fixed(local_rest[j]))
         _offset_frame(frames, f"{bodies[j]}_offset", f"/bodyset/{bodies[j]}", (0, 0, 0),

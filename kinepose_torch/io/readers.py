@@ -21,7 +21,13 @@ the units when the file does, for
   ``{"x", "y", "z"[, "visibility"][, "name"]}`` or ``[x, y, z(, c)]``. An empty frame
   (no detection) becomes NaN.
 - ``.trc`` (OpenSim markers): header ``DataRate ... Units``, marker names, ``Frame# Time``
-  then ``3 N`` values per row; empty fields are NaN. ``meta["fps"]``, ``meta["time"]``.
+  then ``3 N`` values per row; empty fields are NaN. ``meta["fps"]``, ``meta["time"]``;
+  ``meta["up_axis"]`` ``"y"`` and ``meta["forward_axis"]`` ``"x"``: OpenSim's ground frame,
+  which the fit keeps (the outputs are in the file's own axes).
+- Named points (``.trc``, ``.csv``, ``.c3d``, ``.bvh``) without ``format``:
+  ``meta["detected_format"]`` is the built-in format whose keypoints the file has (the one
+  with the most keypoints when several fit: Pose2Sim's BODY_25B, HALPE_26, COCO_133,
+  BLAZEPOSE, OpenCap's video keypoints, ...), or ``None``.
 - ``.bvh``: every joint's and End Site's world position
   (:func:`~kinepose_torch.io.bvh_keypoints.read_bvh_points`), named as in the file (namespace
   prefixes dropped); ``meta["detected_format"]`` names the built-in format of its joints.
@@ -369,6 +375,10 @@ def read_keypoints(path: str | Path, format: str | KeypointFormat | None = None,
         if names is not None and names != list(fmt.keypoints):
             extra["file_keypoint_names"] = names  # same count: taken as the format's order
         names = list(fmt.keypoints)
+    if fmt is None and names is not None and "detected_format" not in extra:
+        from .bvh_keypoints import detect_format
+
+        extra["detected_format"] = detect_format(names)
     meta: dict[str, Any] = {"path": str(path), "reader": suffix[1:], "keypoint_names": names,
                             "format": None if fmt is None else fmt.name, **extra}
     if conf is not None:

@@ -277,7 +277,7 @@ def read_trc_keypoints(path: Path, fmt: KeypointFormat | None, **_: Any) -> tupl
     if not rows:
         raise ValueError(f"{path}: no data rows")
     meta = {"fps": check_fps(_float(head["DataRate"], f"{path}:3"), f"{path}:3: DataRate"),
-            "time": np.asarray(times)}
+            "time": np.asarray(times), "up_axis": "y", "forward_axis": "x"}
     if "Units" in head:
         meta["units"] = head["Units"].strip().lower()
     return np.asarray(rows).reshape(len(rows), n, 3), None, names, meta

@@ -10,7 +10,8 @@ A format YAML has these keys (unknown keys raise a ``ValueError`` naming them)::
     derived:                          # optional: name -> keypoints (or earlier derived
       mid_hip: [left_hip, right_hip]  #   points) whose mean defines it
     targets:                          # H36M-17 name -> own keypoint or derived name
-      Hip: mid_hip                    #   (canonical names absent here are NaN)
+      Hip: mid_hip                    #   (canonical names absent here are NaN); also the
+      RHeel: right_heel               #   foot points of FOOT_NAMES (optional targets)
     anterior: [[mid_ear, nose]]       # optional [from, to] pairs pointing forward,
                                       #   for the handedness check (reference_frames.py)
     default_up_axis: -y               # x, y, z, -x, -y, -z
@@ -19,7 +20,11 @@ A format YAML has these keys (unknown keys raise a ``ValueError`` naming them)::
     metres_per_unit: 0.0564           # optional: the documented scale of normalized data
 
 The canonical layout is Human3.6M-17 (VideoPose3D / MotionBERT order), see
-:data:`CANONICAL_NAMES`; :func:`to_canonical` maps any format onto it.
+:data:`CANONICAL_NAMES`; :func:`to_canonical` maps any format onto it. A chain with feet
+(``kinepose19_feet``) also targets the foot points :data:`FOOT_NAMES` (heel, big toe, small
+toe per side): :data:`EXTENDED_NAMES` is the 17 then those 6, and a format without them
+leaves them NaN (the foot is then unobserved, not an error: :func:`missing_for` does not
+ask for them; nor for the ``Head``: :data:`OPTIONAL_NAMES`).
 """
 
 from __future__ import annotations
@@ -35,7 +40,8 @@ import yaml
 from ..core.config import SkeletonConfig, config_dir, resolve_config
 from ..core.units import KEYPOINT_UNITS
 
-__all__ = ["CANONICAL_FORMAT", "CANONICAL_NAMES", "KeypointFormat", "load_keypoint_format",
+__all__ = ["CANONICAL_FORMAT", "CANONICAL_NAMES", "FOOT_NAMES", "EXTENDED_NAMES", "OPTIONAL_NAMES",
+           "KeypointFormat", "canonical_names_for", "has_feet", "load_keypoint_format",
            "list_formats", "as_format", "named_points", "to_canonical", "canonical_confidence",
            "missing_for", "joint_points", "as_skeleton_config"]
 
@@ -43,6 +49,11 @@ CANONICAL_FORMAT = "h36m17"
 CANONICAL_NAMES: tuple[str, ...] = (
     "Hip", "RHip", "RKnee", "RAnkle", "LHip", "LKnee", "LAnkle", "Spine", "Thorax", "Nose",
     "Head", "LShoulder", "LElbow", "LWrist", "RShoulder", "RElbow", "RWrist")
+FOOT_NAMES: tuple[str, ...] = ("RHeel", "RBigToe", "RSmallToe", "LHeel", "LBigToe", "LSmallToe")
+EXTENDED_NAMES: tuple[str, ...] = CANONICAL_NAMES + FOOT_NAMES
+OPTIONAL_NAMES: tuple[str, ...] = FOOT_NAMES + ("Head",)
+"""Targets a format may lack (the joints they drive are then unobserved and stay neutral):
+the feet, and the head (OpenCap's video keypoints have none)."""
 AXES = ("x", "y", "z", "-x", "-y", "-z", "+x", "+y", "+z")
 _KEYS = {"name", "description", "source", "keypoints", "derived", "targets", "anterior",
          "default_up_axis", "default_forward_axis", "default_units", "metres_per_unit"}
@@ -82,7 +93,7 @@ class KeypointFormat:
 
     def __post_init__(self) -> None:
         if not self.targets:
-            ident = {n: n for n in CANONICAL_NAMES if n in self.keypoints or n in self.derived}
+            ident = {n: n for n in EXTENDED_NAMES if n in self.keypoints or n in self.derived}
             object.__setattr__(self, "targets", ident)
         _validate(self, f"keypoint format {self.name!r}")
 
@@ -113,9 +124,9 @@ def _validate(fmt: KeypointFormat, where: str) -> None:
                              "earlier derived points)")
         known.add(name)
     for canon, own in fmt.targets.items():
-        if canon not in CANONICAL_NAMES:
-            raise ValueError(f"{where}: key 'targets.{canon}': not an H36M-17 name; use one of "
-                             f"{list(CANONICAL_NAMES)}")
+        if canon not in EXTENDED_NAMES:
+            raise ValueError(f"{where}: key 'targets.{canon}': not an H36M-17 name or foot "
+                             f"point; use one of {list(EXTENDED_NAMES)}")
         if own not in known:
             raise ValueError(f"{where}: key 'targets.{canon}': unknown keypoint {own!r}")
     for i, pair in enumerate(fmt.anterior):
@@ -261,25 +272,43 @@ def _gather(named: dict[str, Any], names: list[str | None], like: Any) -> Any:
     return _stack(cols, -2, like)
 
 
-def to_canonical(points: Any, fmt: str | KeypointFormat) -> Any:
+def has_feet(fmt: str | KeypointFormat) -> bool:
+    """Whether a format has a target for every foot point of :data:`FOOT_NAMES` but the
+    small toes (MediaPipe has heel and foot index only)."""
+    fmt = as_format(fmt)
+    return all(n in fmt.targets for n in ("RHeel", "RBigToe", "LHeel", "LBigToe"))
+
+
+def canonical_names_for(skeleton: Any) -> tuple[str, ...]:
+    """The canonical layout a skeleton's targets need: :data:`EXTENDED_NAMES` when it
+    targets a foot point, else :data:`CANONICAL_NAMES`."""
+    cfg = as_skeleton_config(skeleton)
+    feet = set(FOOT_NAMES) & set(cfg.targets.values())
+    return EXTENDED_NAMES if feet else CANONICAL_NAMES
+
+
+def to_canonical(points: Any, fmt: str | KeypointFormat,
+                 names: tuple[str, ...] = CANONICAL_NAMES) -> Any:
     """Points of any format in the H36M-17 layout that ``KinePose.fit`` consumes.
 
     Args:
         points: ``(..., K, 3)`` numpy array or torch tensor in ``fmt`` order (any units).
         fmt: The source format.
+        names: The layout: :data:`CANONICAL_NAMES` (default) or :data:`EXTENDED_NAMES`.
 
     Returns:
-        ``(..., 17, 3)`` in :data:`CANONICAL_NAMES` order, same kind, dtype and device; NaN
-        where the format has no target (e.g. ``Nose`` for SMPL).
+        ``(..., len(names), 3)`` in ``names`` order, same kind, dtype and device; NaN where
+        the format has no target (e.g. ``Nose`` for SMPL, the feet for H36M-17).
     """
     fmt = as_format(fmt)
     if not (_is_torch(points) or isinstance(points, np.ndarray)):
         points = np.asarray(points, dtype=float)
     named = named_points(points, fmt)
-    return _gather(named, [fmt.targets.get(n) for n in CANONICAL_NAMES], points)
+    return _gather(named, [fmt.targets.get(n) for n in names], points)
 
 
-def canonical_confidence(confidence: Any, fmt: str | KeypointFormat) -> Any:
+def canonical_confidence(confidence: Any, fmt: str | KeypointFormat,
+                         names: tuple[str, ...] = CANONICAL_NAMES) -> Any:
     """Per-keypoint confidence ``(..., K)`` mapped like :func:`to_canonical` to ``(..., 17)``.
 
     A derived point takes the minimum confidence of its parts; a missing target gets 0.
@@ -295,7 +324,7 @@ def canonical_confidence(confidence: Any, fmt: str | KeypointFormat) -> Any:
             c[name] = c[name].values
     zero = confidence[..., 0] * 0
     zero[...] = 0  # a new array: NaN confidence must not leak into missing targets
-    cols = [c[fmt.targets[n]] if n in fmt.targets else zero for n in CANONICAL_NAMES]
+    cols = [c[fmt.targets[n]] if n in fmt.targets else zero for n in names]
     return _stack(cols, -1, confidence)
 
 
@@ -358,6 +387,8 @@ def missing_for(skeleton: Any, fmt: str | KeypointFormat, *, raise_error: bool =
     missing = []
     for j in _needed_joints(cfg):
         kp = cfg.targets.get(j)
+        if kp in OPTIONAL_NAMES:
+            continue  # optional: a format without feet leaves the foot unobserved
         if kp is None or _lookup(cfg, fmt, kp) is None:
             missing.append(f"{j} (keypoint {kp!r})")
     if missing and raise_error:

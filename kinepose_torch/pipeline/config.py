@@ -17,6 +17,7 @@ from typing import Any, ClassVar
 
 from ..core.units import KEYPOINT_UNITS, UNIT_M
 from ..ik.options import FitOptions, OptionsBase
+from ..io.opensim_coords import CONVENTIONS
 from ..io.placement import UP_CHOICES
 from ..io.readers import READERS
 from ..keypoints.formats import AXES
@@ -26,7 +27,7 @@ __all__ = ["FileFitConfig", "DEFAULT_FPS", "IN_TYPES", "OUT_TYPES", "ON_BOUND_TO
 
 DEFAULT_FPS = 50.0  # when neither the config nor the file gives a frame rate
 ON_BOUND_TOL = 1e-4  # rad: a parameter this close to a ROM bound counts as on it
-OUT_TYPES = (".bvh", ".mot", ".npz", ".csv", ".glb", ".gltf", ".fbx")  # what
+OUT_TYPES = (".bvh", ".mot", ".npz", ".csv", ".trc", ".glb", ".gltf", ".fbx")  # what
 # :func:`pipeline.export` writes (.glb/.gltf need pygltflib, .fbx also Blender's bpy)
 IN_TYPES = tuple(READERS)
 HANDEDNESS = ("right", "left")
@@ -46,8 +47,15 @@ class FileFitConfig(OptionsBase):
     and ``up_axis`` an implausible value is then an error (a given one only warns).
 
     Attributes:
-        format: Keypoint format name or YAML path; ``None``: h36m17 (.bvh: from its joints).
-        skeleton: Built-in skeleton name or skeleton YAML path.
+        format: Keypoint format name or YAML path; ``None``: chosen from the file's keypoint
+            names (.trc, .csv, .c3d, .bvh: Pose2Sim's and OpenCap's marker sets, ...), else
+            h36m17.
+        skeleton: Built-in skeleton name or skeleton YAML path; ``None``: ``kinepose19_feet``
+            when the format has foot keypoints (heels and big toes), else ``kinepose19``.
+        static: A static trial (keypoint file, same format rules) to scale the skeleton from
+            instead of the motion itself.
+        convention: Coordinate convention of ``.mot`` outputs: ``"opensim"`` (modern
+            full-body models, knee flexion positive) or ``"gait2392"`` (legacy).
         fit: How :meth:`~kinepose_torch.ik.fitter.KinePose.fit` fits (mode, method,
             lambda, patch size, minimum confidence, ...).
         online: Fit causally frame by frame with
@@ -71,7 +79,9 @@ class FileFitConfig(OptionsBase):
     """
 
     format: str | None = None
-    skeleton: str = "kinepose19"
+    skeleton: str | None = None
+    static: str | None = None
+    convention: str = "opensim"
     fit: FitOptions = field(default_factory=FitOptions)
     online: bool = False
     lag: int = 0
@@ -96,6 +106,7 @@ class FileFitConfig(OptionsBase):
         "scale": ("bool",),
         "overwrite": ("bool",),
         "dtype": ("choice", DTYPES),
+        "convention": ("choice", CONVENTIONS),
     }
 
     def __post_init__(self) -> None:
@@ -109,12 +120,10 @@ class FileFitConfig(OptionsBase):
         _optional_choice("units", self.units, KEYPOINT_UNITS)
         _optional_choice("out_units", self.out_units, tuple(UNIT_M))
         _optional_choice("bvh_up", self.bvh_up, UP_CHOICES)
-        for name in ("format", "key", "save_skeleton"):
+        for name in ("format", "key", "save_skeleton", "static", "skeleton"):
             v = getattr(self, name)
             if v is not None and not isinstance(v, str):
                 object.__setattr__(self, name, str(v))  # a Path is fine
-        if not isinstance(self.skeleton, str):
-            object.__setattr__(self, "skeleton", str(self.skeleton))
 
     @classmethod
     def flat_names(cls) -> tuple[str, ...]:

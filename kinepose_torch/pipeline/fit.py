@@ -11,7 +11,8 @@ from typing import Any
 
 from .config import DEFAULT_FPS, ON_BOUND_TOL, FileFitConfig, check_device
 
-__all__ = ["FittedClip", "fit_file", "bridged_frames"]
+__all__ = ["FittedClip", "fit_file", "bridged_frames", "default_skeleton", "read_points",
+           "closest_formats"]
 
 
 @dataclass
@@ -23,7 +24,9 @@ class FittedClip:
         skeleton: The (subject-scaled) chain the motion was fitted with.
         result: The :class:`~kinepose_torch.ik.result.FitResult`.
         root: ``(T, 3)`` root translation, metres (world pelvis, or on the floor).
-        canonical: ``(T, 17, 3)`` the keypoints in the canonical H36M-17 layout, metres.
+        canonical: ``(T, K, 3)`` the keypoints in the canonical H36M-17 layout (K = 17, or 23
+            with the foot points for a chain with feet), metres.
+        time: ``(T,)`` the input's time stamps (s) when it has a time column, else None.
         quality: ``(T,)`` link-direction error per frame, degrees
             (:func:`~kinepose_torch.eval.metrics.fit_quality`).
         fps: Frame rate.
@@ -39,15 +42,19 @@ class FittedClip:
     fps: float
     summary: dict
     config: Any = None
+    time: Any = None
 
 
 def _frame_options(config: FileFitConfig, meta: dict[str, Any], fmt, path: Path
                    ) -> tuple[str, str | None, str]:
     from ..core.units import KEYPOINT_UNITS as UNITS
 
-    up = config.up_axis or fmt.default_up_axis
+    # the options, then a format given by name (its YAML describes the data), then the
+    # file's own convention (a .trc: OpenSim's Y-up ground), then the format's defaults
+    file_axes = {} if config.format is not None else meta
+    up = config.up_axis or file_axes.get("up_axis") or fmt.default_up_axis
     fwd = (config.forward_axis if config.forward_axis or config.up_axis
-           else fmt.default_forward_axis)
+           else file_axes.get("forward_axis") or fmt.default_forward_axis)
     units = config.units or meta.get("units") or fmt.default_units or "m"
     if units not in UNITS:
         raise ValueError(f"{path}: the file gives its units as {units!r}, not one of "
@@ -129,30 +136,28 @@ def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = 
     from ..core.skeleton import load_skeleton
     from ..eval.metrics import fit_quality, on_bound, quality_line
     from ..ik.fitter import KinePose
-    from ..io.bvh_keypoints import default_format
     from ..io.placement import root_trajectory
-    from ..io.readers import read_keypoints
-    from ..keypoints.formats import as_format, joint_points, to_canonical
-    from ..keypoints.reference_frames import to_skeleton_frame
+    from ..keypoints.formats import canonical_names_for, joint_points, to_canonical
 
     path = Path(path)
     notes = [] if notes is None else notes
-    fmt = as_format(config.format or default_format(path))
     device = check_device(config.device)
-    points, meta = read_keypoints(path, fmt, key=config.key)
-    up, fwd, units = _frame_options(config, meta, fmt, path)
-    _check_anatomy(points, fmt, up, units, config, path, notes)
-    pts = to_skeleton_frame(points, up_axis=up, forward_axis=fwd, units=units, fmt=fmt,
-                            handedness=config.handedness or "right", check=False)
+    fmt, pts, meta = read_points(path, config, notes)
     fps, fps_from = _fps(config, meta)
     dtype = config.torch_dtype
-    sk = load_skeleton(config.skeleton, dtype=dtype)
+    sk = load_skeleton(config.skeleton or default_skeleton(fmt), dtype=dtype)
     scale_report, cfg = None, None
+    if config.static is not None and not config.scale:
+        raise ValueError("--static scales the skeleton from a static trial; with --no-scale "
+                         "nothing is scaled (drop one of them)")
     if config.scale:
         from ..core.skeleton import Skeleton
         from ..keypoints.scaling import scale_skeleton
 
-        cfg, scale_report = scale_skeleton(sk, pts, fmt, units="m")
+        s_fmt, s_pts = fmt, pts
+        if config.static is not None:
+            s_fmt, s_pts, _ = read_points(Path(config.static), config, notes)
+        cfg, scale_report = scale_skeleton(sk, s_pts, s_fmt, units="m")
         sk = Skeleton(cfg, dtype=dtype)
     sk = sk.to(device)
     opts = config.fit
@@ -179,7 +184,7 @@ def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = 
                          "keypoints for extreme values")
     # world-space input keeps its pelvis; root-relative input stands on the floor
     root, _ = root_trajectory(res.positions.detach(), joint_points(sk, kpt, fmt)[:, 0])
-    canon = to_canonical(kpt, fmt)
+    canon = to_canonical(kpt, fmt, canonical_names_for(sk))
     quality = fit_quality(res.positions, canon, sk)
     at = on_bound(res.params, sk, ON_BOUND_TOL)
     q = quality[torch.isfinite(quality)]
@@ -194,4 +199,69 @@ def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = 
                "mode": mode, "method": opts.method, "fps": fps, "fps_from": fps_from}
     if scale_report is not None:
         summary["scale"] = scale_report
-    return FittedClip(sk, res, root, canon, quality, fps, summary, cfg)
+    summary["format"], summary["skeleton"] = fmt.name, sk.config.name
+    stamps = meta.get("time")
+    if stamps is not None and len(stamps) != res.num_frames:
+        stamps = None
+    return FittedClip(sk, res, root, canon, quality, fps, summary, cfg, stamps)
+
+
+def default_skeleton(fmt: Any) -> str:
+    """The chain for a format when none is asked for: ``kinepose19_feet`` when the format
+    has foot keypoints (:func:`~kinepose_torch.keypoints.formats.has_feet`), else
+    ``kinepose19``."""
+    from ..keypoints.formats import has_feet
+
+    return "kinepose19_feet" if has_feet(fmt) else "kinepose19"
+
+
+def read_points(path: Path, config: FileFitConfig, notes: list[str]
+                ) -> tuple[Any, Any, dict[str, Any]]:
+    """``(format, points (T, K, 3) in the skeleton frame, metres, meta)`` of one keypoint
+    file: the format given, else the one detected from the file's keypoint names (a .bvh:
+    from its joints), else h36m17; the file's axes (a .trc: OpenSim's Y-up ground frame,
+    kept by the outputs); units and up axis checked against the subject.
+
+    Raises:
+        ValueError: named keypoints that match no built-in format (the two closest named),
+            unreadable or implausible input.
+    """
+    from ..io.bvh_keypoints import default_format
+    from ..io.readers import read_keypoints
+    from ..keypoints.formats import as_format
+    from ..keypoints.reference_frames import to_skeleton_frame
+
+    names = None
+    if config.format is not None or path.suffix.lower() == ".bvh":
+        fmt = as_format(config.format or default_format(path))
+    else:
+        points, meta = read_keypoints(path, None, key=config.key)
+        names = meta.get("keypoint_names")
+        fmt = as_format(meta.get("detected_format") or "h36m17")
+    try:
+        points, meta = read_keypoints(path, fmt, key=config.key)
+    except ValueError as e:
+        if names is None or config.format is not None:
+            raise
+        raise ValueError(f"{e}; its keypoint names ({', '.join(names[:6])}, ...) match no "
+                         f"built-in format ({closest_formats(names)}): pass --format with a "
+                         "format YAML mapping them (`kinepose formats` lists them)") from None
+    up, fwd, units = _frame_options(config, meta, fmt, path)
+    _check_anatomy(points, fmt, up, units, config, path, notes)
+    pts = to_skeleton_frame(points, up_axis=up, forward_axis=fwd, units=units, fmt=fmt,
+                            handedness=config.handedness or "right", check=False)
+    return fmt, pts, meta
+
+
+def closest_formats(names: list[str], count: int = 2) -> str:
+    """The built-in formats sharing the most keypoints with ``names``, and what they lack."""
+    from ..keypoints.formats import list_formats, load_keypoint_format
+
+    have = set(names)
+    scored = []
+    for name in list_formats():
+        fmt = load_keypoint_format(name)
+        lack = [k for k in fmt.keypoints if k not in have]
+        scored.append((len(lack), name, lack))
+    scored.sort()
+    return "; ".join(f"{n} lacks {', '.join(lack[:4])}" for _, n, lack in scored[:count])

@@ -12,7 +12,8 @@ from .config import IN_TYPES, OUT_TYPES, FileFitConfig
 if TYPE_CHECKING:
     from .fit import FittedClip
 
-__all__ = ["check_outputs", "input_files", "output_names", "export", "fit_metadata"]
+__all__ = ["check_outputs", "input_files", "output_names", "export", "fit_metadata",
+           "joint_markers"]
 
 
 def fit_metadata(fitted: FittedClip, config: FileFitConfig) -> dict:
@@ -27,6 +28,11 @@ def fit_metadata(fitted: FittedClip, config: FileFitConfig) -> dict:
             "fit_s": float(res.time_s), "stop_reason": str(res.stop_reason),
             "summary": summary, "config": dataclasses.asdict(config)}
     return json.loads(json.dumps(info, default=str))
+
+
+def joint_markers(skeleton) -> dict[str, str]:
+    """Marker name -> joint of the virtual markers written with a model: one per joint."""
+    return {n: n for n in skeleton.joint_names}
 
 
 def check_outputs(outputs: Iterable[str | Path], inputs: Iterable[str | Path] = (),
@@ -112,9 +118,15 @@ def output_names(files: list[Path]) -> dict[Path, str]:
 
 def export(out: str | Path, fitted: FittedClip, config: FileFitConfig) -> None:
     """Write a fitted clip by the suffix of ``out`` (``.bvh``, ``.mot`` + ``.osim``, ``.npz``,
-    ``.csv``, ``.glb`` / ``.gltf``, ``.fbx`` through Blender), atomically; ``config`` gives
-    ``overwrite``, ``out_units`` and ``bvh_up``. A ``.npz`` also stores what ran (the
-    config and the fit's summary) as its ``metadata``."""
+    ``.csv``, ``.trc``, ``.glb`` / ``.gltf``, ``.fbx`` through Blender), atomically;
+    ``config`` gives ``overwrite``, ``out_units``, ``bvh_up`` and ``convention``. A ``.npz``
+    also stores what ran (the config and the fit's summary) as its ``metadata``.
+
+    The ``.mot`` and ``.trc`` keep the input's time stamps and ground frame (OpenSim's: Y
+    up; a ``.trc`` input's own axes). The ``.trc`` holds the fitted joint centres, one
+    marker per chain joint named after it; the ``.osim`` beside a ``.mot`` carries the same
+    markers (virtual markers at its joint centres), so OpenSim's scale and IK tools can take
+    the ``.trc`` with that model."""
     out = Path(out)
     sk, res, root = fitted.skeleton, fitted.result, fitted.root
     kw = dict(fps=fitted.fps, params=res.params, overwrite=config.overwrite)
@@ -127,7 +139,15 @@ def export(out: str | Path, fitted: FittedClip, config: FileFitConfig) -> None:
     elif suffix == ".mot":
         from ..io.opensim import write_opensim
 
-        write_opensim(out, sk, root_positions=root, **kw)  # and the model, <stem>.osim
+        write_opensim(out, sk, root_positions=root, convention=config.convention,
+                      time=fitted.time, markers=joint_markers(sk), **kw)  # and <stem>.osim
+    elif suffix == ".trc":
+        from ..io.opensim_markers import write_trc
+
+        pos = res.positions.detach().to("cpu", dtype=root.dtype)
+        pos = pos - pos[:, :1] + root[:, None].to(pos.device)
+        write_trc(out, pos, sk.joint_names, fps=fitted.fps, time=fitted.time,
+                  overwrite=config.overwrite)
     elif suffix == ".npz":
         from ..io.tables import write_npz
 
