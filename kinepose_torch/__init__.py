@@ -14,14 +14,21 @@ from .eval.synthetic import generate_sequences, paper_sequences
 from .ik.fitter import KinePose
 from .ik.initialization import analytic_init
 from .ik.layer import KinePoseLayer
-from .ik.losses import KinePoseLoss, direction_loss, temporal_energy
+from .ik.objective import (
+    KinePoseLoss,
+    bone_length_loss,
+    direction_loss,
+    plausibility_loss,
+    problem_loss,
+    rom_violation_loss,
+    temporal_energy,
+)
 from .ik.options import MODES, FitOptions, LBFGSOptions, LMOptions, SLSQPOptions
-from .ik.problem import IKProblem, build_problem, problem_loss
+from .ik.problem import IKProblem, build_problem
 from .ik.result import FitResult, SolverOutput, SolverResult, StopReason
 from .ik.solvers import METHODS, get_solver
 from .ik.stream import KinePoseStream, StreamResult
 from .ik.threads import torch_threads
-from .ik.training_losses import bone_length_loss, plausibility_loss, rom_violation_loss
 from .io import (
     BvhMotion,
     read_bvh,

@@ -4,7 +4,8 @@ import pytest
 import torch
 
 from kinepose_torch import load_skeleton
-from kinepose_torch.ik.problem import build_problem, problem_loss
+from kinepose_torch.ik.objective import problem_loss
+from kinepose_torch.ik.problem import build_problem
 from kinepose_torch.ik.solvers.bounds import box_penalty, box_to_sigmoid, sigmoid_to_box, widen_box
 
 LO = torch.tensor([-float("inf"), -2.0, 0.0, -0.05])

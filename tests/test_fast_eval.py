@@ -11,8 +11,8 @@ from kinepose_torch.ik.fast_eval import (
     forward_nograd,
     frame_losses_nograd,
 )
-from kinepose_torch.ik.losses import link_direction_loss
-from kinepose_torch.ik.problem import build_problem, frame_losses, problem_loss
+from kinepose_torch.ik.objective import frame_losses, link_direction_loss, problem_loss
+from kinepose_torch.ik.problem import build_problem
 from kinepose_torch.kernels import numba_available
 from tests.conftest import random_params, without_setup_kernels
 
@@ -156,7 +156,7 @@ def test_torch_func_transforms_keep_torch(skeleton, gen):
 def test_keypoint_directions_equal_torch(dtype, make_keypoints, skeleton, gen):
     """Targets and weights from the kernel equal torch's: NaN and coincident keypoints,
     confidences with NaN and negatives, any leading dims; infinite keypoints keep torch."""
-    from kinepose_torch.ik.losses import keypoint_directions
+    from kinepose_torch.ik.objective import keypoint_directions
 
     kpts = make_keypoints(skeleton, random_params(skeleton, (2, 5), gen)).to(dtype)
     kpts[0, 1, 3] = float("nan")

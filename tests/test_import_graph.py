@@ -1,5 +1,6 @@
-"""The package's import graph, read from the source with ``ast`` (module-level, function-level
-and ``TYPE_CHECKING`` imports alike): no circles, and the layers import one way."""
+"""The package's import graph, read from the source with ``ast`` (module-level and
+function-level imports alike; ``if TYPE_CHECKING:`` blocks, which never run, are left out):
+no circles, and the layers import one way."""
 
 from __future__ import annotations
 
@@ -35,11 +36,24 @@ def _target(name: str) -> str | None:
     return name or None
 
 
+def _runtime_nodes(tree: ast.AST):
+    """Every node but those under ``if TYPE_CHECKING:`` (type-only imports)."""
+    todo = [tree]
+    while todo:
+        node = todo.pop()
+        yield node
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and "TYPE_CHECKING" in ast.unparse(child.test):
+                todo.extend(child.orelse)
+                continue
+            todo.append(child)
+
+
 def _imports(mod: str, path: Path) -> set[str]:
-    """Package modules that ``mod`` imports anywhere in its file."""
+    """Package modules that ``mod`` imports anywhere in its file (at run time)."""
     is_pkg = path.name == "__init__.py"
     out: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    for node in _runtime_nodes(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -119,6 +133,14 @@ def test_graph_is_read():
 
 def test_no_import_cycles():
     assert _cycles(GRAPH) == []
+
+
+def test_type_checking_imports_are_left_out():
+    tree = ast.parse("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import a\n"
+                     "else:\n    import b\ndef f():\n    import c\n")
+    names = {a.name for n in _runtime_nodes(tree) if isinstance(n, ast.Import)
+             for a in n.names}
+    assert names == {"b", "c"}
 
 
 def test_cycle_finder_finds_one():

@@ -6,13 +6,15 @@ import pytest
 import torch
 
 from kinepose_torch import Skeleton, load_skeleton, parse_skeleton_config
-from kinepose_torch.ik.problem import build_problem, frame_losses, problem_loss
-from kinepose_torch.ik.solvers.lbfgs import _Objective, solve_lbfgs, take_problems
-from kinepose_torch.ik.solvers.lbfgs_smooth import (
-    BlockPreconditioner,
-    smooth_loss,
-    smooth_residuals,
+from kinepose_torch.ik.objective import (
+    frame_losses,
+    least_squares_cost,
+    least_squares_residuals,
+    problem_loss,
 )
+from kinepose_torch.ik.problem import build_problem
+from kinepose_torch.ik.solvers.lbfgs import _Objective, solve_lbfgs, take_problems
+from kinepose_torch.ik.solvers.lbfgs_smooth import BlockPreconditioner
 from kinepose_torch.ik.solvers.slsqp import solve_slsqp
 from tests.solver_cases import in_box, make_problem, mpjas
 
@@ -130,20 +132,20 @@ def test_new_options_are_validated(frames):
 
 def test_smooth_residuals_are_the_least_squares_cost(sk):
     pr, gt = make_problem(sk, b=2, m=4, lam=0.3, prev=True, seed=11)
-    frame, temporal, offset = smooth_residuals(pr, pr.init)
+    frame, temporal, offset = least_squares_residuals(pr, pr.init)
     assert frame.shape[:2] == (2, 4) and temporal.shape[:2] == (2, 4) and offset == -1
     total = frame.pow(2).sum((1, 2)) + temporal.pow(2).sum((1, 2))
-    assert torch.allclose(smooth_loss(pr, pr.init), total)
+    assert torch.allclose(least_squares_cost(pr, pr.init), total)
     # chordal frame term: 2 - 2 cos(angle) of the paper's angles, at any point
     ang = frame_losses(pr, pr.init, squared=True).mean(-1)
     assert torch.allclose(frame.pow(2).sum((1, 2)), ang, rtol=0.05)
     # exact keypoints: no frame residual at the ground truth
-    assert float(smooth_residuals(pr, gt)[0].abs().max()) < 1e-10
+    assert float(least_squares_residuals(pr, gt)[0].abs().max()) < 1e-10
     # forward differences see a frame-to-frame zig-zag (a central difference would not)
     still = pr.init[:, :1].expand(2, 4, -1).clone()
     zig = still.clone()
     zig[:, 1::2, 6] += 0.2  # KneeR.y
-    t0, t1 = smooth_residuals(pr, still)[1], smooth_residuals(pr, zig)[1]
+    t0, t1 = least_squares_residuals(pr, still)[1], least_squares_residuals(pr, zig)[1]
     assert float(t1[:, 1:].abs().sum()) > 0.1 + float(t0[:, 1:].abs().sum())
 
 

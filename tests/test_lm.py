@@ -11,7 +11,8 @@ import torch
 from kinepose_torch import load_skeleton, parse_skeleton_config
 from kinepose_torch.core.rotations import geodesic_angle
 from kinepose_torch.core.skeleton import Skeleton
-from kinepose_torch.ik.problem import build_problem, problem_loss
+from kinepose_torch.ik.objective import problem_loss
+from kinepose_torch.ik.problem import build_problem
 from kinepose_torch.ik.solvers.blocktri import blocktri_to_dense
 from kinepose_torch.ik.solvers.lm import LMSetup, solve_lm
 from kinepose_torch.keypoints.formats import load_keypoint_format

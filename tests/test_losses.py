@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from kinepose_torch.core.rotations import rotvec_to_rotmat
-from kinepose_torch.ik.losses import (
+from kinepose_torch.ik.objective import (
     KinePoseLoss,
     direction_loss,
     link_vectors,

@@ -6,14 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from kinepose_torch.ik.losses import KinePoseLoss, temporal_delta
-from kinepose_torch.ik.problem import (
-    IKProblem,
-    SolverOutput,
-    build_problem,
-    frame_losses,
-    problem_loss,
-)
+from kinepose_torch.ik.objective import KinePoseLoss, frame_losses, problem_loss, temporal_delta
+from kinepose_torch.ik.problem import IKProblem, build_problem
+from kinepose_torch.ik.result import SolverResult
 
 F64 = torch.float64
 
@@ -48,7 +43,7 @@ def temporal_energy(angles, previous=None):
 def test_root_change_does_not_wrap(skeleton, targets, make_params, make_keypoints, gen):
     """A pelvis turning through pi: its rotation vector flips sign, the energy does not jump."""
     from kinepose_torch.core.rotations import rotvec_to_rotmat
-    from kinepose_torch.ik.problem import root_delta
+    from kinepose_torch.ik.objective import root_delta
 
     x = skeleton.rest_params((1, 5), dtype=F64).clone()
     ang = torch.tensor([3.10, 3.13, -3.13, -3.10, -3.07], dtype=F64)  # about z, wraps at pi
@@ -230,7 +225,7 @@ def test_build_problem_bad_shapes(skeleton, targets, make_params, make_keypoints
 
 
 def test_solver_output_dataclass():
-    out = SolverOutput(params=torch.zeros(2, 1, 28), loss=torch.zeros(2),
+    out = SolverResult(params=torch.zeros(2, 1, 28), loss=torch.zeros(2),
                        iterations=torch.zeros(2, dtype=torch.long),
                        converged=torch.ones(2, dtype=torch.bool))
     assert out.params.shape == (2, 1, 28) and bool(out.converged.all())

@@ -10,7 +10,7 @@ from solver_cases import make_problem
 
 import kinepose_torch as kp
 from kinepose_torch.eval.synthetic import paper_sequences
-from kinepose_torch.ik.problem import problem_loss
+from kinepose_torch.ik.objective import problem_loss
 from kinepose_torch.ik.result import SolverResult, StopReason, stop_reasons
 from kinepose_torch.ik.solvers import get_solver
 

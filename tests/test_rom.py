@@ -10,7 +10,8 @@ import torch
 from kinepose_torch import load_skeleton
 from kinepose_torch.core.rotations import angle_between
 from kinepose_torch.eval.metrics import rom_report
-from kinepose_torch.ik.problem import build_problem, problem_loss, rom_excess
+from kinepose_torch.ik.objective import problem_loss, rom_excess
+from kinepose_torch.ik.problem import build_problem
 from kinepose_torch.ik.solvers.lm import LMSetup, solve_lm
 from kinepose_torch.keypoints.formats import load_keypoint_format
 

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from kinepose_torch import load_skeleton
-from kinepose_torch.ik.problem import problem_loss
+from kinepose_torch.ik.objective import problem_loss
 from kinepose_torch.ik.solvers.lbfgs import solve_lbfgs
 from kinepose_torch.ik.solvers.slsqp import solve_slsqp
 from tests.solver_cases import in_box, mpjas

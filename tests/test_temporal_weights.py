@@ -11,7 +11,7 @@ from kinepose_torch import load_skeleton
 from kinepose_torch.eval.synthetic import paper_sequences
 from kinepose_torch.ik.fitter import REFERENCE_SPEED
 from kinepose_torch.ik.initialization import analytic_init
-from kinepose_torch.ik.losses import motion_scale
+from kinepose_torch.ik.objective import motion_scale
 from kinepose_torch.ik.problem import build_problem
 from kinepose_torch.ik.solvers.lm import solve_lm
 from kinepose_torch.ik.temporal_weights import (

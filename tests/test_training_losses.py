@@ -10,7 +10,7 @@ import pytest
 import torch
 
 import kinepose_torch as kp
-from kinepose_torch.ik.training_losses import joint_bounds
+from kinepose_torch.ik.objective import joint_bounds
 from kinepose_torch.keypoints.formats import load_keypoint_format, to_canonical
 
 F64 = torch.float64

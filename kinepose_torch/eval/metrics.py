@@ -20,8 +20,7 @@ import torch
 
 from ..core.rotations import angle_between, geodesic_angle, rotmat_to_unitquat, safe_norm
 from ..core.skeleton import Skeleton
-from ..ik.losses import link_vectors
-from ..ik.problem import rom_excess
+from ..ik.objective import link_vectors, rom_excess
 
 __all__ = [
     "mpjas",

@@ -91,7 +91,7 @@ def frame_losses_nograd(positions: torch.Tensor | np.ndarray, local_pairs: torch
                         global_pairs: torch.Tensor, target_local: torch.Tensor,
                         target_global: torch.Tensor, weight_local: torch.Tensor,
                         weight_global: torch.Tensor, squared: bool = False) -> torch.Tensor:
-    """:func:`~kinepose_torch.ik.losses.link_direction_loss` ``(...)`` of ``positions (...,
+    """:func:`~kinepose_torch.ik.objective.link_direction_loss` ``(...)`` of ``positions (...,
     J, 3)`` by the numba kernel (the caller checks :func:`fast_eval_applies`); positions as
     a float64 array ``(N, J, 3)`` (from the FK kernel) take the targets' leading dims and
     dtype."""
@@ -165,7 +165,7 @@ def keypoint_directions_nograd(keypoints: torch.Tensor, local_keypoints: torch.T
                                global_keypoints: torch.Tensor,
                                confidence: torch.Tensor | None = None
                                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """:func:`~kinepose_torch.ik.losses.keypoint_directions` by the numba kernel (the caller
+    """:func:`~kinepose_torch.ik.objective.keypoint_directions` by the numba kernel (the caller
     checks :func:`numba_applies`): ``keypoints (..., K, 3)``, ``confidence (..., K)``."""
     from ..kernels.frames import keypoint_directions
 

@@ -11,7 +11,7 @@ Algorithms, chosen by keyword (names fixed: scripts and users call them):
 ``temporal_weight`` (lambda) is scaled per clip so that one default serves slow and fast
 motion and any frame rate: the weight handed to the solver is ``lambda * (pi / 200) / s``,
 with ``s`` the clip's typical per-frame angular speed of the target link directions
-(:func:`~kinepose_torch.ik.losses.motion_scale`, radians/frame). At the paper's speed b
+(:func:`~kinepose_torch.ik.objective.motion_scale`, radians/frame). At the paper's speed b
 (pi/200 per frame) it is lambda itself; slower clips get a larger weight and faster ones a
 smaller one, as in the paper's per-speed ablation. The defaults (0.5 for ``sequence``, 0.1
 for ``patch``) are the values picked per algorithm by the lambda ablation of
@@ -50,10 +50,10 @@ from .fast_eval import forward_nograd
 from .gaps import fill_gaps, observed_joints, observed_params
 from .initialization import analytic_init
 from .inputs import normalize_points, prepare_confidence, prepare_points
-from .losses import motion_scale
+from .objective import frame_losses, motion_scale, problem_loss
 from .options import MODES, SOLVER_OPTIONS, FitOptions, LMOptions, OptionsBase
 from .options import solver_options as make_solver_options
-from .problem import IKProblem, build_problem, frame_losses, problem_loss
+from .problem import IKProblem, build_problem
 from .result import FitResult, SolverResult
 from .solvers import get_solver
 from .solvers.lm import lm_backend

@@ -8,7 +8,7 @@ least-squares objective of the LM solver, summed over the ``nb`` independent pro
 
 ``u_v`` the unit chain vector of loss vector ``v`` (FK), ``t_v`` the unit keypoint vector,
 ``sw_v^2 = w_v / (M sum_group w)`` its confidence weight, ``c2 = lambda / (M - 1)`` with
-lambda motion-scaled (:func:`~kinepose_torch.ik.losses.motion_scale`, differentiated: a
+lambda motion-scaled (:func:`~kinepose_torch.ik.objective.motion_scale`, differentiated: a
 function of the input like the targets). It is smooth: the chordal distance ``|u - t|^2 = 2 -
 2 cos`` and the quadratic temporal term (the inference fit's IRLS rounds — the L1 sum of
 angles and Huber temporal weights — are non-smooth, so the layer does not run them).
@@ -41,7 +41,7 @@ import torch
 from ..core.rotations import rotvec_to_rotmat_smooth
 from ..core.skeleton import Skeleton
 from .fitter import REFERENCE_SPEED
-from .losses import motion_scale
+from .objective import motion_scale
 from .problem import IKProblem, build_problem
 from .solvers.blocktri import blocktri_solve
 from .solvers.lm.jacobian import root_jinv

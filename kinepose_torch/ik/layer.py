@@ -35,7 +35,7 @@ from .implicit import (
     newton_polish,
     smooth_objective,
 )
-from .problem import frame_losses, problem_loss
+from .objective import frame_losses, problem_loss
 from .result import FitResult
 from .threads import torch_threads
 
@@ -246,9 +246,9 @@ class KinePoseLayer(nn.Module):
 
     def plausibility_loss(self, points: torch.Tensor, confidence: torch.Tensor | None = None
                           ) -> torch.Tensor:
-        """:func:`~kinepose_torch.ik.training_losses.plausibility_loss` with this layer:
+        """:func:`~kinepose_torch.ik.objective.plausibility_loss` with this layer:
         ``(T,)`` / ``(B, T)`` radians, differentiable through the fit."""
-        from .training_losses import plausibility_loss
+        from .objective import plausibility_loss
 
         return plausibility_loss(points, self, confidence)
 

@@ -1,4 +1,4 @@
-"""The IK problem handed to every solver, and the paper's objective on it.
+"""The IK problem handed to every solver (the objective on it: :mod:`.objective`).
 
 A batch of ``B`` independent problems, each a patch of ``M`` consecutive frames (``M = 1``:
 frame-by-frame IK). Solvers take an :class:`IKProblem` and return a
@@ -14,24 +14,12 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 
-from ..core.rotations import rotmat_to_rotvec, rotvec_to_rotmat, safe_norm
 from ..core.skeleton import Skeleton
-from .fast_eval import (
-    fast_eval_applies,
-    forward_nograd,
-    frame_losses_nograd,
-    positions_nograd,
-    temporal_energy_nograd,
-)
-from .losses import keypoint_directions, link_direction_loss, temporal_delta
-from .result import SolverOutput, SolverResult
+from .objective.directions import keypoint_directions
 
-__all__ = ["IKProblem", "SolverResult", "SolverOutput", "problem_loss", "frame_losses",
-           "build_problem", "keypoint_directions", "link_direction_loss", "rom_excess",
-           "root_delta"]
+__all__ = ["IKProblem", "build_problem"]
 
 #: Fields of :class:`IKProblem` whose first dim is the problem index ``B``.
 _BATCH_FIELDS = ("target_local", "target_global", "weight_local", "weight_global", "init",
@@ -160,124 +148,6 @@ class IKProblem:
             fields["robust_eps"] = self.robust_eps.repeat_interleave(self.frames, 0)
         return dataclasses.replace(self, temporal_weight=self.init.new_zeros(n), previous=None,
                                    previous_mask=None, temporal_weights=None, **fields)
-
-
-def frame_losses(problem: IKProblem, params: torch.Tensor, squared: bool = False,
-                 positions: torch.Tensor | None = None) -> torch.Tensor:
-    """``L_frame`` (Eq. 9) per frame, ``(B, M)``, for parameters ``(B, M, P)``.
-
-    ``positions`` ``(B, M, J, 3)``: the FK of ``params`` when the caller already has it.
-    Without autograd on CPU (and numba installed) both run the kernels of
-    :mod:`.fast_eval` (the same values).
-    """
-    sk = problem.skeleton
-    if fast_eval_applies(sk, params, positions, problem.target_local, problem.target_global,
-                         problem.weight_local, problem.weight_global):
-        pos: torch.Tensor | np.ndarray
-        if positions is not None:
-            pos = positions
-        elif params.shape[:-1] == problem.target_local.shape[:-2]:
-            pos = positions_nograd(sk, params)  # float64 (N, J, 3), no tensor round trip
-        else:  # broadcasting leading dims: as a tensor
-            pos = forward_nograd(sk, params).positions
-        return frame_losses_nograd(pos, problem.local_pairs, problem.global_pairs,
-                                   problem.target_local, problem.target_global,
-                                   problem.weight_local, problem.weight_global, squared)
-    pos = sk(params).positions if positions is None else positions
-    return link_direction_loss(pos, problem.local_pairs, problem.global_pairs,
-                               problem.target_local, problem.target_global, problem.weight_local,
-                               problem.weight_global, squared)
-
-
-def problem_loss(problem: IKProblem, params: torch.Tensor, squared: bool = False,
-                 frame_loss: torch.Tensor | None = None) -> torch.Tensor:
-    """The paper's objective per problem, ``(B,)``.
-
-    ``L_frame`` for ``M = 1`` without a previous frame (Eq. 9), else ``L_temporal`` (Eq. 10):
-    mean over frames of ``L_frame`` plus ``temporal_weight * E_dTheta`` (Eq. 8, per-joint
-    angle changes, stitched to ``previous`` where given).
-
-    Args:
-        problem: The problems.
-        params: ``(B, M, P)``.
-        squared: squared angles in the frame term (a smooth variant).
-        frame_loss: ``(B, M)`` :func:`frame_losses` of ``params`` when already computed.
-    """
-    fl = (frame_losses(problem, params, squared) if frame_loss is None else frame_loss).mean(-1)
-    if problem.soft_rom > 0:
-        fl = fl + problem.soft_rom * rom_excess(params, problem.skeleton).pow(2).sum(-1).mean(-1)
-    lam = problem.temporal_weight.to(params)
-    if not bool((lam > 0).any()):
-        return fl
-    sk = problem.skeleton
-    if fast_eval_applies(sk, params, problem.previous, problem.temporal_weights):
-        relative = sk.joint_types[0] == "root" and problem.root_temporal == "relative"
-        return fl + lam * temporal_energy_nograd(sk, params, problem.previous,
-                                                 problem.previous_mask,
-                                                 problem.temporal_weights, relative)
-    energy = _energy(problem, params, None)
-    if problem.previous is not None:
-        stitched = _energy(problem, params, problem.previous.to(params))
-        mask = problem.previous_mask if problem.previous_mask is not None else torch.ones(
-            params.shape[0], dtype=torch.bool, device=params.device)
-        energy = torch.where(mask, stitched, energy)
-    return fl + lam * energy
-
-
-def _energy(problem: IKProblem, params: torch.Tensor, previous: torch.Tensor | None
-            ) -> torch.Tensor:
-    """``E_dTheta`` (Eq. 8) per problem, ``(B,)``: the root's change is its relative rotation
-    (:func:`root_delta`), each step's changes weighted by ``problem.temporal_weights``."""
-    sk = problem.skeleton
-    angles = sk.params_to_angles(params)
-    prev = None if previous is None else sk.params_to_angles(previous)
-    d = temporal_delta(angles, prev)  # (B, M(+1), J, 3)
-    if sk.joint_types[0] == "root" and problem.root_temporal == "relative":
-        rot = rotvec_to_rotmat(angles[..., 0, :])
-        if prev is not None:
-            rot = torch.cat([rotvec_to_rotmat(prev[..., 0, :])[:, None], rot], 1)
-        d = torch.cat([root_delta(rot)[..., None, :], d[..., 1:, :]], -2)
-    tw = problem.temporal_weights
-    if tw is not None and params.shape[1] > 1:
-        tw = tw.to(params)
-        tw = tw.reshape(tw.shape[:2] + (-1, 3)) if tw.shape[-1] == 3 * sk.num_joints else \
-            tw[..., None].expand(tw.shape + (3,))
-        w = torch.cat([tw[:, :1], 0.5 * (tw[:, 1:] + tw[:, :-1]), tw[:, -1:]], 1)  # per frame
-        if prev is not None:
-            w = torch.cat([torch.ones_like(w[:, :1]), w], 1)
-        d = d * w.sqrt()
-    return safe_norm(d).sum(-1).mean(-1)
-
-
-def root_delta(rotations: torch.Tensor) -> torch.Tensor:
-    """Per-frame change of a rotation sequence as in :func:`~.losses.temporal_delta`, on
-    SO(3): ``log(R[m+1] R[m]^T)`` at the first frame, ``log(R[m+1] R[m-1]^T) / 2`` inside,
-    ``log(R[m] R[m-1]^T)`` at the last (never a rotation-vector difference, which jumps by
-    about 2 pi where the vector wraps).
-
-    Args:
-        rotations: ``(..., M, 3, 3)``.
-    Returns:
-        ``(..., M, 3)`` radians (zeros for ``M < 2``).
-    """
-    m = rotations.shape[-3]
-    if m < 2:
-        return rotations.new_zeros(rotations.shape[:-1])
-    # one batched log over the M relative rotations (frame m+1 vs m-1, clipped at the ends)
-    dev = rotations.device
-    hi = torch.arange(1, m + 1, device=dev).clamp_max(m - 1)
-    lo = torch.arange(-1, m - 1, device=dev).clamp_min(0)
-    rel = rotations.index_select(-3, hi) @ rotations.index_select(-3, lo).mT
-    half = torch.full((m, 1), 0.5, dtype=rotations.dtype, device=dev)
-    half[0], half[-1] = 1.0, 1.0
-    return rotmat_to_rotvec(rel) * half
-
-
-def rom_excess(params: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:
-    """Signed distance of each parameter past its ROM, ``(..., P)`` radians: positive above
-    the upper bound, negative below the lower, 0 inside (and for the unbounded root)."""
-    lo, hi = skeleton.lower.to(params), skeleton.upper.to(params)
-    return (params - hi).clamp_min(0) - (lo - params).clamp_min(0)
 
 
 def build_problem(skeleton: Skeleton, keypoints: torch.Tensor, targets: torch.Tensor,

@@ -11,7 +11,7 @@ answer (warm start; the analytic initialisation for the first frame and after a 
 window's other frames from their last estimates, so few iterations suffice.
 
 ``temporal_weight`` is scaled as in :meth:`~kinepose_torch.ik.fitter.KinePose.fit`, by the
-motion scale of the recent past (:func:`~kinepose_torch.ik.losses.motion_scale` over the
+motion scale of the recent past (:func:`~kinepose_torch.ik.objective.motion_scale` over the
 last ``history`` frames). Missing keypoints (NaN) get weight 0 as offline; a frame without
 any finite keypoint (a dropped detection) is carried by the temporal term alone (it holds
 the previous answer; the rest pose if nothing came before).
@@ -41,9 +41,9 @@ from ..keypoints.formats import KeypointFormat
 from .fast_eval import forward_nograd
 from .fitter import REFERENCE_SPEED, KinePose
 from .initialization import analytic_init
-from .losses import keypoint_directions
+from .objective import frame_losses, keypoint_directions
 from .options import LMOptions
-from .problem import IKProblem, frame_losses
+from .problem import IKProblem
 from .result import FitResult, StopReason
 from .solvers.lm import solve_lm
 
@@ -323,7 +323,7 @@ class KinePoseStream:
         self._last_dir = directions
 
     def _motion_scale(self, like: torch.Tensor, floor: float = 2e-3) -> torch.Tensor:
-        """:func:`~kinepose_torch.ik.losses.motion_scale` of the last ``history`` frames,
+        """:func:`~kinepose_torch.ik.objective.motion_scale` of the last ``history`` frames,
         ``(B,)``: the median of their per-frame steps, floored."""
         n = min(self._n_steps, self.history - 1)
         if n == 0 or self._steps is None:

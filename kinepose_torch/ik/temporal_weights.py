@@ -1,7 +1,7 @@
 """Adaptive temporal weights: per frame and joint, from what the keypoints can and cannot tell.
 
 The paper's temporal term (Eq. 8/10) weighs every joint and frame alike with one lambda, and
-:func:`~kinepose_torch.ik.losses.motion_scale` divides lambda by the clip's median per-frame
+:func:`~kinepose_torch.ik.objective.motion_scale` divides lambda by the clip's median per-frame
 step of the target link directions — a step that keypoint noise inflates (10 mm of noise:
 0.0125 -> 0.126 rad/frame), so the temporal term fades exactly when it is needed. This module
 estimates, from the target directions alone:
@@ -102,7 +102,7 @@ def robust_motion_scale(speed: torch.Tensor, floor: float = 2e-3) -> torch.Tenso
 
     Args:
         speed: ``(..., T, V)`` per-frame speeds (NaN = unknown).
-        floor: lower bound, rad/frame (as :func:`~kinepose_torch.ik.losses.motion_scale`).
+        floor: lower bound, rad/frame (as :func:`~kinepose_torch.ik.objective.motion_scale`).
     """
     per_frame = speed.nanmean(dim=-1)
     return torch.nan_to_num(per_frame.nanmedian(dim=-1).values, nan=floor).clamp_min(floor)

@@ -9,9 +9,9 @@ are centred on the mean of their visible points (the network is translation inva
 
 * a data term: ``position_weight * mean |refined - clean|`` (metres) plus
   ``direction_weight *`` the mean angle between refined and clean link directions over the
-  chain's loss vectors (:func:`~kinepose_torch.ik.losses.direction_loss`, radians), and
+  chain's loss vectors (:func:`~kinepose_torch.ik.objective.direction_loss`, radians), and
 * a plausibility term, ``plausibility_weight *`` the layer's
-  :func:`~kinepose_torch.ik.training_losses.plausibility_loss`: the residual ``L_frame`` of
+  :func:`~kinepose_torch.ik.objective.plausibility_loss`: the residual ``L_frame`` of
   the constrained chain fitted to the refined keypoints by the differentiable
   :class:`~kinepose_torch.ik.layer.KinePoseLayer` (frame mode), i.e. how far they are from any
   pose the skeleton's DOFs and ROMs allow. ``plausibility_backward="implicit"`` (default)
@@ -39,7 +39,7 @@ from ..core.skeleton import load_skeleton
 from ..eval.metrics import link_direction_error, mpjas
 from ..ik.fitter import KinePose
 from ..ik.layer import KinePoseLayer
-from ..ik.losses import KinePoseLoss, direction_loss, link_vectors
+from ..ik.objective import KinePoseLoss, direction_loss, link_vectors
 from ..keypoints.formats import CANONICAL_NAMES
 
 __all__ = ["TemporalRefiner", "RefinerModule", "center_windows"]

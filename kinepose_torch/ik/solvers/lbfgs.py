@@ -30,11 +30,13 @@ from collections.abc import Callable
 
 import torch
 
+from ..objective import least_squares_cost, least_squares_residuals, problem_loss
+from ..objective.least_squares import Residuals
 from ..options import LBFGSOptions
-from ..problem import IKProblem, problem_loss
+from ..problem import IKProblem
 from ..result import SolverResult, StopReason
 from .bounds import box_penalty, box_to_sigmoid, sigmoid_to_box, widen_box
-from .lbfgs_smooth import BlockPreconditioner, Residuals, smooth_loss, smooth_residuals
+from .lbfgs_smooth import BlockPreconditioner
 
 __all__ = ["solve_lbfgs", "take_problems", "LBFGSOptions", "AUTO_MEMORY", "AUTO_SMOOTH_ITER"]
 
@@ -52,7 +54,8 @@ def take_problems(problem: IKProblem, index: torch.Tensor) -> IKProblem:
 class _Objective:
     """Loss of ``u (k, n)`` for a sub-batch, with its gradient; counts evaluations.
 
-    ``least_squares``: the smooth objective of :mod:`.lbfgs_smooth` instead of the paper's.
+    ``least_squares``: the least-squares objective (:mod:`..objective.least_squares`)
+    instead of the paper's.
     """
 
     def __init__(self, problem: IKProblem, margin: float, squared: bool, penalty: float,
@@ -81,16 +84,16 @@ class _Objective:
         sub = self.problem if index is None else self.problem.select(index)
         x = sigmoid_to_box(u.reshape((-1,) + tuple(self.shape)), self.wlower, self.wupper)
         clamped, excess = box_penalty(x, self.lower, self.upper)
-        loss = (smooth_loss(sub, clamped) if self.least_squares
+        loss = (least_squares_cost(sub, clamped) if self.least_squares
                 else problem_loss(sub, clamped, squared=self.squared))
         return loss + self.penalty * excess.sum(-1)
 
     def residuals(self, u: torch.Tensor) -> Residuals:
-        """:func:`.lbfgs_smooth.smooth_residuals` of all problems at ``u (B, n)``, the box
+        """:func:`~..objective.least_squares_residuals` of all problems at ``u (B, n)``, the box
         excess (times ``sqrt(penalty)``) appended to the frame residuals."""
         x = sigmoid_to_box(u.reshape((-1,) + tuple(self.shape)), self.wlower, self.wupper)
         clamped = box_penalty(x, self.lower, self.upper)[0]
-        frame, temporal, offset = smooth_residuals(self.problem, clamped)
+        frame, temporal, offset = least_squares_residuals(self.problem, clamped)
         return torch.cat([frame, self.penalty ** 0.5 * (x - clamped)], -1), temporal, offset
 
     def __call__(self, u: torch.Tensor, index: torch.Tensor | None = None

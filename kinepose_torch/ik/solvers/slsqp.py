@@ -15,8 +15,9 @@ from typing import Any
 
 import torch
 
+from ..objective import problem_loss
 from ..options import SLSQPOptions
-from ..problem import IKProblem, problem_loss
+from ..problem import IKProblem
 from ..result import SolverResult, StopReason
 
 __all__ = ["solve_slsqp", "SLSQPOptions"]

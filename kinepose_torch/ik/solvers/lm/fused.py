@@ -20,8 +20,9 @@ import torch
 
 from ....kernels.support import kernels_enabled
 from ....kernels.tables import chain_tables
+from ...objective import problem_loss
 from ...options import LMOptions
-from ...problem import IKProblem, problem_loss
+from ...problem import IKProblem
 from ...result import SolverResult, StopReason
 from .jacobian import LMLayout
 from .setup import LMSetup

@@ -9,8 +9,9 @@ import torch
 
 from ....core.rotations import rotmat_to_rotvec, rotvec_to_rotmat
 from ....core.skeleton import clamp_box
+from ...objective import problem_loss
 from ...options import LMOptions
-from ...problem import IKProblem, problem_loss
+from ...problem import IKProblem
 from ...result import SolverResult, StopReason
 from ...threads import torch_threads
 from ..blocktri import blocktri_solve

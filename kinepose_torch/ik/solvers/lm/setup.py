@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import torch
 
-from ...problem import IKProblem, rom_excess
+from ...objective import rom_excess
+from ...problem import IKProblem
 from .jacobian import FrameEvaluation, LMLayout, evaluate_frames
 from .temporal import temporal_terms
 

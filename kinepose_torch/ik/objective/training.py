@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import torch
 
-from ..core.rotations import safe_norm
-from ..core.skeleton import Skeleton
-from .losses import link_vectors, vector_weights
+from ...core.rotations import safe_norm
+from ...core.skeleton import Skeleton
+from .directions import link_vectors, vector_weights
 
 __all__ = ["plausibility_loss", "rom_violation_loss", "bone_length_loss", "joint_bounds"]
 
