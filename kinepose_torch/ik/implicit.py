@@ -75,6 +75,17 @@ class SmoothObjective:
     """
 
     def __init__(self, problem: IKProblem):
+        unsupported = {"soft_rom": problem.soft_rom > 0,
+                       "previous": problem.previous is not None,
+                       "temporal_weights": problem.temporal_weights is not None,
+                       "root_temporal='relative'": problem.root_temporal == "relative"
+                       and problem.skeleton.joint_types[0] == "root"
+                       and bool((problem.temporal_weight > 0).any())}
+        bad = [name for name, on in unsupported.items() if on]
+        if bad:
+            raise ValueError(f"SmoothObjective: the layer's objective has no {', '.join(bad)} "
+                             "(hard ROMs, no previous frame, uniform temporal weights, "
+                             "root_temporal='vector')")
         self.problem = problem
         self.setup = setup = LMSetup(problem)
         sk = problem.skeleton

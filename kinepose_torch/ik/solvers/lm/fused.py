@@ -28,7 +28,7 @@ from .jacobian import LMLayout
 from .setup import LMSetup
 from .temporal import robust_floor
 
-__all__ = ["fused_applies", "solve_lm_fused", "FusedLayout", "cached_lm_layout"]
+__all__ = ["fused_cost", "fused_applies", "solve_lm_fused", "FusedLayout", "cached_lm_layout"]
 
 
 def fused_applies(problem: IKProblem) -> bool:
@@ -108,6 +108,74 @@ def _np(t: torch.Tensor | None, shape: tuple) -> np.ndarray:
     return np.ascontiguousarray(t.detach().to("cpu", torch.float64).numpy().reshape(shape))
 
 
+class _KernelInputs:
+    """The arrays the kernels take for ``problem`` (float64 numpy): unit targets ``tl``
+    and residual weights ``sw`` ``(nb, mp, V)``, the temporal coefficients and previous
+    angles, the base temporal weights ``tw0``, the root-step form ``rel`` and ``soft`` =
+    (weight / M, ROM lower, ROM upper)."""
+
+    def __init__(self, problem: IKProblem, setup: LMSetup):
+        nb, mp = setup.num_problems, setup.frames_per_problem
+        p_n = problem.init.shape[-1]
+        v_n = setup.targets.shape[1]
+        a_n = 3 * problem.skeleton.num_joints
+        self.tl = _np(setup.targets, (nb, mp, v_n, 3))
+        self.sw = _np(setup.residual_weights, (nb, mp, v_n))
+        self.temporal = temporal = bool(setup.temporal)
+        self.c2 = _np(setup.step_coef, (nb,)) if temporal else np.zeros(nb)
+        self.c2p = _np(setup.stitch_coef, (nb,)) if temporal else np.zeros(nb)
+        self.prev = _np(setup.previous_angles, (nb, a_n))
+        self.hasp = ((self.c2p > 0) if setup.previous_angles is not None
+                     else np.zeros(nb, dtype=np.bool_))
+        mt = max(mp - 1, 1)
+        prior = setup.step_weights_prior
+        self.tw0 = (_np(prior, (nb, mt, a_n)) if temporal and prior is not None and mp > 1
+                    else np.ones((nb, mt, a_n)))
+        self.rel = temporal and problem.root_temporal == "relative"
+        sk = problem.skeleton
+        self.soft = (float(problem.soft_rom) / mp if problem.soft_rom > 0 else 0.0,
+                     _np(sk.lower, (p_n,)), _np(sk.upper, (p_n,)))
+
+
+def fused_cost(problem: IKProblem, params: torch.Tensor) -> torch.Tensor:
+    """The least-squares cost ``(nb,)`` the fused kernels minimise, at ``params (B, M, P)``
+    (one evaluation by :func:`kinepose_torch.kernels.lm_loop.evaluate` per problem, float64;
+    ``nb = B`` for a temporal problem, else ``B * M``): what the parity tests compare with
+    :func:`~kinepose_torch.ik.objective.least_squares_cost`.
+
+    Raises:
+        ValueError: the kernels cannot take the problem (as :func:`solve_lm_fused`).
+    """
+    if not (fused_applies(problem) and kernels_enabled("lm")):
+        raise ValueError("fused_cost: needs numba, a CPU problem and a root joint of type "
+                         "'root'")
+    from ....kernels.lm_loop import evaluate
+    from ....kernels.rotations import rotvec_to_rotmat
+
+    with torch.no_grad():
+        setup = LMSetup(problem, cached_lm_layout(problem))
+        k = _KernelInputs(problem, setup)
+        lay = FusedLayout.of(problem).tables
+        nb, mp = setup.num_problems, setup.frames_per_problem
+        p_n = params.shape[-1]
+        v_n, j_n = k.tl.shape[2], problem.skeleton.num_joints
+        a_n, mt = 3 * j_n, max(mp - 1, 1)
+        x = _np(params, (nb, mp, p_n))
+        st = (np.zeros((mp, p_n)), np.zeros((mp, p_n, p_n)), np.zeros((mt, p_n)),
+              np.zeros((mt, 3, 3)), np.zeros((mp, a_n)), np.zeros((mp, 3, 3)),
+              np.zeros((mp, 3, 3)), np.zeros((mp, v_n, 3)))
+        ws = (np.zeros((j_n, 3, 3)), np.zeros((j_n, 3)), np.zeros((a_n, 3)),
+              *(np.zeros((3, 3)) for _ in range(6)), np.zeros((lay[9].shape[0], 3)))
+        out = np.zeros(nb)
+        lp = np.zeros((3, 3))
+        for b in range(nb):
+            rotvec_to_rotmat(k.prev[b, 0:3], lp)
+            tem = (k.temporal, k.c2[b], k.c2p[b], k.prev[b], k.hasp[b], k.tw0[b].copy(),
+                   np.ones(a_n), FusedLayout.of(problem).apar, k.rel, lp, *k.soft)
+            out[b] = evaluate(x[b], k.tl[b], k.sw[b], tem, lay, st, ws)
+    return torch.from_numpy(out).to(device=params.device, dtype=params.dtype)
+
+
 def solve_lm_fused(problem: IKProblem, options: LMOptions | None = None, *,
                    warm_chain: int = 0, **kwargs) -> SolverResult:
     """:func:`~kinepose_torch.ik.solvers.lm.solve_lm` through the fused numba kernels (same
@@ -141,20 +209,11 @@ def solve_lm_fused(problem: IKProblem, options: LMOptions | None = None, *,
         dt = problem.init.dtype
         eps, tiny = torch.finfo(dt).eps, torch.finfo(dt).tiny
         v_n = setup.targets.shape[1]
-        a_n = 3 * problem.skeleton.num_joints
         x = _np(problem.skeleton.clamp_params(problem.init), (nb, mp, p_n)).copy()
         lower, upper = _np(setup.lower, (p_n,)), _np(setup.upper, (p_n,))
-        tl = _np(setup.targets, (nb, mp, v_n, 3))
-        sw = _np(setup.residual_weights, (nb, mp, v_n))
-        temporal = bool(setup.temporal)
-        c2 = _np(setup.step_coef, (nb,)) if temporal else np.zeros(nb)
-        c2p = _np(setup.stitch_coef, (nb,)) if temporal else np.zeros(nb)
-        prev = _np(setup.previous_angles, (nb, a_n))
-        hasp = (c2p > 0) if setup.previous_angles is not None else np.zeros(nb, dtype=np.bool_)
-        mt = max(mp - 1, 1)
-        prior = setup.step_weights_prior
-        tw0 = (_np(prior, (nb, mt, a_n)) if temporal and prior is not None and mp > 1
-               else np.ones((nb, mt, a_n)))
+        k = _KernelInputs(problem, setup)
+        tl, sw, temporal, c2, c2p, prev, hasp, tw0 = (k.tl, k.sw, k.temporal, k.c2, k.c2p,
+                                                     k.prev, k.hasp, k.tw0)
         floor = robust_floor(problem, float(opt.robust_eps), setup.residual_weights)
         reps = _np(floor.expand(setup.residual_weights.shape), (nb, mp, v_n))
         atol = opt.atol if opt.atol is not None else 3 * setup.num_residuals * eps * eps
@@ -164,10 +223,7 @@ def solve_lm_fused(problem: IKProblem, options: LMOptions | None = None, *,
              float(tiny))
         iters = np.zeros(nb, dtype=np.int64)
         codes = np.ones(nb, dtype=np.int64)
-        rel = temporal and problem.root_temporal == "relative"
-        sk = problem.skeleton
-        soft = (float(problem.soft_rom) / mp if problem.soft_rom > 0 else 0.0,
-                _np(sk.lower, (p_n,)), _np(sk.upper, (p_n,)))
+        rel, soft = k.rel, k.soft
         solve_all(x, tl, sw, temporal, c2, c2p, prev, hasp, tw0, fl.apar, fl.tables,
                   (lower, upper), o, int(opt.robust), reps, float(opt.huber or 0.0), cap,
                   int(warm_chain) if not temporal else 0, iters, codes, rel, soft)
