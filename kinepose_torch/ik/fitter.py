@@ -349,7 +349,7 @@ class KinePose(nn.Module):
         """Keypoints ``(B, T, K, 3)`` float64 (checked:
         :func:`~kinepose_torch.ik.inputs.prepare_points`), the working dtype, confidence
         ``(B, T, K)`` or None, and the leading dims of the input (``()`` for ``(T, K, 3)``)."""
-        shape = getattr(points, "shape", ())
+        shape: tuple[int, ...] = tuple(getattr(points, "shape", ()))
         if len(shape) >= 3 and shape[-1] == 4:  # (..., T, K, 4): the 4th column is confidence
             if confidence is not None:
                 raise ValueError("confidence: given twice (points has a 4th column and "
