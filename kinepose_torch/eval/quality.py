@@ -30,7 +30,7 @@ import torch
 
 from ..core.rotations import angle_between
 from ..core.units import UNIT_M
-from ..ik.losses import link_vectors
+from ..ik.objective import link_vectors
 from ..keypoints.subject_scale import ANKLE_HEIGHT_FRACTION
 from .jitter import accel_error, mean_jitter
 from .metrics import far_jumps, on_bound
