@@ -81,14 +81,43 @@ def test_lbfgs_memory_and_torch_backend(sk, frames):
         solve_lbfgs(pr, optimizer="scipy")
 
 
-def test_problems_are_independent(sk, frames):
-    pr, _ = frames
+@pytest.mark.parametrize("threads", [1, 2])
+def test_problems_are_independent(sk, threads):
+    """What the batched L-BFGS promises about batch-mates.
+
+    Every problem has its own history, line search and stopping test, and a failing
+    problem fails alone. The one coupling left is floating-point rounding: torch's CPU
+    kernels run a vectorised loop and a scalar remainder, which round transcendental
+    functions (the sigmoid of the box map) differently, so a problem's objective and
+    gradient can move by an ulp when its place in the batch changes. A solve that has not
+    converged can amplify that along its path (measured: 2.5e-5 after 40 iterations on an
+    AMD EPYC CPU), so results are compared where the solve converged to the exact fit.
+    """
+    from kinepose_torch.ik.threads import torch_threads
+
+    pr, gt = make_problem(sk, b=3, noise=0.02, seed=2)
     bad = pr.target_local.clone()
     bad[1] = float("nan")
-    out = solve_lbfgs(dataclasses.replace(pr, target_local=bad), max_iter=40)
-    ref = solve_lbfgs(take_problems(pr, torch.tensor([0, 2])), max_iter=40)
-    assert not bool(out.converged[1]) and bool(torch.isfinite(out.params).all())
-    assert torch.allclose(out.params[[0, 2]], ref.params, atol=1e-10)
+    mates = dataclasses.replace(pr, target_local=bad)
+    keep = torch.tensor([0, 2])
+    alone = take_problems(pr, keep)
+    with torch_threads(threads):
+        # evaluations: equal to float64 rounding whatever the batch
+        obj_all, obj_sub = _Objective(mates, 1.0, False, 1.0), _Objective(alone, 1.0, False, 1.0)
+        u = obj_all.to_u(sk.clamp_params(pr.init))
+        f_all, g_all = obj_all(u)
+        f_sub, g_sub = obj_sub(u[keep])
+        torch.testing.assert_close(f_all[keep], f_sub, rtol=1e-13, atol=1e-15)
+        torch.testing.assert_close(g_all[keep], g_sub, rtol=1e-12, atol=1e-14)
+        out = solve_lbfgs(mates)
+        ref = solve_lbfgs(alone)
+    assert out.stop_reason[1] == "failed" and bool(torch.isfinite(out.params).all())
+    assert out.stop_reason[0] == "converged" and ref.stop_reason == ["converged"] * 2
+    assert bool(out.converged[keep].all())
+    # converged to the exact fit in both batches (measured: 1e-8 rad from the truth, and
+    # 0 to 1e-15 apart): agreement to the solver's tolerance
+    assert float(mpjas(sk, ref.params, gt[keep]).max()) < 1e-6
+    assert torch.allclose(out.params[keep], ref.params, atol=1e-7, rtol=0)
     assert in_box(sk, out.params)
 
 

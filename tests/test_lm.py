@@ -290,3 +290,37 @@ def test_layout_built_once_per_skeleton_device_dtype(sk64):
     p32 = dataclasses.replace(problem, init=problem.init.float())
     assert LMLayout.of(p32) is not lay and LMLayout.of(p32).angle_select.dtype == torch.float32
     assert LMLayout.of(p32) is LMLayout.of(p32)
+
+
+def _row1(v: torch.Tensor) -> torch.Tensor:
+    """True in row 1 of a batch-first tensor (broadcastable to ``v``)."""
+    return (torch.arange(v.shape[0]) == 1).reshape((-1,) + (1,) * (v.dim() - 1))
+
+
+@pytest.mark.parametrize(("backend", "threads"), [("auto", 1), ("auto", 2), ("torch", 2)])
+def test_problems_are_independent(sk64, backend, threads):
+    """A problem's LM result does not depend on its batch-mates beyond float64 rounding:
+    each problem has its own damping and stopping test (the fused kernels loop over
+    problems), and Gauss-Newton converges quadratically on an exact fit, so a converged
+    solve agrees to 1e-12 (measured 0 to 1e-15) with a different batch, a batch-mate with
+    missing keypoints included, at 1 and 2 threads."""
+    from kinepose_torch.ik.threads import torch_threads
+
+    gen = torch.Generator().manual_seed(11)
+    gt = _bent(sk64, (4, 1), gen)
+    init = gt + 0.15 * (2 * torch.rand(gt.shape, generator=gen, dtype=F64) - 1)
+    problem = _problem(sk64, gt, init)
+    other = gt.clone()
+    other[1] = _bent(sk64, (1,), gen)  # a batch-mate with other data, wrists missing
+    mates = _problem(sk64, other, init, nan_keypoints=(13, 16))
+    mates = dataclasses.replace(mates, **{
+        k: torch.where(_row1(v), v, getattr(problem, k)) for k, v in vars(mates).items()
+        if torch.is_tensor(v) and v.shape[:1] == (4,) and k != "init"})
+    keep = torch.tensor([0, 2, 3])
+    with torch_threads(threads):
+        out = solve_lm(mates, backend=backend)
+        ref = solve_lm(problem.select(keep), backend=backend)
+    assert bool(out.converged[keep].all()) and bool(ref.converged.all())
+    assert float(geodesic_angle(sk64(ref.params).global_rotations,
+                                sk64(gt[keep]).global_rotations).max()) < 1e-9
+    torch.testing.assert_close(out.params[keep], ref.params, atol=1e-12, rtol=0)
