@@ -40,7 +40,7 @@ trainer:
   accelerator: cpu
   devices: 1
   log_every_n_steps: 5
-  enable_progress_bar: false
+  enable_progress_bar: true    # --trainer.enable_progress_bar=false for logs
   logger:
     class_path: lightning.pytorch.loggers.CSVLogger
     init_args:

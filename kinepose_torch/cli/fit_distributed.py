@@ -15,6 +15,8 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ..core.progress import is_quiet
+
 if TYPE_CHECKING:
     from ..pipeline import FileFitConfig
 
@@ -61,7 +63,7 @@ def fit_distributed(src: Path, out: Path, config: FileFitConfig, ext: str,
     trainer = L.Trainer(accelerator="gpu" if args.accelerator == "cuda" else args.accelerator,
                         devices=args.devices, num_nodes=args.num_nodes, strategy=args.strategy,
                         callbacks=[writer], logger=False, enable_checkpointing=False,
-                        enable_progress_bar=False, enable_model_summary=False,
+                        enable_progress_bar=not is_quiet(), enable_model_summary=False,
                         use_distributed_sampler=False)
     t0 = time.perf_counter()
     trainer.predict(module, return_predictions=False)

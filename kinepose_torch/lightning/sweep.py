@@ -20,6 +20,7 @@ import io
 import itertools
 import math
 import multiprocessing as mp
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -28,6 +29,7 @@ from typing import Any
 import optuna
 import torch
 
+from ..core.progress import is_quiet
 from ..eval.synthetic import PAPER_ALGORITHMS
 from ..io.atomic import atomic_write
 from .sweep_config import SweepConfig, load_sweep_config
@@ -220,8 +222,9 @@ def _worker(config: str, storage: str, out_dir: str, trials: int, worker: int) -
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     cfg = load_sweep_config(config)
     study = open_study(cfg, storage, worker)
+    bar = worker == 0 and not is_quiet() and sys.stderr.isatty()  # one bar: worker 0's
     study.optimize(make_objective(cfg, Path(out_dir)), n_trials=trials,
-                   catch=(ValueError, RuntimeError))
+                   catch=(ValueError, RuntimeError), show_progress_bar=bar)
 
 
 def run_sweep(config: str | Path, trials: int, out_dir: str | Path, workers: int = 1,

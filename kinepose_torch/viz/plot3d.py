@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..core.progress import progress
 from ..core.skeleton import Skeleton
 from ..io.atomic import atomic_path
 from ..keypoints.sides import body_side
@@ -275,7 +276,8 @@ def animate(path: str | os.PathLike, skeleton: Skeleton, positions: torch.Tensor
     label = ax.set_title("", fontsize=9)
     with atomic_path(out, overwrite) as tmp:
         with writer.saving(fig, tmp, dpi):
-            for f in range(0, pos.shape[0], step):
+            for f in progress(range(0, pos.shape[0], step), desc=f"rendering {out.name}",
+                              unit="frame"):
                 scene.update(pos[f], None if kp is None else kp[f])
                 label.set_text(f"frame {f} ({f / fps:.2f} s)")
                 writer.grab_frame()
