@@ -93,6 +93,9 @@ def add_fit_parsers(sub: Any) -> None:
     f.add_argument("--static", default=None,
                    help="static trial (a keypoint file) to scale the skeleton from, instead "
                         "of the motion itself")
+    f.add_argument("--ground", action="store_true",
+                   help="root-relative input (a lifter's): walk on the ground, the stance foot "
+                        "held still and the pelvis path derived from it (heights >= 0)")
     f.add_argument("--convention", choices=CONVENTIONS, default="opensim",
                    help=".mot coordinates: opensim (Rajagopal, LaiUhlrich 2022, Pose2Sim "
                         "models: knee flexion positive; default) or gait2392 (legacy "
@@ -250,7 +253,7 @@ def file_fit_config(args: argparse.Namespace) -> FileFitConfig:
                      **({} if args.temporal is None else {"temporal": args.temporal}))
     return FileFitConfig(
         format=args.format, skeleton=args.skeleton, static=args.static,
-        convention=args.convention, fit=fit, online=args.online,
+        convention=args.convention, ground=args.ground, fit=fit, online=args.online,
         lag=args.lag, fps=args.fps, up_axis=args.up_axis, forward_axis=args.forward_axis,
         handedness=args.handedness, units=args.units, key=args.key,
         scale=not args.no_scale, save_skeleton=args.save_skeleton, out_units=args.out_units,

@@ -56,6 +56,9 @@ class FileFitConfig(OptionsBase):
             instead of the motion itself.
         convention: Coordinate convention of ``.mot`` outputs: ``"opensim"`` (modern
             full-body models, knee flexion positive) or ``"gait2392"`` (legacy).
+        ground: Root-relative input (a lifter's, the pelvis fixed): give the root the path
+            that holds each stance foot still on the ground (stance from foot speed; heights
+            >= 0); :mod:`kinepose_torch.io.foot_contact`. World-space input keeps its own.
         fit: How :meth:`~kinepose_torch.ik.fitter.KinePose.fit` fits (mode, method,
             lambda, patch size, minimum confidence, ...).
         online: Fit causally frame by frame with
@@ -82,6 +85,7 @@ class FileFitConfig(OptionsBase):
     skeleton: str | None = None
     static: str | None = None
     convention: str = "opensim"
+    ground: bool = False
     fit: FitOptions = field(default_factory=FitOptions)
     online: bool = False
     lag: int = 0
@@ -107,6 +111,7 @@ class FileFitConfig(OptionsBase):
         "overwrite": ("bool",),
         "dtype": ("choice", DTYPES),
         "convention": ("choice", CONVENTIONS),
+        "ground": ("bool",),
     }
 
     def __post_init__(self) -> None:

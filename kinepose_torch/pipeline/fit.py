@@ -182,8 +182,12 @@ def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = 
     if not bool(torch.isfinite(res.params).all()):
         raise ValueError(f"{path}: the fit gave non-finite angles (nothing written); check the "
                          "keypoints for extreme values")
-    # world-space input keeps its pelvis; root-relative input stands on the floor
-    root, _ = root_trajectory(res.positions.detach(), joint_points(sk, kpt, fmt)[:, 0])
+    # world-space input keeps its pelvis; root-relative input stands on the floor, or walks
+    # on it (config.ground: the stance foot held still)
+    root, world = root_trajectory(res.positions.detach(), joint_points(sk, kpt, fmt)[:, 0])
+    contact = _ground(res.positions.detach(), sk, fps, root, world, config, notes)
+    if contact is not None and config.ground and not world:
+        root = contact[0]
     canon = to_canonical(kpt, fmt, canonical_names_for(sk))
     quality = fit_quality(res.positions, canon, sk)
     at = on_bound(res.params, sk, ON_BOUND_TOL)
@@ -200,10 +204,40 @@ def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = 
     if scale_report is not None:
         summary["scale"] = scale_report
     summary["format"], summary["skeleton"] = fmt.name, sk.config.name
+    if contact is not None:
+        summary["foot_sliding_mm"] = contact[1]
     stamps = meta.get("time")
     if stamps is not None and len(stamps) != res.num_frames:
         stamps = None
     return FittedClip(sk, res, root, canon, quality, fps, summary, cfg, stamps)
+
+
+def _ground(positions: Any, sk: Any, fps: float, root: Any, world: bool,
+            config: FileFitConfig, notes: list[str]) -> tuple[Any, dict] | None:
+    """``(derived root path, foot sliding figures)`` for a chain with ankles, else None:
+    sliding of the stance feet in mm per stance frame for the root as exported (``output``)
+    and, for root-relative input, with the pelvis fixed (``fixed``) and on the path that
+    ``--ground`` gives (``ground``) (:mod:`kinepose_torch.io.foot_contact`)."""
+    from ..core.units import UNIT_M, unit_scale
+    from ..io.foot_contact import foot_groups, foot_sliding, ground_root_path
+
+    if not foot_groups(sk):
+        if config.ground:
+            raise ValueError(f"--ground: skeleton {sk.config.name!r} has no ankles or feet")
+        return None
+    mm = 1000.0 * (unit_scale(sk.config.units, "m") if sk.config.units in UNIT_M else 1.0)
+    contact = ground_root_path(positions, sk, fps)
+    rel = positions.to(root.dtype) - positions[:, :1].to(root.dtype)
+    figures = {"stance_fraction": contact.stance_fraction}
+    if config.ground and world:
+        notes.append("--ground applies to root-relative input; this file's pelvis moves in "
+                     "the world and is kept")
+    if not world:
+        figures["fixed"] = contact.sliding_before * mm
+        figures["ground"] = contact.sliding_after * mm
+    out_root = contact.root.to(root.dtype) if (config.ground and not world) else root
+    figures["output"] = foot_sliding(rel + out_root[:, None], foot_groups(sk), contact.stance) * mm
+    return contact.root, figures
 
 
 def default_skeleton(fmt: Any) -> str:

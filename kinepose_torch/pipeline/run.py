@@ -81,5 +81,18 @@ def fit_and_export(path: str | Path, outputs: Iterable[str | Path] | str | Path,
                        f"{config.fit.method}{fps_note}); {summary['quality']}; "
                        f"{summary['frames_on_bound']} frames with a DOF on a ROM bound"
                        + (f"; {summary['frames_bridged']} frames bridged (no keypoint observed)"
-                          if summary.get("frames_bridged") else ""))
+                          if summary.get("frames_bridged") else "")
+                       + _sliding_note(summary.get("foot_sliding_mm")))
     return summary
+
+
+def _sliding_note(figures: dict | None) -> str:
+    """``"; foot sliding 3.1 mm per stance frame (pelvis fixed: 21.0)"`` or ``""``."""
+    if not figures or figures.get("output") != figures.get("output"):  # None or NaN
+        return ""
+    note = f"; foot sliding {figures['output']:.1f} mm per stance frame"
+    if "fixed" in figures and abs(figures["fixed"] - figures["output"]) > 1e-9:
+        note += f" (pelvis fixed: {figures['fixed']:.1f})"
+    elif "ground" in figures and abs(figures["ground"] - figures["output"]) > 1e-9:
+        note += f" (--ground: {figures['ground']:.1f})"
+    return note
