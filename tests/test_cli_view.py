@@ -123,3 +123,22 @@ def test_view_command_serves_the_page(fitted_npz):
     finally:
         proc.terminate()
         proc.wait(timeout=30)
+
+
+def test_opensim_motion_posed_by_opensim_matches_ours(fitted_npz):
+    pytest.importorskip("opensim")
+    from kinepose_torch.viz.motion_data import motion_view_from_npz
+    from kinepose_torch.viz.opensim_view import motion_view_from_opensim
+
+    mot = fitted_npz / "clip.mot"
+    assert main(["fit", str(fitted_npz / "clip.npy"), "--out", str(mot), "--fps", "25",
+                 "--quiet"]) == 0
+    theirs = motion_view_from_opensim(mot)
+    ours = motion_view_from_npz(fitted_npz / "clip.npz")
+    assert theirs.fps == pytest.approx(25)
+    common = [n for n in ours.joint_names if n in theirs.joint_names]
+    assert len(common) == len(ours.joint_names)
+    a = ours.positions[:, [ours.joint_names.index(n) for n in common]]
+    b = theirs.positions[:, [theirs.joint_names.index(n) for n in common]]
+    assert np.abs(a - b).max() < 1e-5  # metres: OpenSim poses our .mot as our FK does
+    assert main(["report", str(mot), "--out", str(fitted_npz / "mot.html"), "--quiet"]) == 0

@@ -59,7 +59,10 @@ def test_joint_panel_and_colours(viewer):
     assert "**KneeR**" in text and "| KneeR.y |" in text
     k = view.param_names.index("KneeR.y")
     assert f"{view.params_deg[5, k]:.1f}" in text
-    assert f"{view.lower_deg[k]:.0f} .. {view.upper_deg[k]:.0f}" in text
+    assert f"[{view.lower_deg[k]:.0f}, {view.upper_deg[k]:.0f}]" in text
+    viewer.select_joint(0, "KneeR")
+    viewer.set_frame(7)
+    assert viewer.joint_info.content == viewer.joint_text(0, j, 7)  # follows the frame
     viewer.colour_by.value = "ROM use"
     c = viewer.joint_colours(0, 5)
     assert c.shape == (len(view.joint_names), 3) and c.dtype == np.uint8
@@ -151,10 +154,15 @@ def test_viewer_of_the_shared_clip(tmp_path):
     try:
         v.set_frame(100)
         v.colour_by.value = "link error"
+        v.select_joint(0, "KneeR")
+        assert "**KneeR**" in v.joint_info.content and "KneeR.y" in v.joint_info.content
         with Browser(width=1280, height=800, local_only=True) as br:
             br.goto(v.url)
             box = scene_canvas(br)
             time.sleep(12 if not os.environ.get("CI") else 15)  # the scene fades in
+            br.eval("document.querySelectorAll('.mantine-Notification-root button')"
+                    ".forEach(b => b.click()); true")  # "software WebGL" notice of headless
+            time.sleep(1)
             img = br.screenshot(doc_image(tmp_path, "viewer.png"))
             xy = project(v, a.positions[100], box[2], box[3]) + np.array(box[:2])
             assert img.shape[0] > 100 and np.isfinite(xy).all()

@@ -1,9 +1,10 @@
 """``kinepose view`` (the fit in the browser) and ``kinepose report`` (one offline HTML file).
 
 Each INPUT is a motion ``.npz`` written by ``kinepose fit``, a ``.glb``/``.gltf`` written by
-it (positions only), or a keypoint file, which is fitted first with the default options (and
-``--temporal``, ``--fps``, ``--format``, ``--units``, ``--up-axis``). Several inputs are shown
-side by side; ``--compare-temporal`` fits a keypoint file with both temporal weightings.
+it (positions only), an OpenSim ``.mot`` (posed by OpenSim on its ``.osim``), or a keypoint
+file, which is fitted first with the default options (and ``--temporal``, ``--fps``,
+``--format``, ``--units``, ``--up-axis``). Several inputs are shown side by side;
+``--compare-temporal`` fits a keypoint file with both temporal weightings.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ def _input_options(p: argparse.ArgumentParser) -> None:
                    help="temporal weighting when fitting a keypoint INPUT (default adaptive)")
     p.add_argument("--compare-temporal", action="store_true",
                    help="fit a keypoint INPUT with both temporal weightings, side by side")
+    p.add_argument("--osim", default=None, help="OpenSim model of a .mot INPUT (default: the "
+                   ".osim beside it, as `kinepose fit --out X.mot` writes)")
     p.add_argument("--quiet", action="store_true", help="no progress or info lines")
 
 
@@ -40,7 +43,8 @@ def add_view_parsers(sub: Any) -> None:
                                    "joints coloured by link error or ROM use, click a joint "
                                    "for its angles and ROM. Several INPUTs side by side.")
     v.add_argument("inputs", nargs="+", metavar="INPUT",
-                   help="motion .npz / .glb / .gltf, or a keypoint file (fitted first)")
+                   help="motion .npz / .glb / .gltf / .mot, or a keypoint file (fitted "
+                        "first)")
     v.add_argument("--host", default="127.0.0.1",
                    help="address to serve on (default 127.0.0.1: this machine only)")
     v.add_argument("--port", type=int, default=8080, help="port (default 8080)")
@@ -51,7 +55,8 @@ def add_view_parsers(sub: Any) -> None:
                                    "playback, angle curves with ROM bands, per-frame error, "
                                    "quality figures and the options that ran.")
     r.add_argument("input", metavar="INPUT",
-                   help="motion .npz / .glb / .gltf, or a keypoint file (fitted first)")
+                   help="motion .npz / .glb / .gltf / .mot, or a keypoint file (fitted "
+                        "first)")
     r.add_argument("--out", required=True, help="the .html file to write")
     r.add_argument("--title", default=None, help="page title")
     r.add_argument("--force", action="store_true", help="overwrite an existing --out")
@@ -61,6 +66,7 @@ def add_view_parsers(sub: Any) -> None:
 def load_views(path: Path, args: argparse.Namespace) -> list[Any]:
     """The :class:`~kinepose_torch.viz.motion_data.MotionView` (s) of one INPUT."""
     from ..viz.motion_data import (
+        fit_quality_lines,
         motion_view_from_arrays,
         motion_view_from_gltf,
         motion_view_from_npz,
@@ -78,6 +84,10 @@ def load_views(path: Path, args: argparse.Namespace) -> list[Any]:
             # a keypoint .npz, not a fitted motion: fit it below
     elif suffix in (".glb", ".gltf"):
         return [motion_view_from_gltf(path)]
+    elif suffix in (".mot", ".sto"):
+        from ..viz.opensim_view import motion_view_from_opensim
+
+        return [motion_view_from_opensim(path, getattr(args, "osim", None))]
     from ..core.progress import message
     from ..ik.options import FitOptions
     from ..pipeline import FileFitConfig, fit_file
@@ -94,9 +104,13 @@ def load_views(path: Path, args: argparse.Namespace) -> list[Any]:
         for n in dict.fromkeys(notes):
             print(f"kinepose: {path.name}: warning: {n}", file=sys.stderr)
         name = path.stem if len(temporals) == 1 else f"{path.stem} ({temporal})"
+        info = fit_metadata(fitted, config)
+        lines = fit_quality_lines(fitted.result)
+        if lines:
+            info["quality"] = lines
         views.append(motion_view_from_arrays(
             fitted.skeleton, fitted.result.params, fps=fitted.fps, root_positions=fitted.root,
-            keypoints=fitted.canonical, name=name, info=fit_metadata(fitted, config)))
+            keypoints=fitted.canonical, name=name, info=info))
     return views
 
 

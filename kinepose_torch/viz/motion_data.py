@@ -26,7 +26,7 @@ import torch
 
 from ..core.skeleton import Skeleton
 
-__all__ = ["MotionView", "motion_view_from_npz", "motion_view_from_result",
+__all__ = ["MotionView", "fit_quality_lines", "motion_view_from_npz", "motion_view_from_result",
            "motion_view_from_gltf", "motion_view_from_arrays", "quality_figures",
            "keypoint_links", "ON_BOUND_USE"]
 
@@ -200,9 +200,23 @@ def motion_view_from_result(result: Any, keypoints: Any = None, *, fps: float = 
             "frames": int(result.num_frames), "stop_reason": str(result.stop_reason)}
     if result.options is not None:
         info["options"] = _jsonable(result.options)
+    lines = fit_quality_lines(result)
+    if lines:
+        info["quality"] = lines
     return motion_view_from_arrays(result.skeleton, result.params, fps=fps,
                                    root_positions=root_positions, keypoints=keypoints,
                                    keypoint_names=keypoint_names, name=name, info=info)
+
+
+def fit_quality_lines(result: Any) -> list[str] | None:
+    """The text form of ``result.quality`` (:mod:`kinepose_torch.eval.quality`), or ``None``
+    where the result cannot give one (no keypoints kept, a batch, an older result)."""
+    try:
+        from ..eval.quality_report import quality_lines
+
+        return quality_lines(result.quality)
+    except Exception:  # quality is a bonus here: a result without it still shows
+        return None
 
 
 def motion_view_from_npz(path: str | os.PathLike, name: str | None = None) -> MotionView:

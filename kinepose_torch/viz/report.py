@@ -135,7 +135,9 @@ def _figures_table(q: dict[str, Any]) -> str:
 def _info_table(info: dict[str, Any]) -> str:
     rows = []
     for k, v in info.items():
-        if isinstance(v, (dict, list)):
+        if isinstance(v, list) and all(isinstance(x, str) for x in v):
+            text = "<br>".join(html.escape(x) for x in v)
+        elif isinstance(v, (dict, list)):
             text = f"<pre>{html.escape(json.dumps(v, indent=1, default=str))}</pre>"
         else:
             text = _fmt(v)

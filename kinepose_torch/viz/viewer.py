@@ -225,23 +225,29 @@ class MotionViewer:
         f = min(t, v.num_frames - 1)
         lines = [f"**{v.joint_names[j]}** ({v.name}, frame {f})", ""]
         if v.joint_error_deg is not None and np.isfinite(v.joint_error_deg[f, j]):
-            lines.append(f"link error {v.joint_error_deg[f, j]:.1f} deg")
+            lines.append(f"- link error {v.joint_error_deg[f, j]:.1f} deg")
         if v.rom_use is not None and np.isfinite(v.rom_use[f, j]):
-            lines.append(f"ROM use {100 * v.rom_use[f, j]:.0f} %")
+            lines.append(f"- ROM use {100 * v.rom_use[f, j]:.0f} %")
         if v.params_deg is not None and v.lower_deg is not None and v.upper_deg is not None:
-            lines += ["", "| DOF | angle | ROM |", "|---|---:|---|"]
+            lines += ["", "| DOF | angle (deg) | ROM (deg) |", "|---|---:|---:|"]
             for k, owner in enumerate(v.param_joint):
                 if owner != j:
                     continue
                 lo, hi = v.lower_deg[k], v.upper_deg[k]
-                rom = "free" if not np.isfinite(lo) else f"{lo:.0f} .. {hi:.0f}"
+                rom = "free" if not np.isfinite(lo) else f"[{lo:.0f}, {hi:.0f}]"
                 lines.append(f"| {v.param_names[k]} | {v.params_deg[f, k]:.1f} | {rom} |")
         return "\n".join(lines)
 
+    def select_joint(self, i: int, joint: int | str) -> None:
+        """Show joint ``joint`` (index or name) of motion ``i`` in the panel, as a click on it
+        does; it follows the frame from then on."""
+        j = self.views[i].joint_names.index(joint) if isinstance(joint, str) else int(joint)
+        self._selected = (i, j)
+        self.joint_info.content = self.joint_text(i, j, self.frame)
+
     def _click_handler(self, i: int, j: int):
         def handler(_event: Any) -> None:
-            self._selected = (i, j)
-            self.joint_info.content = self.joint_text(i, j, self.frame)
+            self.select_joint(i, j)
         return handler
 
     def _play_loop(self) -> None:
