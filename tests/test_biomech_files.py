@@ -162,3 +162,16 @@ def test_temporal_option_means_the_api_temporal():
     cfg = file_fit_config(args)
     assert cfg.fit.temporal == "adaptive" and cfg.skeleton is None
     assert cfg.convention == "opensim"
+
+
+def test_marker_set_detected_from_csv_names(tmp_path):
+    pts, _, _, time = _trc(tmp_path / "x.trc", "pose2sim_halpe26", frames=4)
+    names = list(load_keypoint_format("pose2sim_halpe26").keypoints)
+    head = ["time"] + [f"{n}_{a}" for n in names for a in "xyz"]
+    rows = [",".join([f"{time[t]:.6f}"] + [f"{v:.6f}" for v in pts[t].reshape(-1).tolist()])
+            for t in range(len(time))]
+    f = tmp_path / "m.csv"
+    f.write_text(",".join(head) + "\n" + "\n".join(rows) + "\n")
+    _, meta = read_keypoints(f)
+    assert meta["detected_format"] == "pose2sim_halpe26"
+    np.testing.assert_allclose(meta["time"], time, atol=1e-6)

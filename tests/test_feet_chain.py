@@ -22,6 +22,11 @@ def test_feet_chain_is_the_adult_chain_above_the_ankles():
     f = {j.name: j for j in feet.joints}
     assert set(a) - FOOT <= set(f)
     for name in set(a) - FOOT:
+        if name.startswith("Knee"):  # the models' femur: the knee 4.7 mm posterior at rest
+            assert f[name].rom == a[name].rom and f[name].axes == a[name].axes
+            assert np.allclose(np.subtract(f[name].position, a[name].position),
+                               (-0.0047, 0, 0))
+            continue
         assert f[name] == a[name], name  # same position, axes, ROM, type
     assert {k: v for k, v in feet.targets.items() if k not in FOOT} == \
         {k: v for k, v in adult.targets.items() if k not in FOOT}

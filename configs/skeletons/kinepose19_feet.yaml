@@ -3,7 +3,10 @@
 # COCO-WholeBody / COCO_133, MediaPipe heel and foot_index, OpenCap's video keypoints).
 #
 # Everything above the ankles is kinepose19_adult's (joints, ROMs, targets, loss vectors;
-# see that file for the sources of its ROMs). Added per side:
+# see that file for the sources of its ROMs), but the rest positions of the knee and ankle
+# centres: 4.7 mm and 15.5 mm posterior, the femur (0.6 deg) and tibia (1.4 deg) of
+# LaiUhlrich 2022's generic model, so that the knee and ankle angles are zero where the
+# models' are (the line through the joint centres is not their bones' axis). Added per side:
 #   AnkleR   1 DOF about the talocrural axis of Inman (1976) as used by OpenSim's gait models
 #            (Delp et al. 1990; gait2392, Rajagopal 2015, LaiUhlrich 2022): lateral, tilted
 #            ~10 deg down-laterally and ~6 deg posteriorly; + = dorsiflexion.
@@ -29,30 +32,30 @@ joints:
   - {name: Pelvis,    parent: null,      position: [0.0,  0.0,  0.0],     type: root}
   - {name: HipR,      parent: Pelvis,    position: [0.0, -0.08, 0.0],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
      rom: {x: [-2.094, 0.524], y: [-0.785, 0.785], z: [-0.785, 0.524]}}
-  - {name: KneeR,     parent: HipR,      position: [0.0, -0.08, -0.432],
+  - {name: KneeR,     parent: HipR,      position: [-0.0047, -0.08, -0.432],
      rom: {y: [0.0, 2.356]}}
-  - {name: AnkleR,    parent: KneeR,     position: [0.0, -0.08, -0.865],
+  - {name: AnkleR,    parent: KneeR,     position: [-0.0155, -0.08, -0.865],
      axes: [[0.994472, -0.103383, -0.018373], [0.0, -0.174973, 0.984573], [-0.105003, -0.97913, -0.174005]],
      rom: {z: [-0.873, 0.698]}}
-  - {name: SubtalarR, parent: AnkleR,    position: [-0.0488, -0.0879, -0.9069],
+  - {name: SubtalarR, parent: AnkleR,    position: [-0.0643, -0.0879, -0.9069],
      axes: [[0.616679, -0.154336, -0.771937], [0.0, 0.980593, -0.196054], [0.787215, 0.120902, 0.604711]],
      rom: {z: [-0.262, 0.611]}}
-  - {name: HeelR,     parent: SubtalarR, position: [-0.0688, -0.0879, -0.9119], type: fixed}
-  - {name: BigToeR,   parent: SubtalarR, position: [0.185, -0.064, -0.9089],   type: fixed}
-  - {name: SmallToeR, parent: SubtalarR, position: [0.15, -0.124, -0.9089],    type: fixed}
+  - {name: HeelR,     parent: SubtalarR, position: [-0.0843, -0.0879, -0.9119], type: fixed}
+  - {name: BigToeR,   parent: SubtalarR, position: [0.1695, -0.064, -0.9089],   type: fixed}
+  - {name: SmallToeR, parent: SubtalarR, position: [0.1345, -0.124, -0.9089],    type: fixed}
   - {name: HipL,      parent: Pelvis,    position: [0.0,  0.08, 0.0],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
      rom: {x: [-2.094, 0.524], y: [-0.785, 0.785], z: [-0.524, 0.785]}}
-  - {name: KneeL,     parent: HipL,      position: [0.0,  0.08, -0.432],
+  - {name: KneeL,     parent: HipL,      position: [-0.0047,  0.08, -0.432],
      rom: {y: [0.0, 2.356]}}
-  - {name: AnkleL,    parent: KneeL,     position: [0.0,  0.08, -0.865],
+  - {name: AnkleL,    parent: KneeL,     position: [-0.0155,  0.08, -0.865],
      axes: [[0.994472, 0.103383, -0.018373], [0.0, 0.174973, 0.984573], [0.105003, -0.97913, 0.174005]],
      rom: {z: [-0.873, 0.698]}}
-  - {name: SubtalarL, parent: AnkleL,    position: [-0.0488, 0.0879, -0.9069],
+  - {name: SubtalarL, parent: AnkleL,    position: [-0.0643, 0.0879, -0.9069],
      axes: [[0.616679, 0.154336, -0.771937], [0.0, -0.980593, -0.196054], [-0.787215, 0.120902, -0.604711]],
      rom: {z: [-0.262, 0.611]}}
-  - {name: HeelL,     parent: SubtalarL, position: [-0.0688, 0.0879, -0.9119], type: fixed}
-  - {name: BigToeL,   parent: SubtalarL, position: [0.185, 0.064, -0.9089],    type: fixed}
-  - {name: SmallToeL, parent: SubtalarL, position: [0.15, 0.124, -0.9089],     type: fixed}
+  - {name: HeelL,     parent: SubtalarL, position: [-0.0843, 0.0879, -0.9119], type: fixed}
+  - {name: BigToeL,   parent: SubtalarL, position: [0.1695, 0.064, -0.9089],    type: fixed}
+  - {name: SmallToeL, parent: SubtalarL, position: [0.1345, 0.124, -0.9089],     type: fixed}
   - {name: SpineLow,  parent: Pelvis,    position: [0.0,  0.0,  0.15],    axes: [[0, -1, 0], [1, 0, 0], [0, 0, 1]],
      rom: {x: [-0.698, 0.218], y: [-0.305, 0.305], z: [-0.393, 0.393]}, dof_group: spine}
   - {name: SpineUp,   parent: SpineLow,  position: [0.0,  0.0,  0.30631], axes: [[0, -1, 0], [1, 0, 0], [0, 0, 1]],
