@@ -49,3 +49,43 @@ def test_public_names_exist():
     missing = [n for n in kinepose_torch.__all__ if not hasattr(kinepose_torch, n)]
     assert not missing
     assert len(set(kinepose_torch.__all__)) == len(kinepose_torch.__all__)
+
+
+def test_version_and_help_import_no_torch():
+    """``kinepose --version`` and ``kinepose --help`` answer before torch is imported."""
+    code = (
+        "import sys, contextlib, io\n"
+        "from kinepose_torch.cli.main import main\n"
+        "for argv in (['--version'], ['--help'], []):\n"
+        "    out = io.StringIO()\n"
+        "    with contextlib.redirect_stdout(out):\n"
+        "        try:\n"
+        "            main(argv)\n"
+        "        except SystemExit as e:\n"
+        "            assert e.code == 0, e.code\n"
+        "    assert 'kinepose' in out.getvalue()\n"
+        "bad = sorted(m for m in ('torch', 'numpy', 'numba', 'roma') if m in sys.modules)\n"
+        "assert not bad, bad\n"
+        "print('ok')\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "ok"
+
+
+def test_every_public_name_loads_without_heavy_modules():
+    """The lazy top-level names all resolve, and none pulls in a heavy optional dependency."""
+    code = (
+        "import sys, kinepose_torch as kp\n"
+        "for name in kp.__all__:\n"
+        "    getattr(kp, name)\n"
+        "kp.io.read_bvh, kp.ik, kp.pipeline.fit_file\n"
+        f"heavy = {HEAVY!r}\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in heavy)\n"
+        "assert not bad, bad\n"
+        "assert 'torch._dynamo' not in sys.modules\n"
+        "print('ok')\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "ok"

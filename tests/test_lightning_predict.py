@@ -64,6 +64,9 @@ def test_ddp_two_processes_match_single_process(folder, tmp_path, capsys):
         a, b = np.load(single / name), np.load(multi / name)
         assert sorted(a.files) == sorted(b.files)
         for k in a.files:
+            if a[k].dtype.kind == "U" and str(a[k]).startswith("{"):  # what ran: same but times
+                assert _untimed(json.loads(str(a[k]))) == _untimed(json.loads(str(b[k]))), k
+                continue
             np.testing.assert_array_equal(a[k], b[k], err_msg=f"{name}: {k}")
     # every input exactly once, split over both ranks; no temporary files left
     report = json.loads((multi / "fit_report.json").read_text())
@@ -83,3 +86,10 @@ def test_distributed_fit_bad_arguments(folder, tmp_path, capsys):
     assert "needs a folder" in capsys.readouterr().err
     assert main(["fit", str(folder), "--out", str(tmp_path / "y"), "--devices", "0"]) == 1
     assert "--devices" in capsys.readouterr().err
+
+
+def _untimed(meta):
+    """The metadata of a fit without its wall-clock times (``fit_s``), which differ per run."""
+    if isinstance(meta, dict):
+        return {k: _untimed(v) for k, v in meta.items() if k != "fit_s"}
+    return meta

@@ -8,18 +8,19 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import math
 import os
 import signal
 import sys
 
 from ..core.progress import quiet
-from ..ik.fitter import MODES
+from ..ik.options import MODES
 from ..ik.solvers import METHODS
+from .argtypes import nonnegative_float, normalize_argv, positive_int
 from .errors import describe_error
-from .options import add_fit_parsers, check_device, nonnegative_float, normalize_argv, positive_int
 
-__all__ = ["main", "build_parser", "Terminated"]
+__all__ = ["main", "build_parser", "COMMANDS", "Terminated"]
 
 
 
@@ -41,8 +42,33 @@ _EPILOG = """examples:
 """
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser (exposed for tests and docs)."""
+#: sub-command -> (one-line help, "module:function" adding its arguments). A command's module
+#: is imported only when its parser is needed, so ``kinepose --version`` and ``--help`` import
+#: no torch.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("generate the paper's 24 synthetic sequences, fit them, print accuracy (MPJAS) "
+             "and speed", "kinepose_torch.cli.main:add_demo_arguments"),
+    "fit": ("fit a keypoint file (or every file in a folder) and export the motion",
+            "kinepose_torch.cli.options:add_fit_arguments"),
+    "formats": ("list the keypoint formats and their defaults",
+                "kinepose_torch.cli.options:add_formats_arguments"),
+    "plot": ("plot a fitted motion (.npz written by `kinepose fit`)",
+             "kinepose_torch.cli.options:add_plot_arguments"),
+    "sweep": ("Optuna sweep of a config (configs/sweeps/*.yaml) on a study database",
+              "kinepose_torch.cli.sweep:add_sweep_arguments"),
+    "view": ("show fitted motions in the browser (local viser server)",
+             "kinepose_torch.cli.view:add_view_arguments"),
+    "report": ("write one self-contained offline HTML report of a fit",
+               "kinepose_torch.cli.view:add_report_arguments"),
+}
+
+#: commands whose arguments include their own ``--quiet``
+_OWN_QUIET = ("view", "report", "formats")
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser (exposed for tests and docs): every sub-command's arguments, or
+    (``command``) only that one's ("" for none: the top-level options and command list)."""
     from .. import __version__
 
     p = argparse.ArgumentParser(
@@ -52,9 +78,19 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"kinepose {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (help_text, where) in COMMANDS.items():
+        sp = sub.add_parser(name, help=help_text, description=help_text[:1].upper() + help_text[1:])
+        if command is None or command == name:
+            module, function = where.split(":")
+            getattr(importlib.import_module(module), function)(sp)
+            if name not in _OWN_QUIET:
+                sp.add_argument("--quiet", action="store_true",
+                                help="no progress bars or info lines (warnings and errors only)")
+    return p
 
-    d = sub.add_parser("demo", help="generate the paper's 24 synthetic sequences, fit them, "
-                       "print accuracy (MPJAS) and speed")
+
+def add_demo_arguments(d: argparse.ArgumentParser) -> None:
+    """The arguments of ``kinepose demo``."""
     d.add_argument("--method", default="lm", choices=METHODS,
                    help="solver (default: lm)")
     d.add_argument("--mode", default="sequence", choices=MODES,
@@ -68,18 +104,13 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     d.add_argument("--float64", action="store_true", help="fit in float64 (default float32)")
 
-    add_fit_parsers(sub)
-    from .sweep import add_sweep_parser
 
-    add_sweep_parser(sub)
-    from .view import add_view_parsers
-
-    add_view_parsers(sub)
-    for name, sp in sub.choices.items():  # --quiet for every command (view/report have it)
-        if name not in ("view", "report", "formats"):
-            sp.add_argument("--quiet", action="store_true",
-                            help="no progress bars or info lines (warnings and errors only)")
-    return p
+def _command_of(argv: list[str]) -> str:
+    """The sub-command named in ``argv`` ("" when none: help, version or a usage error)."""
+    for tok in argv:
+        if tok == "--" or not tok.startswith("-"):
+            return tok if tok in COMMANDS else ""
+    return ""
 
 
 def demo(args: argparse.Namespace) -> int:
@@ -89,6 +120,7 @@ def demo(args: argparse.Namespace) -> int:
     from .. import KinePose, load_skeleton
     from ..eval.metrics import mpjas
     from ..eval.synthetic import paper_sequences
+    from .options import check_device
 
     check_device(args.device)
     dtype = torch.float64 if args.float64 else torch.float32
@@ -144,8 +176,9 @@ def main(argv: list[str] | None = None) -> int:
     terminated (SIGTERM; temporary files are removed). Usage errors exit through argparse
     with code 2.
     """
-    parser = build_parser()
-    argv = normalize_argv(list(sys.argv[1:] if argv is None else argv), parser)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_command_of(argv))
+    argv = normalize_argv(argv, parser)
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()

@@ -3,77 +3,36 @@
 Value checks run in argparse (``--fps 0`` is a usage error, exit code 2); combinations that
 contradict each other (``--patch 5 --mode frame``) and unavailable devices raise a
 ``ValueError`` worded in command-line spelling (exit code 1). Axis values that start with a
-dash (``--up-axis -y``) are accepted as written (:func:`normalize_argv`).
+dash (``--up-axis -y``) are accepted as written (:func:`.argtypes.normalize_argv`).
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
-from typing import Any
 
 from ..core.units import KEYPOINT_UNITS, UNIT_M
-from ..ik.fitter import MODES
+from ..ik.options import MODES
 from ..ik.solvers import METHODS
 from ..io.opensim_coords import CONVENTIONS
 from ..io.placement import UP_CHOICES
 from ..keypoints.formats import AXES as _ALL_AXES
 from ..pipeline.config import IN_TYPES, OUT_TYPES, FileFitConfig, check_device
+from .argtypes import nonnegative_float, positive_float, positive_int
 from .fit_distributed import add_distributed_arguments
 
-__all__ = ["AXES", "add_fit_parsers", "normalize_argv", "check_fit_options", "check_device",
-           "file_fit_config", "resolve_mode", "positive_float", "nonnegative_float",
-           "positive_int"]
+__all__ = ["AXES", "add_fit_arguments", "add_formats_arguments", "add_plot_arguments",
+           "check_fit_options", "check_device", "file_fit_config", "resolve_mode"]
 
 AXES = list(_ALL_AXES[:6])  # x y z -x -y -z (the "+x" spellings are accepted in Python only)
 
 
-def _number(text: str, what: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{what}, got {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"{what}, got {text!r}")
-    return v
-
-
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    v = _number(text, "must be a positive number")
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return v
-
-
-def nonnegative_float(text: str) -> float:
-    """argparse type: a finite number >= 0."""
-    v = _number(text, "must be a number >= 0")
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
-    return v
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return v
-
-
-def add_fit_parsers(sub: Any) -> None:
-    """Add the ``fit``, ``formats`` and ``plot`` sub-commands."""
-    f = sub.add_parser(
-        "fit", help="fit a keypoint file (or every file in a folder) and export the motion",
-        description="Fit the skeleton to 3D keypoints and write joint orientations. INPUT is a "
-                    f"keypoint file ({' '.join(IN_TYPES)}) or a folder of them; "
-                    f"OUT a file ({' '.join(OUT_TYPES)}; repeat --out for several from one "
-                    "fit) or, for a folder, an output folder.")
+def add_fit_arguments(f: argparse.ArgumentParser) -> None:
+    """The arguments of ``kinepose fit``."""
+    f.description = ("Fit the skeleton to 3D keypoints and write joint orientations. INPUT is "
+                     f"a keypoint file ({' '.join(IN_TYPES)}) or a folder of them; "
+                     f"OUT a file ({' '.join(OUT_TYPES)}; repeat --out for several from one "
+                     "fit) or, for a folder, an output folder.")
     f.add_argument("input", help="keypoint file or folder")
     f.add_argument("--out", required=True, action="append",
                    help="output file (.bvh/.mot/.npz/.csv/.trc/.glb/.gltf/.fbx), repeatable: "
@@ -150,50 +109,21 @@ def add_fit_parsers(sub: Any) -> None:
     f.add_argument("--lag", type=int, default=0, help="--online: frames of delay (default 0)")
     add_distributed_arguments(f)
 
-    fm = sub.add_parser("formats", help="list the keypoint formats and their defaults")
+
+
+def add_formats_arguments(fm: argparse.ArgumentParser) -> None:
+    """The arguments of ``kinepose formats``."""
     fm.add_argument("name", nargs="?", help="show one format's keypoints")
 
-    pl = sub.add_parser("plot", help="plot a fitted motion (.npz written by `kinepose fit`)")
+
+def add_plot_arguments(pl: argparse.ArgumentParser) -> None:
+    """The arguments of ``kinepose plot``."""
     pl.add_argument("input", help=".npz from `kinepose fit --out X.npz`")
     pl.add_argument("--out", required=True, help="output folder for the PNG / GIF files")
     pl.add_argument("--frames", default=None,
                     help="comma-separated frames for the 3D views (default: 4 spread frames)")
     pl.add_argument("--animate", action="store_true", help="also write an animation (GIF)")
     pl.add_argument("--force", action="store_true", help="overwrite existing outputs")
-
-
-def _dash_value_options(parser: argparse.ArgumentParser) -> set[str]:
-    """Option strings (in every sub-command) whose choices include values starting with -."""
-    found: set[str] = set()
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            for sp in action.choices.values():
-                found |= _dash_value_options(sp)
-        elif action.option_strings and action.choices and any(
-                isinstance(c, str) and c.startswith("-") for c in action.choices):
-            found.update(action.option_strings)
-    return found
-
-
-def normalize_argv(argv: list[str], parser: argparse.ArgumentParser) -> list[str]:
-    """Join ``--up-axis -y`` into ``--up-axis=-y`` for options whose values may start with
-    a dash (argparse would read ``-y`` as an option otherwise)."""
-    opts = _dash_value_options(parser)
-    out: list[str] = []
-    i = 0
-    while i < len(argv):
-        tok = argv[i]
-        if tok == "--":
-            out.extend(argv[i:])
-            break
-        if tok in opts and i + 1 < len(argv) and argv[i + 1].startswith("-") \
-                and len(argv[i + 1]) > 1 and not argv[i + 1].startswith("--"):
-            out.append(f"{tok}={argv[i + 1]}")
-            i += 2
-            continue
-        out.append(tok)
-        i += 1
-    return out
 
 
 def resolve_mode(args: argparse.Namespace) -> tuple[str, int]:

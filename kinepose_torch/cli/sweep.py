@@ -8,16 +8,14 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["add_sweep_parser", "run_sweep_command"]
+__all__ = ["add_sweep_arguments", "run_sweep_command"]
 
 
-def add_sweep_parser(sub) -> None:
-    """Add the ``sweep`` sub-command."""
-    s = sub.add_parser(
-        "sweep", help="Optuna sweep of a config (configs/sweeps/*.yaml) on a study database",
-        description="Run N more trials of the sweep CONFIG. The study is kept in DIR/study.db "
-                    "(or --storage URL): running the command again adds N trials to it. "
-                    "Rewrites DIR/results.csv, DIR/results.md and DIR/objective_vs_params.png.")
+def add_sweep_arguments(s: argparse.ArgumentParser) -> None:
+    """The arguments of ``kinepose sweep``."""
+    s.description = ("Run N more trials of the sweep CONFIG. The study is kept in DIR/study.db "
+                     "(or --storage URL): running the command again adds N trials to it. "
+                     "Rewrites DIR/results.csv, DIR/results.md and DIR/objective_vs_params.png.")
     s.add_argument("config", help="sweep YAML (e.g. configs/sweeps/temporal_weight.yaml)")
     s.add_argument("--trials", type=int, required=True, help="trials to add in this run")
     s.add_argument("--out", required=True, help="output folder (study.db, results.*)")

@@ -14,7 +14,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["add_view_parsers", "view_command", "report_command", "load_views"]
+__all__ = ["add_view_arguments", "add_report_arguments", "view_command", "report_command",
+           "load_views"]
 
 _MOTION_SUFFIXES = (".npz", ".glb", ".gltf")
 
@@ -35,13 +36,12 @@ def _input_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress or info lines")
 
 
-def add_view_parsers(sub: Any) -> None:
-    """Add the ``view`` and ``report`` sub-commands."""
-    v = sub.add_parser("view", help="show fitted motions in the browser (local viser server)",
-                       description="Serve the fitted skeleton over its keypoints on this "
-                                   "machine (viser, offline): play/pause, frame slider, speed, "
-                                   "joints coloured by link error or ROM use, click a joint "
-                                   "for its angles and ROM. Several INPUTs side by side.")
+def add_view_arguments(v: argparse.ArgumentParser) -> None:
+    """The arguments of ``kinepose view``."""
+    v.description = ("Serve the fitted skeleton over its keypoints on this machine (viser, "
+                     "offline): play/pause, frame slider, speed, joints coloured by link error "
+                     "or ROM use, click a joint for its angles and ROM. Several INPUTs side by "
+                     "side.")
     v.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="motion .npz / .glb / .gltf / .mot, or a keypoint file (fitted "
                         "first)")
@@ -50,10 +50,13 @@ def add_view_parsers(sub: Any) -> None:
     v.add_argument("--port", type=int, default=8080, help="port (default 8080)")
     v.add_argument("--frame", type=int, default=0, help="frame shown first")
     _input_options(v)
-    r = sub.add_parser("report", help="write one self-contained offline HTML report of a fit",
-                       description="One HTML file (no network needed, sized to e-mail): 3D "
-                                   "playback, angle curves with ROM bands, per-frame error, "
-                                   "quality figures and the options that ran.")
+
+
+def add_report_arguments(r: argparse.ArgumentParser) -> None:
+    """The arguments of ``kinepose report``."""
+    r.description = ("One HTML file (no network needed, sized to e-mail): 3D playback, angle "
+                     "curves with ROM bands, per-frame error, quality figures and the options "
+                     "that ran.")
     r.add_argument("input", metavar="INPUT",
                    help="motion .npz / .glb / .gltf / .mot, or a keypoint file (fitted "
                         "first)")
