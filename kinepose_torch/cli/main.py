@@ -1,5 +1,5 @@
 """The ``kinepose`` command line: ``demo``, ``fit``, ``formats``, ``plot``, ``sweep``, ``view``,
-``report``.
+``report``, ``warmup``.
 
 Run ``kinepose --help`` or ``kinepose COMMAND --help``.
 """
@@ -28,6 +28,7 @@ class Terminated(BaseException):
     """Raised in the main thread on SIGTERM, so ``finally`` blocks (temporary files) run."""
 
 _EPILOG = """examples:
+  kinepose warmup                       compile the numba kernels once, after installing
   kinepose demo                         fit the paper's synthetic protocol, print accuracy, speed
   kinepose formats                                list keypoint formats (and their axes / units)
   kinepose fit pose.npy --format h36m17 --out motion.bvh
@@ -60,6 +61,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
              "kinepose_torch.cli.view:add_view_arguments"),
     "report": ("write one self-contained offline HTML report of a fit",
                "kinepose_torch.cli.view:add_report_arguments"),
+    "warmup": ("compile and cache the numba kernels once after installing (later runs load "
+               "them)", "kinepose_torch.cli.warmup:add_warmup_arguments"),
 }
 
 #: commands whose arguments include their own ``--quiet``
@@ -187,8 +190,10 @@ def main(argv: list[str] | None = None) -> int:
     debug = bool(os.environ.get("KINEPOSE_DEBUG"))
     try:
         with _sigterm_raises(), quiet(bool(getattr(args, "quiet", False))):
-            if args.command == "demo":
-                return demo(args)
+            from .warmup import first_run, run_warmup_command
+
+            if args.command == "warmup":
+                return run_warmup_command(args)
             if args.command == "sweep":
                 from .sweep import run_sweep_command
 
@@ -197,9 +202,13 @@ def main(argv: list[str] | None = None) -> int:
                 from .view import report_command, view_command
 
                 return (view_command if args.command == "view" else report_command)(args)
-            from .fit import run_command
+            one_file = not os.path.isdir(str(getattr(args, "input", "")))
+            with first_run(args.command, background=one_file):
+                if args.command == "demo":
+                    return demo(args)
+                from .fit import run_command
 
-            return run_command(args)
+                return run_command(args)
     except KeyboardInterrupt:
         print(f"{cmd}: interrupted", file=sys.stderr)
         return 130

@@ -15,7 +15,24 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["forward_kinematics", "tree_levels"]
+__all__ = ["forward_kinematics", "tree_levels", "broadcast_shape"]
+
+
+def broadcast_shape(*shapes: tuple[int, ...] | torch.Size) -> torch.Size:
+    """The broadcast of ``shapes`` (numpy rules), in pure Python: ``torch.broadcast_shapes``
+    imports ``torch._refs`` and sympy on its first call (about a second of start-up).
+
+    Raises:
+        ValueError: shapes that do not broadcast.
+    """
+    out: list[int] = []
+    for dims in zip(*(tuple(reversed(tuple(s))) + (1,) * (max(map(len, shapes)) - len(s))
+                      for s in shapes), strict=True):
+        sizes = {d for d in dims if d != 1}
+        if len(sizes) > 1:
+            raise ValueError(f"shapes {[tuple(s) for s in shapes]} do not broadcast")
+        out.append(sizes.pop() if sizes else 1)
+    return torch.Size(reversed(out))
 
 
 def tree_levels(parents: list[int]) -> tuple[list[int], list[tuple[int, int]], list[int]]:
@@ -71,7 +88,7 @@ def forward_kinematics(
     rot = local_rotations.index_select(-3, order)
     a = rest_local_rotations.index_select(0, order).to(rot) @ rot  # L_j @ R_j
     off = rest_offsets.index_select(-2, order).to(rot)
-    batch = torch.broadcast_shapes(rot.shape[:-3], off.shape[:-2])
+    batch = broadcast_shape(rot.shape[:-3], off.shape[:-2])
     g = a[..., 0:1, :, :].expand(batch + (1, 3, 3))
     if root_position is None:
         p = off[..., 0:1, :].expand(batch + (1, 3))

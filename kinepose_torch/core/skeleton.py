@@ -22,7 +22,7 @@ import torch
 from torch import nn
 
 from .config import SkeletonConfig, load_skeleton_config
-from .fk import forward_kinematics, tree_levels
+from .fk import broadcast_shape, forward_kinematics, tree_levels
 from .rotations import euler_to_rotmat, rotvec_to_rotmat
 
 __all__ = ["Skeleton", "FKOutput", "EulerGroup", "load_skeleton", "clamp_box"]
@@ -360,8 +360,8 @@ class Skeleton(nn.Module):
             batch = tuple(local_rotations.shape[:-3])
             ok = torch.is_tensor(root_position) and root_position.shape[-1:] == (3,)
             try:
-                ok = ok and torch.broadcast_shapes(root_position.shape[:-1], batch) == batch
-            except RuntimeError:
+                ok = ok and broadcast_shape(root_position.shape[:-1], batch) == batch
+            except ValueError:
                 ok = False
             if not ok:
                 got = tuple(getattr(root_position, "shape", ()))

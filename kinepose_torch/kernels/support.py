@@ -14,8 +14,8 @@ import importlib
 import importlib.util
 from collections.abc import Iterator
 
-__all__ = ["BACKENDS", "KERNEL_PARTS", "KERNEL_MODULES", "check_backend", "numba_available",
-           "kernels_enabled", "use_numba", "switched_off"]
+__all__ = ["BACKENDS", "KERNEL_PARTS", "KERNEL_MODULES", "ENTRY_KERNELS", "check_backend",
+           "numba_available", "kernels_enabled", "kernels_cached", "use_numba", "switched_off"]
 
 #: The values of every ``backend=`` option: ``"auto"`` (numba where it applies, else torch),
 #: ``"torch"`` (the reference implementation) or ``"numba"`` (the kernels, or an error).
@@ -30,6 +30,13 @@ KERNEL_MODULES: tuple[str, ...] = tuple(
     f"kinepose_torch.kernels.{m}" for m in ("jit", "rotations", "frames", "inputs",
                                             "analytic_init", "lm_frame", "lm_temporal",
                                             "lm_loop"))
+
+#: The kernels called from Python (module, function): each compiles, with what it calls, into
+#: one entry of numba's on-disk cache.
+ENTRY_KERNELS: tuple[tuple[str, str], ...] = (
+    ("frames", "fk_frames"), ("frames", "frame_losses"), ("frames", "temporal_energy"),
+    ("frames", "keypoint_directions"), ("inputs", "normalize"), ("analytic_init", "init_frames"),
+    ("lm_loop", "solve_all"))
 
 _STATE: dict[str, bool] = {}
 _OFF: set[str] = set()
@@ -51,6 +58,22 @@ def numba_available() -> bool:
             announce_compile(KERNEL_MODULES)
         _STATE["numba"] = ok
     return _STATE["numba"]
+
+
+def kernels_cached() -> bool:
+    """Whether numba's on-disk cache holds every entry kernel for this source (a fit then
+    loads them in about a second; else the first fit compiles them, about a minute). True
+    without numba (nothing to compile)."""
+    if not numba_available():
+        return True
+    for module, name in ENTRY_KERNELS:
+        dispatcher = getattr(importlib.import_module(f"kinepose_torch.kernels.{module}"), name)
+        try:  # numba's cache index: empty when missing or stale (the source changed)
+            if not dispatcher._cache._cache_file._load_index():
+                return False
+        except Exception:  # another numba layout: assume cached, say nothing
+            continue
+    return True
 
 
 def kernels_enabled(part: str) -> bool:
