@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 HEAVY = ("scipy", "matplotlib", "lightning", "pytorch_lightning", "pytorch_kinematics", "optuna",
-         "jsonargparse", "roma", "numba", "opensim", "viser", "bpy")
+         "jsonargparse", "roma", "numba", "opensim", "viser", "bpy", "pygltflib")
 
 
 def test_import_loads_no_heavy_modules():

@@ -6,7 +6,6 @@ frame number into the slider's field redraws the skeleton at that frame."""
 from __future__ import annotations
 
 import math
-import os
 import time
 
 import numpy as np
@@ -19,6 +18,15 @@ pytest.importorskip("viser")
 from kinepose_torch.viz.viewer import MotionViewer, error_rgb  # noqa: E402
 
 needs_browser = pytest.mark.skipif(find_chromium() is None, reason="no chromium installed")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """One headless chromium for the module (its shader cache makes the second page quick)."""
+    if find_chromium() is None:
+        pytest.skip("no chromium installed")
+    with Browser(width=1280, height=800, local_only=True) as b:
+        yield b
 
 
 def free_port() -> int:
@@ -85,11 +93,22 @@ def project(viewer, p, width, height):
 
 
 def dark_near(img, xy, radius=7, level=90):
+    """A dark (joint sphere, plain colouring) pixel within ``radius`` of ``xy``."""
     h, w = img.shape[:2]
     x, y = int(round(xy[0])), int(round(xy[1]))
     patch = img[max(0, y - radius):min(h, y + radius + 1),
-                max(0, x - radius):min(w, x + radius + 1)]
+                max(0, x - radius):min(w, x + radius + 1)].astype(int)
     return bool(patch.size and (patch.max(-1) < level).any())
+
+
+def coloured_near(img, xy, radius=7):
+    """A dark or saturated (skeleton, any colouring) pixel within ``radius`` of ``xy``."""
+    h, w = img.shape[:2]
+    x, y = int(round(xy[0])), int(round(xy[1]))
+    patch = img[max(0, y - radius):min(h, y + radius + 1),
+                max(0, x - radius):min(w, x + radius + 1)].astype(int)
+    return bool(patch.size and ((patch.max(-1) < 90)
+                                | (patch.max(-1) - patch.min(-1) > 80)).any())
 
 
 def scene_canvas(browser) -> list[float]:
@@ -101,25 +120,25 @@ def scene_canvas(browser) -> list[float]:
         " : null; })()", timeout=60)
 
 
-def wait_for_joints(browser, viewer, frame, box, timeout=60.0, shot_path=None):
-    """Screenshot until every joint of ``frame`` is drawn (dark sphere pixels) where the
-    camera projects it; returns the last screenshot and the projections."""
+def wait_for_joints(browser, viewer, frame, box, timeout=60.0, shot_path=None, test=dark_near):
+    """Screenshot until every joint of ``frame`` is drawn (``test``: dark sphere pixels) where
+    the camera projects it; returns the last screenshot, the projections and the hits."""
     xy = project(viewer, viewer.views[0].positions[frame] + viewer.offset(0), box[2], box[3])
     xy = xy + np.array(box[:2])
     deadline = time.monotonic() + timeout
     while True:
         img = browser.screenshot(shot_path)
-        hits = [dark_near(img, p) for p in xy]
+        hits = [test(img, p) for p in xy]
         if all(hits) or time.monotonic() > deadline:
             return img, xy, hits
         time.sleep(0.5)
 
 
-@needs_browser
-def test_viewer_page_draws_and_slider_moves(viewer):
+def test_viewer_page_draws_and_slider_moves(viewer, browser):
     view = viewer.views[0]
     viewer.show_keypoints.value = False  # they sit on the joints here (keypoints = FK)
-    with Browser(width=1280, height=800, local_only=True) as b:
+    b = browser
+    if True:
         b.goto(viewer.url)
         box = scene_canvas(b)
         img, xy, hits = wait_for_joints(b, viewer, 0, box)
@@ -144,8 +163,7 @@ def test_viewer_page_draws_and_slider_moves(viewer):
         assert sum(dark_near(img30, xy[j], radius=3) for j in moved) <= len(moved) // 3
 
 
-@needs_browser
-def test_viewer_of_the_shared_clip(tmp_path):
+def test_viewer_of_the_shared_clip(tmp_path, browser):
     """Default vs the paper's temporal weighting side by side (the README's screenshot)."""
     a = shared_clip_view(150)
     b_ = shared_clip_view(150, temporal="paper")
@@ -156,15 +174,14 @@ def test_viewer_of_the_shared_clip(tmp_path):
         v.colour_by.value = "link error"
         v.select_joint(0, "KneeR")
         assert "**KneeR**" in v.joint_info.content and "KneeR.y" in v.joint_info.content
-        with Browser(width=1280, height=800, local_only=True) as br:
-            br.goto(v.url)
-            box = scene_canvas(br)
-            time.sleep(12 if not os.environ.get("CI") else 15)  # the scene fades in
-            br.eval("document.querySelectorAll('.mantine-Notification-root button')"
-                    ".forEach(b => b.click()); true")  # "software WebGL" notice of headless
-            time.sleep(1)
-            img = br.screenshot(doc_image(tmp_path, "viewer.png"))
-            xy = project(v, a.positions[100], box[2], box[3]) + np.array(box[:2])
-            assert img.shape[0] > 100 and np.isfinite(xy).all()
+        br = browser
+        br.goto(v.url)
+        box = scene_canvas(br)
+        img, xy, hits = wait_for_joints(br, v, 100, box, test=coloured_near)
+        assert all(hits), [a.joint_names[j] for j, h in enumerate(hits) if not h]
+        br.eval("document.querySelectorAll('.mantine-Notification-root button')"
+                ".forEach(b => b.click()); true")  # "software WebGL" notice of headless
+        time.sleep(1.5)  # the scene's fade-in ends
+        br.screenshot(doc_image(tmp_path, "viewer.png"))
     finally:
         v.close()

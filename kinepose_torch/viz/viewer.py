@@ -52,10 +52,13 @@ class MotionViewer:
         port: Port (default 8080; viser takes the next free one if taken).
         spacing: Sideways shift between motions, metres (default from their widths).
         speed: Initial playback speed (1 = real time).
+        environment: viser's image-based (HDRI) lighting and shadows; off by default: the
+            skeleton reads as well without, and the first picture comes about 4 times sooner
+            where the browser renders WebGL in software (measured in docs/viewer.md).
     """
 
     def __init__(self, views: Sequence[MotionView], host: str = "127.0.0.1", port: int = 8080,
-                 spacing: float | None = None, speed: float = 1.0):
+                 spacing: float | None = None, speed: float = 1.0, environment: bool = False):
         try:
             import viser
         except ImportError:
@@ -76,6 +79,9 @@ class MotionViewer:
         self.server = viser.ViserServer(host=host, port=port, label="kinepose", verbose=False)
         self.server.gui.configure_theme(show_share_button=False, control_width="medium")
         self.server.scene.set_up_direction("+z")
+        if not environment:
+            self.server.scene.configure_environment_map(hdri=None)
+            self.server.scene.configure_default_lights(cast_shadow=False)
         self._build_scene()
         self._build_gui(speed)
         self.set_frame(0)
