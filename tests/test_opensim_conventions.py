@@ -135,3 +135,34 @@ def test_knees_bend_the_right_way_on_laiuhlrich(tmp_path, feet):
     assert ankle[0] < knee[0]  # the foot swings backward
     bent_l, _, _ = knee_flexion(1, "l")
     assert bent_l - knee_flexion(0, "l")[0] == pytest.approx(np.degrees(0.5), abs=4.0)
+
+
+def test_opensim_ik_takes_our_trc_with_our_osim(tmp_path):
+    """``--out joints.trc`` + the ``.osim`` beside the ``.mot``: OpenSim's own IK tool runs
+    on them and lands on our coordinates."""
+    osim = pytest.importorskip("opensim")
+    osim.Logger.setLevelString("error")
+    from kinepose_torch.io.opensim_markers import write_trc
+
+    sk = load_skeleton("kinepose19_feet", dtype=torch.float64)
+    p = _pose(sk, **{"KneeR.y": 0.9, "HipR.x": -0.5, "AnkleR.z": 0.2})
+    root = torch.tensor([[0.0, 0.0, 0.95], [0.1, 0.0, 0.95]], dtype=torch.float64)
+    mot = tmp_path / "m.mot"
+    model_path = write_opensim(mot, sk, fps=10, params=p, root_positions=root,
+                               markers={n: n for n in sk.joint_names})
+    trc = tmp_path / "m.trc"
+    write_trc(trc, sk(p, root_position=root).positions, sk.joint_names, fps=10)
+    model = osim.Model(str(model_path))  # kept alive while the tool runs
+    model.initSystem()
+    ik = osim.InverseKinematicsTool()
+    ik.setModel(model)
+    ik.setMarkerDataFileName(str(trc))
+    ik.setStartTime(0.0)
+    ik.setEndTime(0.1)
+    ik.setOutputMotionFileName(str(tmp_path / "ik.mot"))
+    assert ik.run()
+    _, cols, ours = read_mot(mot)
+    _, ik_cols, theirs = read_mot(tmp_path / "ik.mot")
+    for c, tol in (("knee_angle_r", 3.0), ("hip_flexion_r", 3.0), ("ankle_angle_r", 3.0),
+                   ("pelvis_tx", 0.01)):  # degrees; metres (IK's own accuracy, not ours)
+        assert theirs[:, ik_cols.index(c)] == pytest.approx(ours[:, cols.index(c)], abs=tol)
