@@ -52,10 +52,6 @@ def numba_available() -> bool:
                     importlib.import_module(module)
             except Exception:  # a broken numba install: keep the torch paths
                 ok = False
-        if ok:  # say so before a first run's compilation (message hook, once)
-            from .first_run import announce_compile
-
-            announce_compile(KERNEL_MODULES)
         _STATE["numba"] = ok
     return _STATE["numba"]
 
