@@ -24,6 +24,7 @@ import torch
 
 import kinepose_torch as kp
 from kinepose_torch.eval.synthetic import generate_sequences
+from kinepose_torch.ik.options import LayerOptions
 
 try:
     from common import PeakMemory, config_parser, machine_line, md_table, write_json, write_text
@@ -84,7 +85,7 @@ def gradient_errors(seeds: int) -> list[dict]:
              ("none", dict(backward="none"))]
     rows = []
     for name, kw in modes:
-        layer = kp.KinePoseLayer(sk, **kw)
+        layer = kp.KinePoseLayer(sk, LayerOptions(**kw))
         errs = []
         for s in range(seeds):
             g = torch.Generator().manual_seed(s)
@@ -132,7 +133,7 @@ def main(argv: list[str] | None = None) -> dict:
     for frames in [int(f) for f in str(args.frames).split(",") if f]:
         pts = clip(sk, frames, torch.float32, dev)
         for name, kw in variants:
-            layer = kp.KinePoseLayer(sk, num_threads=args.threads, **kw)
+            layer = kp.KinePoseLayer(sk, LayerOptions(num_threads=args.threads, **kw))
             r = time_layer(layer, pts, args.repeat)
             r.update(frames=frames, backward=name)
             timing.append(r)

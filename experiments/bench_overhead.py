@@ -49,6 +49,7 @@ from common import machine_info, machine_line, md_table, write_json  # noqa: E40
 
 import kinepose_torch as kp  # noqa: E402
 from kinepose_torch.eval.synthetic import generate_sequences  # noqa: E402
+from kinepose_torch.ik.options import StreamOptions  # noqa: E402
 
 REAL_CLIP = Path(__file__).resolve().parents[2] / "shared" / "data" / "videopose3d_h36m17.npy"
 
@@ -150,11 +151,7 @@ def stream(skeleton, pts, frames: int, log) -> list[dict]:
     rows = []
     for root in ("relative", "vector"):
         for lag in (0, 2, 5):
-            try:
-                kw = {} if root == "relative" else {"root_temporal": root}
-                st = kp.KinePoseStream(skeleton, lag=lag, **kw)
-            except TypeError:  # a tree whose stream has no root_temporal option
-                continue
+            st = kp.KinePoseStream(skeleton, StreamOptions(lag=lag, root_temporal=root))
             st.step(pts[0])  # warm-up
             st.reset()
             times, cpu = [], []

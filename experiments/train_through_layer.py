@@ -25,6 +25,7 @@ from torch import nn
 import kinepose_torch as kp
 from kinepose_torch.eval.metrics import mpjas
 from kinepose_torch.eval.synthetic import generate_sequences
+from kinepose_torch.ik.options import LayerOptions
 
 try:
     from common import config_parser, machine_line, md_table, write_json, write_text
@@ -113,7 +114,7 @@ def main(argv: list[str] | None = None) -> dict:
     sk = kp.load_skeleton("kinepose19", dtype=torch.float32)
     train_clean, train_noisy = make_data(sk, args.noise, args.seed, args.train_per_speed)
     test_clean, test_noisy = make_data(sk, args.noise, args.seed + 1, per_speed=2)  # 12 clips
-    layer = kp.KinePoseLayer(sk, mode="frame", max_iter=50)
+    layer = kp.KinePoseLayer(sk, LayerOptions(mode="frame", max_iter=50))
 
     def evaluate(model: Refiner | None) -> tuple[float, float]:
         with torch.no_grad():

@@ -24,6 +24,13 @@ if TYPE_CHECKING:
         load_skeleton_config,
         parse_skeleton_config,
     )
+    from .core.errors import (
+        ConfigError,
+        FormatError,
+        InputError,
+        KinePoseError,
+        OptionsError,
+    )
     from .core.skeleton import FKOutput, Skeleton, load_skeleton
     from .eval.metrics import mpjas
     from .eval.synthetic import generate_sequences, paper_sequences
@@ -41,7 +48,7 @@ if TYPE_CHECKING:
     )
     from .ik.options import MODES, FitOptions, LBFGSOptions, LMOptions, SLSQPOptions
     from .ik.problem import IKProblem, build_problem
-    from .ik.result import FitResult, SolverOutput, SolverResult, StopReason
+    from .ik.result import FitResult, SolverResult, StopReason
     from .ik.solvers import METHODS, get_solver
     from .ik.stream import KinePoseStream, StreamResult
     from .ik.threads import torch_threads
@@ -72,6 +79,11 @@ __version__ = "0.1.0"
 
 #: public name -> the module that defines it (imported on first access)
 _EXPORTS: dict[str, str] = {
+    "KinePoseError": ".core.errors",
+    "InputError": ".core.errors",
+    "FormatError": ".core.errors",
+    "ConfigError": ".core.errors",
+    "OptionsError": ".core.errors",
     "JointConfig": ".core.config",
     "SkeletonConfig": ".core.config",
     "load_skeleton_config": ".core.config",
@@ -104,7 +116,6 @@ _EXPORTS: dict[str, str] = {
     "direction_loss": ".ik.objective",
     "temporal_energy": ".ik.objective",
     "IKProblem": ".ik.problem",
-    "SolverOutput": ".ik.result",
     "build_problem": ".ik.problem",
     "problem_loss": ".ik.objective",
     "to_skeleton_frame": ".keypoints.reference_frames",
@@ -137,6 +148,11 @@ _SUBPACKAGES = ("core", "eval", "ik", "io", "keypoints", "kernels", "pipeline", 
                 "lightning")
 
 __all__ = [
+    "KinePoseError",
+    "InputError",
+    "FormatError",
+    "ConfigError",
+    "OptionsError",
     "JointConfig",
     "SkeletonConfig",
     "load_skeleton_config",
@@ -169,7 +185,6 @@ __all__ = [
     "direction_loss",
     "temporal_energy",
     "IKProblem",
-    "SolverOutput",
     "build_problem",
     "problem_loss",
     "to_skeleton_frame",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -124,7 +125,8 @@ def test_repair_keeps_the_solve_with_fewest_far_jumps(sk64):
     p[..., sk64.param_names.index("ElbowR.z")] = 1.0
     kp, _ = _keypoints(sk64, p)
     prob = build_problem(sk64, kp, sk64.target_indices(list(NAMES)))
-    prob.temporal_weights = torch.ones(2, 3, sk64.num_joints, dtype=F64)  # per joint
+    prob = dataclasses.replace(  # per joint
+        prob, temporal_weights=torch.ones(2, 3, sk64.num_joints, dtype=F64))
     bad = p.clone()
     bad[:, 2, sk64.param_names.index("ShoulderR.z")] = -2.0  # both sequences flip in frame 2
     seen = []

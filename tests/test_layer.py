@@ -8,6 +8,7 @@ import torch
 from kinepose_torch import KinePoseLayer, Skeleton, load_skeleton, parse_skeleton_config
 from kinepose_torch.eval.synthetic import generate_sequences
 from kinepose_torch.ik.implicit import free_mask
+from kinepose_torch.ik.options import LayerOptions
 
 F64 = torch.float64
 NAMES = ["base", "a", "b", "tip", "side"]
@@ -129,8 +130,8 @@ def test_gauss_newton_hessian_is_not_enough_on_noisy_input(kp19_noisy):
     """The measurement behind hessian="exact": Gauss-Newton drops sum r Hess(r), which is
     not small when the residual is not (1 cm noise: ~5 degrees per link)."""
     sk, pts = kp19_noisy
-    exact = fd_check(KinePoseLayer(sk, hessian="exact"), pts, seed=0)
-    gn = fd_check(KinePoseLayer(sk, hessian="gauss-newton"), pts, seed=0)
+    exact = fd_check(KinePoseLayer(sk, LayerOptions(hessian="exact")), pts, seed=0)
+    gn = fd_check(KinePoseLayer(sk, LayerOptions(hessian="gauss-newton")), pts, seed=0)
     assert exact < 1e-6 and gn > 1e-3
 
 
@@ -140,7 +141,7 @@ def test_unroll_tends_to_implicit_and_none_detaches(chain):
     for name, kw in [("implicit", {}), ("unroll1", dict(backward="unroll", unroll_steps=1)),
                      ("unroll20", dict(backward="unroll", unroll_steps=20))]:
         x = pts.clone().requires_grad_()
-        res = KinePoseLayer(chain, keypoint_format=NAMES, **kw)(x)
+        res = KinePoseLayer(chain, LayerOptions(**kw), keypoint_format=NAMES)(x)
         res.params.sum().backward()
         grads[name] = x.grad
     err = {k: float((grads[k] - grads["implicit"]).norm() / grads["implicit"].norm())
@@ -218,7 +219,9 @@ def test_bad_options_and_inputs(chain):
     with pytest.raises(ValueError, match="backward"):
         KinePoseLayer(chain, backward="adjoint")
     with pytest.raises(ValueError, match="hessian"):
-        KinePoseLayer(chain, hessian="bfgs")
+        KinePoseLayer(chain, LayerOptions(hessian="bfgs"))
+    with pytest.raises(ValueError, match="unknown option"):
+        LayerOptions.from_kwargs(hesian="exact")
     layer = KinePoseLayer(chain, keypoint_format=NAMES)
     with pytest.raises(ValueError, match="points"):
         layer(torch.zeros(4, 5, 2, dtype=F64))

@@ -13,7 +13,7 @@ from kinepose_torch.ik.objective import (
     problem_loss,
 )
 from kinepose_torch.ik.problem import build_problem
-from kinepose_torch.ik.solvers.lbfgs import _Objective, solve_lbfgs, take_problems
+from kinepose_torch.ik.solvers.lbfgs import _Objective, solve_lbfgs
 from kinepose_torch.ik.solvers.lbfgs_smooth import BlockPreconditioner
 from kinepose_torch.ik.solvers.slsqp import solve_slsqp
 from tests.solver_cases import in_box, make_problem, mpjas
@@ -100,7 +100,7 @@ def test_problems_are_independent(sk, threads):
     bad[1] = float("nan")
     mates = dataclasses.replace(pr, target_local=bad)
     keep = torch.tensor([0, 2])
-    alone = take_problems(pr, keep)
+    alone = pr.select(keep)
     with torch_threads(threads):
         # evaluations: equal to float64 rounding whatever the batch
         obj_all, obj_sub = _Objective(mates, 1.0, False, 1.0), _Objective(alone, 1.0, False, 1.0)

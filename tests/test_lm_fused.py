@@ -4,6 +4,7 @@ Euler orders, rotated rest frames, shared DOF groups, missing keypoints)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -50,7 +51,7 @@ def _same(problem, **opts):
     differences): fused == torch. Returns the default's pair."""
     out = None
     for root in ("vector", "relative"):
-        problem.root_temporal = root
+        problem = dataclasses.replace(problem, root_temporal=root)
         ref = solve_lm(problem, backend="torch", **opts)
         fus = solve_lm(problem, backend="numba", **opts)
         torch.testing.assert_close(fus.params, ref.params, rtol=0, atol=1e-9)
@@ -82,9 +83,10 @@ def test_temporal_and_stitched_match_reference(sk64):
     assert torch.equal(ref.iterations, fus.iterations)
     assert torch.equal(ref.converged, fus.converged)
     _same(problem, huber=0.0, robust_iter=None, max_iter=12)
-    problem.temporal_weights = 0.5 + torch.rand(3, 5, sk64.num_joints, generator=gen,
-                                                dtype=F64)  # per step and joint
-    problem.robust_eps = 0.02 * torch.rand(3, 19, generator=gen, dtype=F64)  # per vector
+    problem = dataclasses.replace(  # per step and joint, per vector
+        problem, temporal_weights=0.5 + torch.rand(3, 5, sk64.num_joints, generator=gen,
+                                                   dtype=F64),
+        robust_eps=0.02 * torch.rand(3, 19, generator=gen, dtype=F64))
     _same(problem)
     _same(problem, huber=0.0)
     one = _problem(sk64, gt[:, :1], init[:, :1], lam=0.5, previous=prev)  # stitch only
@@ -105,10 +107,10 @@ def test_soft_rom_and_root_near_pi_match_reference(sk64):
     wide[..., 3:] = wide[..., 3:] * 1.6  # some DOFs past their ROM: the soft term is active
     init = gt + 0.1 * (2 * torch.rand(gt.shape, generator=gen, dtype=F64) - 1)
     problem = _problem(sk64, wide, init, lam=0.4, noise=0.005, gen=gen)
-    problem.soft_rom = 0.2
+    problem = dataclasses.replace(problem, soft_rom=0.2)
     _same(problem)
     frames = _problem(sk64, wide, init)
-    frames.soft_rom = 0.5
+    frames = dataclasses.replace(frames, soft_rom=0.5)
     _same(frames)
     _same(frames, robust=0)
 

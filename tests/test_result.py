@@ -65,7 +65,7 @@ def test_solver_result_defaults_and_labels():
                        iterations=torch.zeros(2, dtype=torch.long),
                        converged=torch.tensor([True, False]))
     assert out.stop_reason == ["converged", "max_iter"]
-    assert kp.SolverOutput is SolverResult
+    assert not hasattr(kp, "SolverOutput")  # the former alias is gone (0.x)
     assert stop_reasons(torch.tensor(int(StopReason.MAX_DAMPING))) == "max_damping"
     assert str(StopReason.FAILED) == "failed"
     with pytest.raises(dataclasses.FrozenInstanceError):

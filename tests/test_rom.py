@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -121,7 +122,7 @@ def test_soft_rom_goes_past_the_wall_and_reports_it(paper):
     ph = solve_lm(hard, max_iter=40).params
     assert float(ph[0, 0, e]) == pytest.approx(0.0, abs=1e-9)  # on the wall
     soft = build_problem(paper, kp, tg)
-    soft.soft_rom = 0.01
+    soft = dataclasses.replace(soft, soft_rom=0.01)
     ps = solve_lm(soft, max_iter=40).params
     assert -0.3 - 1e-3 < float(ps[0, 0, e]) < -0.2  # most of the way to the data
     report = rom_report(ps, paper)
@@ -130,11 +131,11 @@ def test_soft_rom_goes_past_the_wall_and_reports_it(paper):
     assert report[0]["max_above"] == 0.0
     assert rom_report(ph, paper) == []
     stiff = build_problem(paper, kp, tg)
-    stiff.soft_rom = 1e4
+    stiff = dataclasses.replace(stiff, soft_rom=1e4)
     pk = solve_lm(stiff, max_iter=40).params
     assert -0.01 < float(pk[0, 0, e]) <= 0.0  # a stiff penalty acts as the wall
     wide = build_problem(paper, kp, tg)
-    wide.soft_rom, wide.soft_rom_margin = 0.01, 0.1
+    wide = dataclasses.replace(wide, soft_rom=0.01, soft_rom_margin=0.1)
     assert float(solve_lm(wide, max_iter=40).params[0, 0, e]) == pytest.approx(-0.1, abs=1e-9)
 
 
@@ -148,17 +149,18 @@ def test_soft_rom_in_objective_and_normal_equations(paper):
     assert torch.allclose(ex[0, :, e], torch.tensor([-0.2, 0.0, 0.2], dtype=F64))
     base = lm_normal_equations(prob, x)
     l0 = problem_loss(prob, x)
-    prob.soft_rom = 2.0
+    prob = dataclasses.replace(prob, soft_rom=2.0)
     soft = lm_normal_equations(prob, x)
     # no temporal term: three one-frame problems, each with the full weight
     assert torch.allclose(soft.cost - base.cost, 2.0 * ex[0, :, e] ** 2)
     g = (soft.gradient - base.gradient).reshape(3, -1)
     assert torch.allclose(g[:, e], 2.0 * ex[0, :, e])
-    prob.temporal_weight = torch.tensor([0.1], dtype=F64)  # one 3-frame problem: / M
+    # one 3-frame problem: / M
+    prob = dataclasses.replace(prob, temporal_weight=torch.tensor([0.1], dtype=F64))
     b2 = lm_normal_equations(prob, x)
-    prob.soft_rom = 0.0
+    prob = dataclasses.replace(prob, soft_rom=0.0)
     assert float(b2.cost - lm_normal_equations(prob, x).cost) == pytest.approx(
         2.0 / 3 * 0.08, rel=1e-9)
-    prob.soft_rom, prob.temporal_weight = 2.0, torch.tensor([0.0], dtype=F64)
+    prob = dataclasses.replace(prob, soft_rom=2.0, temporal_weight=torch.tensor([0.0], dtype=F64))
     assert float(problem_loss(prob, x) - l0) == pytest.approx(2.0 * 0.08 / 3, rel=1e-9)
     assert float(prob.lower[e]) == pytest.approx(-math.pi / 4)

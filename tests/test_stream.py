@@ -9,6 +9,7 @@ import torch
 import kinepose_torch as kp
 from kinepose_torch.eval.metrics import mpjas
 from kinepose_torch.eval.synthetic import generate_sequences
+from kinepose_torch.ik.options import StreamOptions
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +73,7 @@ def test_bad_arguments(clip):
     with pytest.raises(ValueError, match="lag"):
         kp.KinePoseStream(sk, lag=-1)
     with pytest.raises(ValueError, match="window"):
-        kp.KinePoseStream(sk, lag=3, window=3)
+        kp.KinePoseStream(sk, StreamOptions(lag=3, window=3))
     with pytest.raises(ValueError, match="points"):
         kp.KinePoseStream(sk).step(torch.zeros(17, 2))
     with pytest.raises(ValueError, match="keypoint"):

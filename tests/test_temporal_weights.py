@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -205,25 +206,25 @@ def test_weights_strong_where_missing_weak_at_jumps(sk, clip):
 def test_lm_temporal_weights_ones_match_none_and_zero_frees_a_joint(sk, clip):
     kp = clip.keypoints[:1, :8]
     _, _, prob, _ = _dirs(sk, kp)
-    prob.temporal_weight = torch.tensor([2.0], dtype=F64)
+    prob = dataclasses.replace(prob, temporal_weight=torch.tensor([2.0], dtype=F64))
     a = solve_lm(prob, robust=0).params
-    prob.temporal_weights = torch.ones(1, 7, sk.num_joints, dtype=F64)
+    prob = dataclasses.replace(prob, temporal_weights=torch.ones(1, 7, sk.num_joints, dtype=F64))
     b = solve_lm(prob, robust=0).params
     assert torch.allclose(a, b, atol=1e-9)
-    prob.temporal_weights = torch.ones(1, 6, sk.num_joints, dtype=F64)
+    prob = dataclasses.replace(prob, temporal_weights=torch.ones(1, 6, sk.num_joints, dtype=F64))
     with pytest.raises(ValueError, match="temporal_weights"):
         solve_lm(prob)
 
 
 def test_lm_robust_eps_per_vector(sk, clip):
     _, _, prob, _ = _dirs(sk, clip.keypoints[:1, :6])
-    prob.temporal_weight = torch.tensor([0.5], dtype=F64)
-    prob.robust_eps = torch.full((1, 19), 1e-3, dtype=F64)
+    prob = dataclasses.replace(prob, temporal_weight=torch.tensor([0.5], dtype=F64))
+    prob = dataclasses.replace(prob, robust_eps=torch.full((1, 19), 1e-3, dtype=F64))
     a = solve_lm(prob, max_iter=4, robust_iter=2).params
-    prob.robust_eps = None
+    prob = dataclasses.replace(prob, robust_eps=None)
     b = solve_lm(prob, max_iter=4, robust_iter=2).params
     assert torch.allclose(a, b, atol=1e-9)  # = the scalar default
-    prob.robust_eps = torch.full((1, 18), 1e-3, dtype=F64)
+    prob = dataclasses.replace(prob, robust_eps=torch.full((1, 18), 1e-3, dtype=F64))
     with pytest.raises(ValueError, match="robust_eps"):
         solve_lm(prob)
 
@@ -237,12 +238,13 @@ def test_adaptive_weights_denoise_better_than_uniform(sk, clip):
     noisy = kp + 0.01 * torch.randn(kp.shape, generator=torch.Generator().manual_seed(2),
                                     dtype=F64)
     _, _, prob, _ = _dirs(sk, noisy)
-    prob.init = _init(sk, prob)
-    prob.temporal_weight = 0.5 * REFERENCE_SPEED / motion_scale(prob.target_local)
+    prob = dataclasses.replace(prob, init=_init(sk, prob))
+    prob = dataclasses.replace(
+        prob, temporal_weight=0.5 * REFERENCE_SPEED / motion_scale(prob.target_local))
     uniform = solve_lm(prob).params
     tw, s, noise = temporal_angle_weights(prob, prob.init, kappa=1.0, cap=100.0)
-    prob.temporal_weight = 0.5 * REFERENCE_SPEED / s
-    prob.temporal_weights, prob.robust_eps = tw, 4 * noise
+    prob = dataclasses.replace(prob, temporal_weight=0.5 * REFERENCE_SPEED / s)
+    prob = dataclasses.replace(prob, temporal_weights=tw, robust_eps=4 * noise)
     adaptive = solve_lm(prob).params
 
     def err(p):

@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .errors import ConfigError
+
 __all__ = ["JointConfig", "SkeletonConfig", "parse_skeleton_config", "config_dir", "resolve_config"]
 
 _AXES = ("x", "y", "z")
@@ -98,7 +100,7 @@ def resolve_config(name_or_path: str | Path, kind: str) -> Path:
     p = Path(name_or_path)
     if p.suffix in (".yaml", ".yml") or p.exists():
         if not p.is_file():
-            raise ValueError(f"{kind[:-1]} config file not found: {p}")
+            raise ConfigError(f"{kind[:-1]} config file not found: {p}")
         return p
     cand = config_dir() / kind / f"{name_or_path}.yaml"
     if not cand.is_file():
@@ -108,7 +110,7 @@ def resolve_config(name_or_path: str | Path, kind: str) -> Path:
         close = difflib.get_close_matches(str(name_or_path).lower(), known, n=1, cutoff=0.6)
         hint = f"did you mean {close[0]!r}? " if close else ""
         what = {"keypoints": "keypoint format", "skeletons": "skeleton"}.get(kind, kind[:-1])
-        raise ValueError(f"unknown {what} {name_or_path!r}; {hint}built-in: {known}")
+        raise ConfigError(f"unknown {what} {name_or_path!r}; {hint}built-in: {known}")
     return cand
 
 
@@ -116,9 +118,9 @@ def _vec3(value: Any, what: str) -> tuple[float, float, float]:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as e:
-        raise ValueError(f"{what} must be 3 numbers, got {value!r}") from e
+        raise ConfigError(f"{what} must be 3 numbers, got {value!r}") from e
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{what} must be 3 finite numbers, got {value!r}")
+        raise ConfigError(f"{what} must be 3 finite numbers, got {value!r}")
     return _triple(arr)
 
 
@@ -130,45 +132,45 @@ def _triple(row: Any) -> tuple[float, float, float]:
 
 def _parse_joint(raw: Any, index: int, default_euler: str) -> JointConfig:
     if not isinstance(raw, dict):
-        raise ValueError(f"joints[{index}] must be a mapping, got {type(raw).__name__}")
+        raise ConfigError(f"joints[{index}] must be a mapping, got {type(raw).__name__}")
     name = raw.get("name")
     if not isinstance(name, str) or not name:
-        raise ValueError(f"joints[{index}]: key 'name' missing or not a string")
+        raise ConfigError(f"joints[{index}]: key 'name' missing or not a string")
     where = f"joint {name!r}"
     unknown = set(raw) - _JOINT_KEYS
     if unknown:
-        raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; "
+        raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; "
                          f"allowed {sorted(_JOINT_KEYS)}")
     if "parent" not in raw:
-        raise ValueError(f"{where}: key 'parent' missing (use null for the root)")
+        raise ConfigError(f"{where}: key 'parent' missing (use null for the root)")
     if "position" not in raw:
-        raise ValueError(f"{where}: key 'position' missing")
+        raise ConfigError(f"{where}: key 'position' missing")
     parent = raw["parent"]
     if parent is not None and not isinstance(parent, str):
-        raise ValueError(f"{where}: key 'parent' must be a joint name or null")
+        raise ConfigError(f"{where}: key 'parent' must be a joint name or null")
     position = _vec3(raw["position"], f"{where}: key 'position'")
     try:
         axes = np.eye(3) if raw.get("axes") is None else np.asarray(raw["axes"], dtype=float)
     except (TypeError, ValueError):
         axes = np.full((0,), np.nan)  # reported just below, naming the joint
     if axes.shape != (3, 3) or not np.all(np.isfinite(axes)):
-        raise ValueError(f"{where}: key 'axes' must be a 3x3 list of numbers")
+        raise ConfigError(f"{where}: key 'axes' must be a 3x3 list of numbers")
     if not np.allclose(axes @ axes.T, np.eye(3), atol=1e-6) or np.linalg.det(axes) < 0:
-        raise ValueError(f"{where}: key 'axes' is not a right-handed orthonormal matrix")
+        raise ConfigError(f"{where}: key 'axes' is not a right-handed orthonormal matrix")
     jtype = raw.get("type", "root" if parent is None else "euler")
     if jtype not in _TYPES:
-        raise ValueError(f"{where}: key 'type' must be one of {_TYPES}, got {jtype!r}")
+        raise ConfigError(f"{where}: key 'type' must be one of {_TYPES}, got {jtype!r}")
     euler = raw.get("euler", default_euler)
     if (not isinstance(euler, str) or len(euler) != 3 or not (euler.islower() or euler.isupper())
             or sorted(euler.lower()) != ["x", "y", "z"]):
-        raise ValueError(f"{where}: key 'euler' must be a permutation of xyz (extrinsic) or "
+        raise ConfigError(f"{where}: key 'euler' must be a permutation of xyz (extrinsic) or "
                          f"XYZ (intrinsic), got {euler!r}")
     rom_raw = raw.get("rom") or {}
     if not isinstance(rom_raw, dict):
-        raise ValueError(f"{where}: key 'rom' must map axes x/y/z to [lo, hi]")
+        raise ConfigError(f"{where}: key 'rom' must map axes x/y/z to [lo, hi]")
     bad = set(rom_raw) - set(_AXES)
     if bad:
-        raise ValueError(f"{where}: key 'rom' has unknown axis {sorted(bad)}; use x, y, z")
+        raise ConfigError(f"{where}: key 'rom' has unknown axis {sorted(bad)}; use x, y, z")
     rom: list[tuple[float, float] | None] = []
     for a in _AXES:
         r = rom_raw.get(a)
@@ -178,17 +180,17 @@ def _parse_joint(raw: Any, index: int, default_euler: str) -> JointConfig:
         try:
             lo, hi = (float(v) for v in r)
         except (TypeError, ValueError) as e:
-            raise ValueError(f"{where}: key 'rom.{a}' must be [lo, hi], got {r!r}") from e
+            raise ConfigError(f"{where}: key 'rom.{a}' must be [lo, hi], got {r!r}") from e
         if not (math.isfinite(lo) and math.isfinite(hi)):
-            raise ValueError(f"{where}: key 'rom.{a}' must be finite")
+            raise ConfigError(f"{where}: key 'rom.{a}' must be finite")
         if lo > hi:
-            raise ValueError(f"{where}: key 'rom.{a}' has lo > hi ({lo} > {hi})")
+            raise ConfigError(f"{where}: key 'rom.{a}' has lo > hi ({lo} > {hi})")
         rom.append((lo, hi))
     if jtype != "euler" and any(r is not None for r in rom):
-        raise ValueError(f"{where}: key 'rom' given for a joint of type {jtype!r}")
+        raise ConfigError(f"{where}: key 'rom' given for a joint of type {jtype!r}")
     group = raw.get("dof_group")
     if group is not None and (not isinstance(group, str) or jtype != "euler"):
-        raise ValueError(f"{where}: key 'dof_group' must be a string on an euler joint")
+        raise ConfigError(f"{where}: key 'dof_group' must be a string on an euler joint")
     return JointConfig(name=name, parent=parent, position=position,
                        axes=(_triple(axes[0]), _triple(axes[1]), _triple(axes[2])),
                        type=jtype, euler=euler, rom=tuple(rom), dof_group=group)
@@ -198,16 +200,16 @@ def _parse_pairs(raw: Any, key: str, names: set[str]) -> tuple[tuple[str, str], 
     if raw is None:
         return ()
     if not isinstance(raw, list):
-        raise ValueError(f"key '{key}' must be a list of [from, to] joint pairs")
+        raise ConfigError(f"key '{key}' must be a list of [from, to] joint pairs")
     out = []
     for i, pair in enumerate(raw):
         if not (isinstance(pair, (list, tuple)) and len(pair) == 2):
-            raise ValueError(f"key '{key}[{i}]' must be [from, to], got {pair!r}")
+            raise ConfigError(f"key '{key}[{i}]' must be [from, to], got {pair!r}")
         for n in pair:
             if n not in names:
-                raise ValueError(f"key '{key}[{i}]': unknown joint {n!r}")
+                raise ConfigError(f"key '{key}[{i}]': unknown joint {n!r}")
         if pair[0] == pair[1]:
-            raise ValueError(f"key '{key}[{i}]': from and to are the same joint {pair[0]!r}")
+            raise ConfigError(f"key '{key}[{i}]': from and to are the same joint {pair[0]!r}")
         out.append((str(pair[0]), str(pair[1])))
     return tuple(out)
 
@@ -225,40 +227,41 @@ def parse_skeleton_config(data: Any, source: str = "<config>") -> SkeletonConfig
             DOF groups, unknown joints in targets or loss vectors.
     """
     if not isinstance(data, dict):
-        raise ValueError(f"{source}: a skeleton config must be a mapping")
+        raise ConfigError(f"{source}: a skeleton config must be a mapping")
     unknown = set(data) - _TOP_KEYS
     if unknown:
-        raise ValueError(f"{source}: unknown key(s) {sorted(unknown)}; allowed {sorted(_TOP_KEYS)}")
+        raise ConfigError(f"{source}: unknown key(s) {sorted(unknown)}; allowed "
+                          f"{sorted(_TOP_KEYS)}")
     if not data.get("joints"):
-        raise ValueError(f"{source}: key 'joints' missing or empty")
+        raise ConfigError(f"{source}: key 'joints' missing or empty")
     if not isinstance(data["joints"], list):
-        raise ValueError(f"{source}: key 'joints' must be a list")
+        raise ConfigError(f"{source}: key 'joints' must be a list")
     default_euler = data.get("euler", "xyz")
     try:
         joints = [_parse_joint(j, i, default_euler) for i, j in enumerate(data["joints"])]
     except ValueError as e:  # name the file too
-        raise ValueError(f"{source}: {e}") from None
+        raise ConfigError(f"{source}: {e}") from None
     seen: dict[str, int] = {}
     for i, j in enumerate(joints):
         if j.name in seen:
-            raise ValueError(f"{source}: joint {j.name!r} defined twice")
+            raise ConfigError(f"{source}: joint {j.name!r} defined twice")
         if j.parent is None:
             if i != 0:
-                raise ValueError(f"{source}: joint {j.name!r} has no parent but is not the "
+                raise ConfigError(f"{source}: joint {j.name!r} has no parent but is not the "
                                  "first joint (one root, listed first)")
         elif j.parent == j.name:
-            raise ValueError(f"{source}: joint {j.name!r}: key 'parent' is itself (cycle)")
+            raise ConfigError(f"{source}: joint {j.name!r}: key 'parent' is itself (cycle)")
         elif j.parent not in seen:
             later = {k.name for k in joints}
             why = "is listed after it (or forms a cycle)" if j.parent in later else "does not exist"
-            raise ValueError(f"{source}: joint {j.name!r}: key 'parent' {j.parent!r} {why}")
+            raise ConfigError(f"{source}: joint {j.name!r}: key 'parent' {j.parent!r} {why}")
         seen[j.name] = i
     if joints[0].parent is not None:
-        raise ValueError(f"{source}: the first joint {joints[0].name!r} must be the root "
+        raise ConfigError(f"{source}: the first joint {joints[0].name!r} must be the root "
                          "(parent: null)")
     for j in joints[1:]:
         if j.type == "root":
-            raise ValueError(f"{source}: joint {j.name!r}: type 'root' only for the first joint")
+            raise ConfigError(f"{source}: joint {j.name!r}: type 'root' only for the first joint")
     groups: dict[str, JointConfig] = {}
     for j in joints:
         if j.dof_group is None:
@@ -266,25 +269,25 @@ def parse_skeleton_config(data: Any, source: str = "<config>") -> SkeletonConfig
         first = groups.setdefault(j.dof_group, j)
         # shared angles are one set of parameters: a second ROM could not be honoured
         if first.rom != j.rom or first.euler != j.euler:
-            raise ValueError(f"{source}: joint {j.name!r}: key 'dof_group' {j.dof_group!r} "
+            raise ConfigError(f"{source}: joint {j.name!r}: key 'dof_group' {j.dof_group!r} "
                              f"needs the same 'rom' and 'euler' as {first.name!r}")
     names = set(seen)
     targets_raw = data.get("targets") or {}
     if not isinstance(targets_raw, dict):
-        raise ValueError(f"{source}: key 'targets' must map joint names to keypoint names")
+        raise ConfigError(f"{source}: key 'targets' must map joint names to keypoint names")
     for jn in targets_raw:
         if jn not in names:
-            raise ValueError(f"{source}: key 'targets': unknown joint {jn!r}")
+            raise ConfigError(f"{source}: key 'targets': unknown joint {jn!r}")
     lv = data.get("loss_vectors") or {}
     if not isinstance(lv, dict) or set(lv) - {"local", "global"}:
-        raise ValueError(f"{source}: key 'loss_vectors' must have only 'local' and 'global'")
+        raise ConfigError(f"{source}: key 'loss_vectors' must have only 'local' and 'global'")
     local_vectors = _parse_pairs(lv.get("local"), "loss_vectors.local", names)
     global_vectors = _parse_pairs(lv.get("global"), "loss_vectors.global", names)
     for key, vecs in (("local", local_vectors), ("global", global_vectors)):
         for a, b in vecs:
             for n in (a, b):
                 if targets_raw and n not in targets_raw:
-                    raise ValueError(f"{source}: key 'loss_vectors.{key}': joint {n!r} has no "
+                    raise ConfigError(f"{source}: key 'loss_vectors.{key}': joint {n!r} has no "
                                      "entry in 'targets'")
     return SkeletonConfig(name=str(data.get("name", "skeleton")), units=str(data.get("units", "m")),
                           joints=tuple(joints),
@@ -299,5 +302,5 @@ def load_skeleton_config(name_or_path: str | Path) -> SkeletonConfig:
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as e:
-        raise ValueError(f"{path}: not valid YAML: {e}") from e
+        raise ConfigError(f"{path}: not valid YAML: {e}") from e
     return parse_skeleton_config(data, source=str(path))

@@ -36,12 +36,15 @@ straight, leaves a small mixed derivative that the solve amplifies), see the REA
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 
 from ..core.rotations import rotvec_to_rotmat_smooth
 from ..core.skeleton import Skeleton
 from .fitter import REFERENCE_SPEED
 from .objective import motion_scale
+from .options import HESSIANS
 from .problem import IKProblem, build_problem
 from .solvers.blocktri import blocktri_solve
 from .solvers.lm.jacobian import root_jinv
@@ -50,7 +53,6 @@ from .solvers.lm.setup import LMSetup
 __all__ = ["SmoothObjective", "smooth_objective", "free_mask", "implicit_solve",
            "newton_polish", "default_ridge", "HESSIANS"]
 
-HESSIANS = ("exact", "gauss-newton")
 
 
 def default_ridge(dtype: torch.dtype) -> float:
@@ -220,10 +222,11 @@ def smooth_objective(skeleton: Skeleton, keypoints: torch.Tensor, targets: torch
             (``lambda * (pi / 200) / motion_scale(targets)``), differentiably.
     """
     prob = build_problem(skeleton, keypoints, targets, confidence, init=params.detach())
-    prob.root_temporal = "vector"  # f is quadratic in the parameter differences (see above)
+    # f is quadratic in the parameter differences (see above)
+    prob = dataclasses.replace(prob, root_temporal="vector")
     if temporal_weight > 0 and keypoints.shape[1] > 1:
-        prob.temporal_weight = temporal_weight * REFERENCE_SPEED / motion_scale(
-            prob.target_local)
+        prob = dataclasses.replace(prob, temporal_weight=temporal_weight * REFERENCE_SPEED
+                                   / motion_scale(prob.target_local))
     return SmoothObjective(prob)
 
 

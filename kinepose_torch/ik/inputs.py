@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ..core.errors import InputError
 from .fast_eval import numba_applies
 
 __all__ = ["prepare_points", "normalize_points", "prepare_confidence"]
@@ -39,17 +40,17 @@ def _as_tensor(x, name: str, default_dtype: torch.dtype) -> torch.Tensor:
     """``x`` as a float64 tensor (numpy input) or as is (float tensors), checked."""
     if isinstance(x, np.ndarray):
         if x.dtype == bool or np.iscomplexobj(x) or not np.issubdtype(x.dtype, np.number):
-            raise ValueError(f"{name}: expected a real numeric array, got dtype {x.dtype}")
+            raise InputError(f"{name}: expected a real numeric array, got dtype {x.dtype}")
         return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float64))
     if not torch.is_tensor(x):
-        raise ValueError(f"{name}: expected a tensor or array, got {type(x).__name__}")
+        raise InputError(f"{name}: expected a tensor or array, got {type(x).__name__}")
     if x.layout != torch.strided:
-        raise ValueError(f"{name}: sparse tensors ({x.layout}) are not supported; pass "
+        raise InputError(f"{name}: sparse tensors ({x.layout}) are not supported; pass "
                          f"{name}.to_dense() (missing keypoints as NaN, not as zeros)")
     if x.is_complex() or x.dtype == torch.bool:
-        raise ValueError(f"{name}: expected real numbers, got dtype {x.dtype}")
+        raise InputError(f"{name}: expected real numbers, got dtype {x.dtype}")
     if x.dtype in (torch.float16, torch.bfloat16):
-        raise ValueError(f"{name}: dtype {x.dtype} is not supported (the solvers need float32 "
+        raise InputError(f"{name}: dtype {x.dtype} is not supported (the solvers need float32 "
                          f"or float64); pass {name}.float()")
     if not x.is_floating_point():
         return x.to(default_dtype)
@@ -81,15 +82,15 @@ def prepare_points(points, dtype: torch.dtype
             from ..keypoints.layout import describe_shape
 
             hint = f": {describe_shape(tuple(x.shape[-3:]))}"
-        raise ValueError(f"points: expected shape (..., T, K, 3), e.g. (T, K, 3) or "
+        raise InputError(f"points: expected shape (..., T, K, 3), e.g. (T, K, 3) or "
                          f"(B, T, K, 3), got {tuple(x.shape)}{hint}")
     if x.numel() == 0:
-        raise ValueError(f"points: empty input of shape {tuple(x.shape)}")
+        raise InputError(f"points: empty input of shape {tuple(x.shape)}")
     lead = tuple(x.shape[:-3])
     x = x.reshape((-1,) + tuple(x.shape[-3:])).to(torch.float64)
     finite = torch.isfinite(x).all(-1, keepdim=True)
     if not bool(finite.any()):
-        raise ValueError("points: no finite keypoint (all NaN or inf)")
+        raise InputError("points: no finite keypoint (all NaN or inf)")
     return torch.where(finite, x, torch.full_like(x, float("nan"))), out_dtype, lead
 
 
@@ -113,7 +114,7 @@ def normalize_points(x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
 
         arr = np.array(x.detach().numpy(), dtype=np.float64, order="C")  # a copy
         if normalize(arr, _COINCIDENT, _FAR, _SCALE_EXP):
-            raise ValueError(_ALL_FLAT)
+            raise InputError(_ALL_FLAT)
         return torch.from_numpy(arr).to(dtype)
     n = x.shape[0]
     flat = x.reshape(n, -1, 3)
@@ -131,7 +132,7 @@ def normalize_points(x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
     within = (x - x.nanmean(dim=2, keepdim=True)).abs().nan_to_num(nan=0.0).amax(dim=(2, 3))
     flat_frame = within <= _COINCIDENT * rel  # (N, T)
     if bool(flat_frame.all()):
-        raise ValueError(_ALL_FLAT)
+        raise InputError(_ALL_FLAT)
     x = torch.where(flat_frame[..., None, None], torch.full_like(x, float("nan")), x)
     return x.to(dtype)
 
@@ -157,14 +158,14 @@ def prepare_confidence(confidence, points: torch.Tensor, lead: tuple[int, ...]
                                                               dtype=torch.float64)
     want = lead + tuple(points.shape[1:-1])
     if tuple(c.shape) != want:
-        raise ValueError(f"confidence: expected shape {want}, got {tuple(c.shape)}")
+        raise InputError(f"confidence: expected shape {want}, got {tuple(c.shape)}")
     c = c.reshape(points.shape[:-1])
     if bool((c < 0).any()) or bool(torch.isinf(c).any()):
-        raise ValueError("confidence: must be finite and >= 0 (NaN = unknown = 0), got values "
+        raise InputError("confidence: must be finite and >= 0 (NaN = unknown = 0), got values "
                          f"in [{float(c.nan_to_num(nan=0).min()):g}, "
                          f"{float(c.nan_to_num(nan=0).max()):g}]")
     c = c.nan_to_num(nan=0.0)
     observed = torch.isfinite(points).all(-1)
     if not bool(((c > 0) & observed).any()):
-        raise ValueError("confidence: zero (or NaN) for every observed keypoint; nothing to fit")
+        raise InputError("confidence: zero (or NaN) for every observed keypoint; nothing to fit")
     return c.to(points.dtype)

@@ -25,9 +25,8 @@ from torch.autograd.function import once_differentiable
 
 from ..core.skeleton import Skeleton
 from ..keypoints.formats import KeypointFormat
-from .fitter import DEFAULT_TEMPORAL_WEIGHT, KinePose
+from .fitter import KinePose
 from .implicit import (
-    HESSIANS,
     SmoothObjective,
     default_ridge,
     free_mask,
@@ -36,13 +35,12 @@ from .implicit import (
     smooth_objective,
 )
 from .objective import frame_losses, problem_loss
+from .options import BACKWARDS, LAYER_MODES, FitOptions, LayerOptions, LMOptions
 from .result import FitResult
 from .threads import torch_threads
 
 __all__ = ["KinePoseLayer", "BACKWARDS", "LAYER_MODES"]
 
-BACKWARDS = ("implicit", "unroll", "none")
-LAYER_MODES = ("frame", "sequence")
 
 
 class _Spec:
@@ -102,67 +100,37 @@ class KinePoseLayer(nn.Module):
     Args:
         skeleton: The chain (a submodule: its learnable offsets, if any, are this layer's
             parameters and get gradients through the fit).
+        options: :class:`~kinepose_torch.ik.options.LayerOptions` (mode, backward, lambda,
+            Hessian, LM tolerance and cap, ridge, Newton steps, start, threads).
         keypoint_format: Layout of the input keypoints (default: the skeleton's).
-        mode: ``"sequence"`` (the whole clip as one temporal problem; default) or
-            ``"frame"`` (every frame alone, no temporal term).
-        backward: ``"implicit"``, ``"unroll"`` or ``"none"`` (module doc).
-        temporal_weight: lambda (sequence mode), motion-scaled as in ``fit``; default
-            :data:`~kinepose_torch.ik.fitter.DEFAULT_TEMPORAL_WEIGHT` (0.5).
-        hessian: ``"exact"`` (default) or ``"gauss-newton"`` for the implicit backward.
-        unroll_steps: Gauss-Newton steps kept in the graph for ``backward="unroll"``.
-        tol: LM stopping tolerance (relative predicted decrease); default ``1e-10``, far
-            tighter than ``fit``'s 1e-6 (then ``newton_steps`` finish the job).
-        max_iter: LM iteration cap (default 200).
-        ridge: relative ridge of the backward solve (default :func:`.implicit.default_ridge`).
-        newton_steps: Newton steps after the LM (default 2 in float64, 1 in float32;
-            :func:`.implicit.newton_polish`):
-            the LM stops where cost differences drown in rounding (gradient ~ sqrt(eps));
-            a Newton step reaches the stationary point the implicit gradient needs. Its
-            Hessian is reused by the implicit backward.
-        init: ``"analytic"`` (default) or ``"rest"``, as in ``fit``.
-        num_threads: torch intra-op threads during the forward and the implicit backward
-            (restored afterwards; default 1 as in ``fit``, ``None`` keeps torch's).
+        mode, backward, temporal_weight: Override the fields of ``options``.
+    Raises:
+        OptionsError: an invalid option (a ``ValueError`` naming it).
     """
 
-    def __init__(self, skeleton: Skeleton, *, keypoint_format: str | KeypointFormat | None = None,
-                 mode: str = "sequence", backward: str = "implicit",
-                 temporal_weight: float | None = None, hessian: str = "exact",
-                 unroll_steps: int = 5, tol: float | None = None, max_iter: int = 200,
-                 ridge: float | None = None, newton_steps: int | None = None,
-                 init: str = "analytic", num_threads: int | None = 1):
+    def __init__(self, skeleton: Skeleton, options: LayerOptions | None = None, *,
+                 keypoint_format: str | KeypointFormat | None = None, mode: str | None = None,
+                 backward: str | None = None, temporal_weight: float | None = None):
         super().__init__()
-        if mode not in LAYER_MODES:
-            raise ValueError(f"mode: one of {LAYER_MODES} for the layer, got {mode!r} (patch "
-                             "mode's stitched patches are a chain of problems; use 'sequence')")
-        if backward not in BACKWARDS:
-            raise ValueError(f"backward: one of {BACKWARDS}, got {backward!r}")
-        if hessian not in HESSIANS:
-            raise ValueError(f"hessian: one of {HESSIANS}, got {hessian!r}")
-        if not (isinstance(unroll_steps, int) and unroll_steps >= 1):
-            raise ValueError(f"unroll_steps: a positive int, got {unroll_steps!r}")
-        lam = DEFAULT_TEMPORAL_WEIGHT["sequence"] if temporal_weight is None else temporal_weight
-        if not (isinstance(lam, (int, float)) and lam >= 0):
-            raise ValueError(f"temporal_weight: a number >= 0, got {temporal_weight!r}")
-        if init not in ("analytic", "rest"):
-            raise ValueError(f"init: 'analytic' or 'rest', got {init!r}")
+        given = {k: v for k, v in (("mode", mode), ("backward", backward),
+                                   ("temporal_weight", temporal_weight)) if v is not None}
+        opts = LayerOptions.from_kwargs(options, where="KinePoseLayer", **given)
+        self.options = opts
         self.skeleton = skeleton
         self.keypoint_format = keypoint_format or skeleton.config.keypoint_format or "h36m17"
-        self.mode, self.backward, self.hessian = mode, backward, hessian
-        self.temporal_weight = float(lam) if mode == "sequence" else 0.0
-        self.unroll_steps, self.tol, self.max_iter = unroll_steps, tol, max_iter
-        if num_threads is not None and (isinstance(num_threads, bool)
-                                        or not isinstance(num_threads, int) or num_threads < 1):
-            raise ValueError(f"num_threads: a positive int or None, got {num_threads!r}")
-        if not (newton_steps is None or (isinstance(newton_steps, int) and newton_steps >= 0)):
-            raise ValueError(f"newton_steps: an int >= 0, got {newton_steps!r}")
-        self.ridge, self.init, self.num_threads = ridge, init, num_threads
-        self.newton_steps = newton_steps
+        # one fitter for every call (a tuple: not a second registration of the skeleton)
+        self._fitters = (KinePose(skeleton, self.keypoint_format),)
+        self.mode, self.backward, self.hessian = opts.mode, opts.backward, opts.hessian
+        self.temporal_weight = opts.resolved_temporal_weight
+        self.unroll_steps, self.tol, self.max_iter = opts.unroll_steps, opts.tol, opts.max_iter
+        self.ridge, self.init, self.num_threads = opts.ridge, opts.init, opts.num_threads
+        self.newton_steps = opts.newton_steps
 
     def _ridge(self, dtype: torch.dtype) -> float:
         return default_ridge(dtype) if self.ridge is None else float(self.ridge)
 
     def _fitter(self) -> KinePose:
-        return KinePose(self.skeleton, self.keypoint_format)
+        return self._fitters[0]
 
     def _objective(self, points: torch.Tensor, confidence: torch.Tensor | None,
                    theta: torch.Tensor, fmt) -> SmoothObjective:
@@ -202,12 +170,15 @@ class KinePoseLayer(nn.Module):
         tol = self.tol if self.tol is not None else 1e-10
         steps = self.newton_steps if self.newton_steps is not None else (2 if eps < 1e-10 else 1)
         with torch.no_grad():
-            res = fitter.fit(kp4.detach(), keypoint_format=fmt, mode=self.mode,
-                             temporal_weight=self.temporal_weight, method="lm", init=self.init,
-                             confidence=None if conf4 is None else conf4.detach(),
-                             max_iter=self.max_iter, num_threads=self.num_threads, robust=0,
-                             tol=tol, preoptimize=False, temporal="paper",
-                             root_temporal="vector")  # the smooth objective's terms
+            seq = self.mode == "sequence"
+            fit = FitOptions(mode=self.mode, method="lm",
+                             temporal_weight=self.temporal_weight if seq else None,
+                             init=self.init, num_threads=self.num_threads,
+                             preoptimize=False if seq else None,
+                             temporal="paper", root_temporal="vector")  # the smooth terms
+            res = fitter.fit(kp4.detach(), keypoint_format=fmt, options=fit,
+                             solver_options=LMOptions(max_iter=self.max_iter, robust=0, tol=tol),
+                             confidence=None if conf4 is None else conf4.detach())
         theta_star = res.params.detach()
         with torch.no_grad():
             plain = self._objective(kp4.detach(), None if conf4 is None else conf4.detach(),

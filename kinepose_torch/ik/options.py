@@ -24,6 +24,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
+from ..core.errors import OptionsError
 from ..kernels.support import BACKENDS
 
 __all__ = [
@@ -37,6 +38,11 @@ __all__ = [
     "SolverOptions",
     "SOLVER_OPTIONS",
     "solver_options",
+    "LayerOptions",
+    "StreamOptions",
+    "LAYER_MODES",
+    "BACKWARDS",
+    "HESSIANS",
 ]
 
 #: Fit algorithms (:class:`FitOptions.mode`).
@@ -57,26 +63,26 @@ def _number(owner: str, name: str, value: Any, *, integer: bool = False,
     ok_type = isinstance(value, numbers.Integral if integer else numbers.Real)
     if isinstance(value, bool) or not ok_type:
         extra = " or None" if optional else ""
-        raise ValueError(f"{owner}.{name}: expected {kind}{extra}, got {value!r} "
+        raise OptionsError(f"{owner}.{name}: expected {kind}{extra}, got {value!r} "
                          f"({type(value).__name__})")
     out: int | float = int(value) if integer else float(value)
     if not math.isfinite(out):
-        raise ValueError(f"{owner}.{name}: expected a finite number, got {value!r}")
+        raise OptionsError(f"{owner}.{name}: expected a finite number, got {value!r}")
     if minimum is not None and (out <= minimum if strict else out < minimum):
-        raise ValueError(f"{owner}.{name}: must be {'>' if strict else '>='} {minimum}, "
+        raise OptionsError(f"{owner}.{name}: must be {'>' if strict else '>='} {minimum}, "
                          f"got {value!r}")
     return out
 
 
 def _flag(owner: str, name: str, value: Any) -> bool:
     if not isinstance(value, bool):
-        raise ValueError(f"{owner}.{name}: expected True or False, got {value!r}")
+        raise OptionsError(f"{owner}.{name}: expected True or False, got {value!r}")
     return value
 
 
 def _choice(owner: str, name: str, value: Any, choices: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in choices:
-        raise ValueError(f"{owner}.{name}: must be one of {choices}, got {value!r}")
+        raise OptionsError(f"{owner}.{name}: must be one of {choices}, got {value!r}")
     return value
 
 
@@ -113,7 +119,7 @@ class OptionsBase:
         bad = sorted(set(names) - set(cls.names()))
         if bad:
             who = where or cls.__name__
-            raise ValueError(f"{who}: unknown option(s) {bad}; valid options of "
+            raise OptionsError(f"{who}: unknown option(s) {bad}; valid options of "
                              f"{cls.__name__}: {list(cls.names())}")
 
     @classmethod
@@ -132,7 +138,7 @@ class OptionsBase:
         if base is None:
             return cls(**kwargs)
         if not isinstance(base, cls):
-            raise ValueError(f"{where or cls.__name__}: options must be {cls.__name__}, got "
+            raise OptionsError(f"{where or cls.__name__}: options must be {cls.__name__}, got "
                              f"{type(base).__name__}")
         return dataclasses.replace(base, **kwargs) if kwargs else base  # type: ignore[type-var]
 
@@ -221,23 +227,23 @@ class FitOptions(OptionsBase):
         super().__post_init__()
         _choice("FitOptions", "method", self.method, tuple(SOLVER_OPTIONS))
         if self.soft_rom > 0 and self.method != "lm":
-            raise ValueError(f"FitOptions.soft_rom: soft ROMs need method='lm', got "
+            raise OptionsError(f"FitOptions.soft_rom: soft ROMs need method='lm', got "
                              f"method={self.method!r}")
         if self.preoptimize is not None:
             _flag("FitOptions", "preoptimize", self.preoptimize)
         # options that another one makes meaningless are errors, not silently ignored
         if self.warm_start and self.mode != "frame":
-            raise ValueError(f"FitOptions.warm_start: applies to mode='frame', not "
+            raise OptionsError(f"FitOptions.warm_start: applies to mode='frame', not "
                              f"mode={self.mode!r}; drop one of them")
         if self.init == "previous" and self.mode != "frame":
-            raise ValueError(f"FitOptions.init: 'previous' applies to mode='frame', not "
+            raise OptionsError(f"FitOptions.init: 'previous' applies to mode='frame', not "
                              f"mode={self.mode!r}; use 'analytic' or 'rest'")
         if self.temporal_weight is not None and self.mode == "frame":
-            raise ValueError(f"FitOptions.temporal_weight: mode='frame' has no temporal term "
+            raise OptionsError(f"FitOptions.temporal_weight: mode='frame' has no temporal term "
                              f"(got temporal_weight={self.temporal_weight:g}); use mode "
                              "'patch' or 'sequence', or drop it")
         if self.preoptimize is not None and self.mode == "frame":
-            raise ValueError("FitOptions.preoptimize: the frame-mode pre-fit applies to the "
+            raise OptionsError("FitOptions.preoptimize: the frame-mode pre-fit applies to the "
                              "temporal modes, not mode='frame'; drop it")
 
     @property
@@ -466,13 +472,133 @@ def solver_options(method: str, options: OptionsBase | Mapping[str, Any] | None 
             name (listing the valid ones) or an invalid value.
     """
     if method not in SOLVER_OPTIONS:
-        raise ValueError(f"method: must be one of {tuple(SOLVER_OPTIONS)}, got {method!r}")
+        raise OptionsError(f"method: must be one of {tuple(SOLVER_OPTIONS)}, got {method!r}")
     cls = SOLVER_OPTIONS[method]
     where = f"method={method!r}"
     if isinstance(options, Mapping):
         kwargs = {**options, **kwargs}
         options = None
     if options is not None and not isinstance(options, cls):
-        raise ValueError(f"solver_options: method={method!r} takes {cls.__name__}, got "
+        raise OptionsError(f"solver_options: method={method!r} takes {cls.__name__}, got "
                          f"{type(options).__name__}")
     return cls.from_kwargs(options, where=where, **kwargs)
+
+
+#: Modes of :class:`~kinepose_torch.ik.layer.KinePoseLayer` (:attr:`LayerOptions.mode`).
+LAYER_MODES = ("frame", "sequence")
+#: Backward passes of the layer (:attr:`LayerOptions.backward`).
+BACKWARDS = ("implicit", "unroll", "none")
+#: Hessians of the implicit backward (:attr:`LayerOptions.hessian`).
+HESSIANS = ("exact", "gauss-newton")
+
+
+@dataclass(frozen=True)
+class LayerOptions(OptionsBase):
+    """How :class:`~kinepose_torch.ik.layer.KinePoseLayer` fits and differentiates.
+
+    Attributes:
+        mode: ``"sequence"`` (the whole clip as one temporal problem) or ``"frame"`` (every
+            frame alone, no temporal term).
+        backward: ``"implicit"`` (implicit function theorem at the solution), ``"unroll"``
+            (autograd through ``unroll_steps`` Gauss-Newton steps) or ``"none"``.
+        temporal_weight: lambda (sequence mode), motion-scaled as in ``fit``; ``None``: the
+            sequence mode's default (0.5).
+        hessian: ``"exact"`` or ``"gauss-newton"`` for the implicit backward.
+        unroll_steps: Gauss-Newton steps kept in the graph for ``backward="unroll"`` (>= 1).
+        tol: LM stopping tolerance; ``None``: ``1e-10``.
+        max_iter: LM iteration cap.
+        ridge: Relative ridge of the backward solve; ``None``:
+            :func:`~kinepose_torch.ik.implicit.default_ridge`.
+        newton_steps: Newton steps after the LM; ``None``: 2 in float64, 1 in float32.
+        init: ``"analytic"`` or ``"rest"``, as in ``fit``.
+        num_threads: torch threads during the forward and the implicit backward
+            (restored afterwards); ``None`` keeps torch's.
+    """
+
+    mode: str = "sequence"
+    backward: str = "implicit"
+    temporal_weight: float | None = None
+    hessian: str = "exact"
+    unroll_steps: int = 5
+    tol: float | None = None
+    max_iter: int = 200
+    ridge: float | None = None
+    newton_steps: int | None = None
+    init: str = "analytic"
+    num_threads: int | None = 1
+
+    _spec: ClassVar[dict[str, tuple]] = {
+        "mode": ("choice", LAYER_MODES),
+        "backward": ("choice", BACKWARDS),
+        "temporal_weight": _num("float", 0, optional=True),
+        "hessian": ("choice", HESSIANS),
+        "unroll_steps": _num("int", 1),
+        "tol": _num("float", 0, strict=True, optional=True),
+        "max_iter": _num("int", 0),
+        "ridge": _num("float", 0, optional=True),
+        "newton_steps": _num("int", 0, optional=True),
+        "init": ("choice", ("analytic", "rest")),
+        "num_threads": _num("int", 1, optional=True),
+    }
+
+    @property
+    def resolved_temporal_weight(self) -> float:
+        """lambda: ``temporal_weight`` or 0.5 in sequence mode, 0 in frame mode."""
+        if self.mode != "sequence":
+            return 0.0
+        if self.temporal_weight is None:
+            return FitOptions.DEFAULT_TEMPORAL_WEIGHT["sequence"]
+        return float(self.temporal_weight)
+
+
+@dataclass(frozen=True)
+class StreamOptions(OptionsBase):
+    """How :class:`~kinepose_torch.ik.stream.KinePoseStream` fits frame by frame.
+
+    Attributes:
+        lag: Frames of delay ``L >= 0``: a step at frame ``t`` returns frame ``t - L``.
+        window: Frames solved jointly at each step; ``None``: ``max(4, lag + 2)``; at least
+            ``lag + 1``.
+        temporal_weight: lambda of Eq. 10, motion-scaled as offline.
+        max_iter: LM iterations of the least-squares pass of each step.
+        robust: IRLS rounds of each step; ``robust_iter`` their iteration cap.
+        history: Past frames of the motion-scale estimate (>= 2).
+        num_threads: torch threads while stepping (:func:`~kinepose_torch.ik.threads.
+            torch_threads`); ``None`` keeps torch's.
+        root_temporal: ``"relative"`` or ``"vector"`` (see
+            :class:`~kinepose_torch.ik.problem.IKProblem`).
+    """
+
+    lag: int = 0
+    window: int | None = None
+    temporal_weight: float = 0.5
+    max_iter: int = 10
+    robust: int = 2
+    robust_iter: int = 4
+    history: int = 120
+    num_threads: int | None = 1
+    root_temporal: str = "relative"
+
+    _spec: ClassVar[dict[str, tuple]] = {
+        "lag": _num("int", 0),
+        "window": _num("int", 1, optional=True),
+        "temporal_weight": _num("float", 0),
+        "max_iter": _num("int", 0),
+        "robust": _num("int", 0),
+        "robust_iter": _num("int", 0),
+        "history": _num("int", 2),
+        "num_threads": _num("int", 1, optional=True),
+        "root_temporal": ("choice", ("relative", "vector")),
+    }
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.window is not None and self.window < self.lag + 1:
+            raise OptionsError(f"StreamOptions.window: must be >= lag + 1 = {self.lag + 1}, "
+                               f"got {self.window!r}")
+
+    @property
+    def resolved_window(self) -> int:
+        """``window``, or ``max(4, lag + 2)``."""
+        return max(4, self.lag + 2) if self.window is None else self.window
+

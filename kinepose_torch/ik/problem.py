@@ -29,7 +29,7 @@ _BATCH_FIELDS = ("target_local", "target_global", "weight_local", "weight_global
 _FRAME_FIELDS = ("target_local", "target_global", "weight_local", "weight_global", "init")
 
 
-@dataclass
+@dataclass(frozen=True)
 class IKProblem:
     """``B`` problems of ``M`` frames each.
 

@@ -19,7 +19,7 @@ import torch
 
 from ..core.skeleton import Skeleton
 
-__all__ = ["StopReason", "SolverResult", "SolverOutput", "FitResult", "stop_reasons"]
+__all__ = ["StopReason", "SolverResult", "FitResult", "stop_reasons"]
 
 
 class StopReason(enum.IntEnum):
@@ -93,10 +93,6 @@ class SolverResult:
     def stop_reason(self) -> list[str]:
         """``B`` labels of :class:`StopReason` (``"converged"``, ``"max_iter"``, ...)."""
         return stop_reasons(self.stop_code)
-
-
-#: Former name of :class:`SolverResult`.
-SolverOutput = SolverResult
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ Webcam loop (any lifter producing ``(17, 3)`` H36M-17 points per frame)::
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -42,10 +43,11 @@ from .fast_eval import forward_nograd
 from .fitter import REFERENCE_SPEED, KinePose
 from .initialization import analytic_init
 from .objective import frame_losses, keypoint_directions
-from .options import LMOptions
+from .options import LMOptions, StreamOptions
 from .problem import IKProblem
 from .result import FitResult, StopReason
 from .solvers.lm import solve_lm
+from .threads import torch_threads
 
 __all__ = ["KinePoseStream", "StreamResult"]
 
@@ -77,47 +79,34 @@ class KinePoseStream:
 
     Args:
         skeleton: The chain (its dtype and device are used for every frame).
-        lag: Frames of delay ``L >= 0``: :meth:`step` at frame ``t`` returns frame ``t - L``.
-        window: Frames solved jointly at each step (default ``max(4, lag + 2)``; at least
-            ``lag + 1``). Larger is smoother and slower (cost ~ window x iterations).
+        options: :class:`~kinepose_torch.ik.options.StreamOptions` (lag, window, lambda, LM
+            iterations and IRLS rounds per step, motion-scale history, threads, root step).
+            A larger window is smoother and slower (cost ~ window x iterations).
+        lag: Frames of delay ``L >= 0``: :meth:`step` at frame ``t`` returns frame ``t - L``
+            (overrides ``options.lag``).
         keypoint_format: Layout of the points (default: the skeleton's, ``"h36m17"``).
-        temporal_weight: lambda of Eq. 10, motion-scaled as offline (default 0.5, the
-            sequence mode's).
-        max_iter: LM iterations of the least-squares pass of each step (default 10).
-        robust: IRLS rounds of each step (default 2), ``robust_iter`` their cap (default 4).
-        history: Past frames of the motion-scale estimate (default 120).
-        num_threads: torch threads while stepping (default 1; ``None`` keeps torch's).
-        root_temporal: the root's change in the temporal term, ``"relative"`` (default, as
-            offline) or ``"vector"`` (see :class:`~kinepose_torch.ik.problem.IKProblem`).
+        temporal_weight: lambda of Eq. 10, motion-scaled as offline (overrides
+            ``options.temporal_weight``, default 0.5, the sequence mode's).
     Raises:
-        ValueError: ``lag < 0``, ``window < lag + 1`` or a bad option.
+        OptionsError: ``lag < 0``, ``window < lag + 1`` or a bad option (a ``ValueError``
+            naming it).
     """
 
-    def __init__(self, skeleton: Skeleton, *, lag: int = 0, window: int | None = None,
-                 keypoint_format: str | KeypointFormat | None = None,
-                 temporal_weight: float = 0.5, max_iter: int = 10, robust: int = 2,
-                 robust_iter: int = 4, history: int = 120, num_threads: int | None = 1,
-                 root_temporal: str = "relative"):
-        if not isinstance(lag, int) or lag < 0:
-            raise ValueError(f"lag: an int >= 0, got {lag!r}")
-        window = max(4, lag + 2) if window is None else window
-        if not isinstance(window, int) or window < lag + 1:
-            raise ValueError(f"window: an int >= lag + 1 = {lag + 1}, got {window!r}")
-        if not temporal_weight >= 0:
-            raise ValueError(f"temporal_weight: a number >= 0, got {temporal_weight!r}")
-        for name, v, lo in (("max_iter", max_iter, 0), ("robust", robust, 0),
-                            ("robust_iter", robust_iter, 0), ("history", history, 2)):
-            if not isinstance(v, int) or v < lo:
-                raise ValueError(f"{name}: an int >= {lo}, got {v!r}")
-        if root_temporal not in ("relative", "vector"):
-            raise ValueError(f"root_temporal: 'relative' or 'vector', got {root_temporal!r}")
-        self.root_temporal = root_temporal
+    def __init__(self, skeleton: Skeleton, options: StreamOptions | None = None, *,
+                 lag: int | None = None, keypoint_format: str | KeypointFormat | None = None,
+                 temporal_weight: float | None = None):
+        given = {k: v for k, v in (("lag", lag), ("temporal_weight", temporal_weight))
+                 if v is not None}
+        opts = StreamOptions.from_kwargs(options, where="KinePoseStream", **given)
+        self.options = opts
+        self.root_temporal = opts.root_temporal
         self.model = KinePose(skeleton, keypoint_format)
         self.skeleton = skeleton
-        self.lag, self.window, self.history = lag, window, history
-        self.temporal_weight = float(temporal_weight)
-        self.solver_options = LMOptions(max_iter=max_iter, robust=robust, robust_iter=robust_iter)
-        self.num_threads = num_threads
+        self.lag, self.window, self.history = opts.lag, opts.resolved_window, opts.history
+        self.temporal_weight = float(opts.temporal_weight)
+        self.solver_options = LMOptions(max_iter=opts.max_iter, robust=opts.robust,
+                                        robust_iter=opts.robust_iter)
+        self.num_threads = opts.num_threads
         self.switch = 0.02  # rad of L_frame: analytic start instead of the warm one
         self._targets: tuple[torch.Tensor, torch.Tensor] | None = None  # keypoint pairs
         self.reset()
@@ -155,15 +144,8 @@ class KinePoseStream:
         Raises:
             ValueError: bad shape, or a batch size other than the stream's.
         """
-        threads = torch.get_num_threads()
-        if self.num_threads is not None and self.num_threads != threads:
-            torch.set_num_threads(self.num_threads)
-        try:
-            with torch.no_grad():
-                return self._step(points, confidence)
-        finally:
-            if torch.get_num_threads() != threads:
-                torch.set_num_threads(threads)
+        with torch_threads(self.num_threads), torch.no_grad():
+            return self._step(points, confidence)
 
     def flush(self) -> list[StreamResult]:
         """The last ``lag`` frames (not yet returned), as refined as they get; the stream
@@ -271,7 +253,7 @@ class KinePoseStream:
             # the past in another basin (a straight limb's twist, now bent: the warm-started
             # answer fits clearly worse than the analytic start): restart the newest frame
             # from the analytic start without its temporal link
-            prob.init = x[:, -1:]
+            prob = dataclasses.replace(prob, init=x[:, -1:])
             fl_new = frame_losses(prob, prob.init)[:, 0]
             # a jump of the fit error (real data: its noise level, not 0) is suspect
             suspect = (fl_new > self._fl_prev + 0.5 * self.switch) & has_data
@@ -279,7 +261,7 @@ class KinePoseStream:
             switch = suspect
             if bool(suspect.any()):  # only then the (costlier) analytic start
                 new = analytic()
-                prob.init = torch.stack([x[:, -1], new], 1)
+                prob = dataclasses.replace(prob, init=torch.stack([x[:, -1], new], 1))
                 fl = frame_losses(_expand(prob, 2), prob.init)
                 switch = (fl[:, 0] > fl[:, 1] + self.switch) & has_data
             if bool(switch.any()):

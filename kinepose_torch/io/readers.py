@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.errors import FormatError
 from ..core.motion import check_fps
 from ..keypoints.formats import KeypointFormat, as_format
 from .bvh_keypoints import read_bvh_points
@@ -93,7 +94,7 @@ def _read_npy(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ..
         raise _load_error(path, e) from None
     if isinstance(arr, np.lib.npyio.NpzFile):  # an .npz saved under a .npy name
         arr.close()
-        raise ValueError(f"{path}: is an .npz archive, not an .npy array; rename it to .npz")
+        raise FormatError(f"{path}: is an .npz archive, not an .npy array; rename it to .npz")
     return _split_array(arr, f"{path}") + (None, {})
 
 
@@ -101,18 +102,18 @@ def _split_array(arr: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray | 
     if arr.ndim == 2 and arr.shape[-1] in (3, 4):
         arr = arr[None]
     if np.iscomplexobj(arr):
-        raise ValueError(f"{where}: complex array (dtype {arr.dtype}); keypoints are real "
+        raise FormatError(f"{where}: complex array (dtype {arr.dtype}); keypoints are real "
                          "(x, y, z) coordinates")
     if arr.ndim in (2, 3) and arr.shape[-1] == 2 and np.issubdtype(arr.dtype, np.number):
         from ..keypoints.layout import describe_shape
 
-        raise ValueError(f"{where}: shape {arr.shape}: {describe_shape(arr.shape)}")
+        raise FormatError(f"{where}: shape {arr.shape}: {describe_shape(arr.shape)}")
     if (arr.ndim != 3 or arr.shape[-1] not in (3, 4) or arr.dtype == bool
             or not np.issubdtype(arr.dtype, np.number)):
-        raise ValueError(f"{where}: expected a numeric (T, K, 3) array, got shape "
+        raise FormatError(f"{where}: expected a numeric (T, K, 3) array, got shape "
                          f"{arr.shape} dtype {arr.dtype}")
     if arr.shape[0] == 0 or arr.shape[1] == 0:
-        raise ValueError(f"{where}: empty array of shape {arr.shape} (no frames or keypoints)")
+        raise FormatError(f"{where}: empty array of shape {arr.shape} (no frames or keypoints)")
     with np.errstate(over="ignore", invalid="ignore"):
         arr = arr.astype(np.float64)
     conf = arr[..., 3] if arr.shape[-1] == 4 else None
@@ -126,7 +127,7 @@ def _read_npz(path: Path, fmt: KeypointFormat | None, key: str | None = None,
     except _LOAD_ERRORS as e:
         raise _load_error(path, e) from None
     if not isinstance(z, np.lib.npyio.NpzFile):  # an .npy under an .npz name
-        raise ValueError(f"{path}: is an .npy array, not an .npz archive; rename it to .npy")
+        raise FormatError(f"{path}: is an .npy array, not an .npz archive; rename it to .npy")
     try:
         with z:
             return _npz_contents(path, z, key)
@@ -140,7 +141,7 @@ def _npz_contents(path: Path, z: Any, key: str | None) -> tuple[Any, ...]:
     keys = list(z.keys())
     if key is not None:
         if key not in keys:
-            raise ValueError(f"{path}: key {key!r} not found; keys: {keys}")
+            raise FormatError(f"{path}: key {key!r} not found; keys: {keys}")
     else:
         shapes = {k: z[k].shape for k in keys}
         cands = [k for k in keys if len(shapes[k]) == 3 and shapes[k][-1] == 3]
@@ -150,27 +151,27 @@ def _npz_contents(path: Path, z: Any, key: str | None) -> tuple[Any, ...]:
         elif named:
             key = named[0]
         else:
-            raise ValueError(f"{path}: cannot tell which array holds the keypoints; "
+            raise FormatError(f"{path}: cannot tell which array holds the keypoints; "
                              f"pass key=... (CLI: --key NAME; keys: {keys})")
     pts, conf = _split_array(z[key], f"{path}: key {key!r}")
     for ck in CONF_KEYS:
         if conf is None and ck in keys and z[ck].shape == pts.shape[:2]:
             c = z[ck]
             if not np.issubdtype(c.dtype, np.number) or np.iscomplexobj(c):
-                raise ValueError(f"{path}: key {ck!r}: confidence must be numeric, got "
+                raise FormatError(f"{path}: key {ck!r}: confidence must be numeric, got "
                                  f"dtype {c.dtype}")
             conf = c.astype(float)
     names = None
     if "keypoint_names" in keys:
         names = [str(n) for n in np.atleast_1d(z["keypoint_names"])]
         if len(names) != pts.shape[1]:
-            raise ValueError(f"{path}: key 'keypoint_names' has {len(names)} names for "
+            raise FormatError(f"{path}: key 'keypoint_names' has {len(names)} names for "
                              f"{pts.shape[1]} keypoints")
     meta: dict[str, Any] = {"key": key}
     if "fps" in keys:
         f = z["fps"]
         if f.size != 1 or not np.issubdtype(f.dtype, np.number) or f.dtype == bool:
-            raise ValueError(f"{path}: key 'fps' must be one number, got shape {f.shape} "
+            raise FormatError(f"{path}: key 'fps' must be one number, got shape {f.shape} "
                              f"dtype {f.dtype}")
         meta["fps"] = check_fps(f.item(), f"{path}: key 'fps'")
     return pts, conf, names, meta
@@ -195,9 +196,9 @@ def _landmarks(frame: Any, where: str) -> tuple[list | None, str]:
                 return _landmarks(frame[k], f"{where}.{k}")
         if not frame:
             return None, where
-        raise ValueError(f"{where}: no key among {list(_JSON_KEYS)}")
+        raise FormatError(f"{where}: no key among {list(_JSON_KEYS)}")
     if not isinstance(frame, list):
-        raise ValueError(f"{where}: expected a list of landmarks, got {type(frame).__name__}")
+        raise FormatError(f"{where}: expected a list of landmarks, got {type(frame).__name__}")
     return frame, where
 
 
@@ -205,13 +206,13 @@ def _read_json(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, .
     try:
         return _parse_json(path, json.loads(read_text(path)))
     except json.JSONDecodeError as e:
-        raise ValueError(f"{path}:{e.lineno}: not valid JSON: {e.msg}") from None
+        raise FormatError(f"{path}:{e.lineno}: not valid JSON: {e.msg}") from None
     except RecursionError:
-        raise ValueError(f"{path}: JSON nested too deeply") from None
+        raise FormatError(f"{path}: JSON nested too deeply") from None
     except ValueError as e:
         if str(e).startswith(str(path)):
             raise
-        raise ValueError(f"{path}: not valid JSON: {e}") from None  # e.g. a 5000-digit integer
+        raise FormatError(f"{path}: not valid JSON: {e}") from None  # e.g. a 5000-digit integer
 
 
 def _parse_json(path: Path, data: Any) -> tuple[Any, ...]:
@@ -219,21 +220,21 @@ def _parse_json(path: Path, data: Any) -> tuple[Any, ...]:
     if isinstance(data, dict):
         if "fps" in data:
             if data["fps"] is None:
-                raise ValueError(f"{path}: key 'fps' is null; give the frame rate as a number "
+                raise FormatError(f"{path}: key 'fps' is null; give the frame rate as a number "
                                  "or leave the key out")
             meta["fps"] = check_fps(data["fps"], f"{path}: key 'fps'")
         if "frames" not in data:
-            raise ValueError(f"{path}: key 'frames' missing (or give a list of frames)")
+            raise FormatError(f"{path}: key 'frames' missing (or give a list of frames)")
         data, root = data["frames"], "frames"
     else:
         root = ""
     if not isinstance(data, list):
-        raise ValueError(f"{path}: key {root or '<root>'!r} must be a list of frames")
+        raise FormatError(f"{path}: key {root or '<root>'!r} must be a list of frames")
     found = [_landmarks(f, f"{path}: {root}[{t}]") for t, f in enumerate(data)]
     frames = [f for f, _ in found]
     k = next((len(f) for f in frames if f), 0)
     if k == 0:
-        raise ValueError(f"{path}: no frame has landmarks")
+        raise FormatError(f"{path}: no frame has landmarks")
     pts = np.full((len(frames), k, 3), np.nan)
     conf = np.full((len(frames), k), np.nan)
     names: list[str] | None = None
@@ -242,20 +243,20 @@ def _parse_json(path: Path, data: Any) -> tuple[Any, ...]:
             continue
         where = found[t][1]
         if len(lms) != k:
-            raise ValueError(f"{where}: {len(lms)} landmarks, earlier frames have {k}")
+            raise FormatError(f"{where}: {len(lms)} landmarks, earlier frames have {k}")
         for i, lm in enumerate(lms):
             w = f"{where}[{i}]"
             if isinstance(lm, dict):
                 miss = [a for a in "xyz" if a not in lm]
                 if miss:
-                    raise ValueError(f"{w}: key(s) {miss} missing")
+                    raise FormatError(f"{w}: key(s) {miss} missing")
                 vals, c = [lm[a] for a in "xyz"], lm.get("visibility", lm.get("score"))
                 if "name" in lm and t == next(j for j, f in enumerate(frames) if f):
                     names = (names or []) + [str(lm["name"])]
             elif isinstance(lm, list) and len(lm) in (3, 4):
                 vals, c = lm[:3], (lm[3] if len(lm) == 4 else None)
             else:
-                raise ValueError(f"{w}: a landmark is {{x, y, z}} or [x, y, z(, c)], got "
+                raise FormatError(f"{w}: a landmark is {{x, y, z}} or [x, y, z(, c)], got "
                                  f"{_short(lm)}")
             try:
                 if any(isinstance(v, (bool, str)) for v in vals + [c]):
@@ -263,7 +264,7 @@ def _parse_json(path: Path, data: Any) -> tuple[Any, ...]:
                 pts[t, i] = [float(v) for v in vals]
                 conf[t, i] = math.nan if c is None else float(c)
             except (TypeError, ValueError, OverflowError):
-                raise ValueError(f"{w}: non-numeric value in {_short(lm)}") from None
+                raise FormatError(f"{w}: non-numeric value in {_short(lm)}") from None
     has_conf = bool(np.isfinite(conf).any())
     return pts, conf if has_conf else None, names, meta
 
@@ -285,12 +286,12 @@ def _read_c3d(path: Path, fmt: KeypointFormat | None, **_: Any) -> tuple[Any, ..
             units = None if param is None else param.string_value.strip().lower() or None
             rate = float(reader.point_rate)
         except Exception as e:  # the c3d package raises assorted errors on bad files
-            raise ValueError(f"{path}: not a readable C3D file: {e}") from e
+            raise FormatError(f"{path}: not a readable C3D file: {e}") from e
     if not frames:
-        raise ValueError(f"{path}: no frames")
+        raise FormatError(f"{path}: no frames")
     arr = np.stack(frames).astype(float)
     if arr.ndim != 3 or arr.shape[1] == 0:
-        raise ValueError(f"{path}: no 3D points (analog-only C3D?)")
+        raise FormatError(f"{path}: no 3D points (analog-only C3D?)")
     pts, residual = arr[..., :3], arr[..., 3]
     pts[residual < 0] = np.nan
     meta: dict[str, Any] = {"residual": residual, "fps": check_fps(rate, f"{path}: POINT:RATE")}
@@ -331,24 +332,24 @@ def read_keypoints(path: str | Path, format: str | KeypointFormat | None = None,
     path = Path(path)
     suffix = "." + kind.lstrip(".").lower() if kind else path.suffix.lower()
     if suffix not in READERS:
-        raise ValueError(f"{path}: unknown keypoint file type {suffix!r}; known: "
+        raise FormatError(f"{path}: unknown keypoint file type {suffix!r}; known: "
                          f"{sorted(READERS)} (or pass kind=...)")
     if not path.is_file():
-        raise ValueError(f"{path}: file not found")
+        raise FormatError(f"{path}: file not found")
     fmt = None if format is None else as_format(format)
     if num_keypoints is not None and not (isinstance(num_keypoints, int)
                                           and not isinstance(num_keypoints, bool)
                                           and num_keypoints >= 1):
-        raise ValueError(f"num_keypoints: a positive int, got {num_keypoints!r}")
+        raise FormatError(f"num_keypoints: a positive int, got {num_keypoints!r}")
     try:
         pts, conf, names, extra = READERS[suffix](path, fmt, key=key,
                                                   num_keypoints=num_keypoints)
     except MemoryError:
-        raise ValueError(f"{path}: too large to read into memory") from None
+        raise FormatError(f"{path}: too large to read into memory") from None
     except OSError as e:
-        raise ValueError(f"{path}: cannot read: {e.strerror or e}") from None
+        raise FormatError(f"{path}: cannot read: {e.strerror or e}") from None
     if pts.ndim != 3 or 0 in pts.shape:
-        raise ValueError(f"{path}: no keypoints (shape {pts.shape})")
+        raise FormatError(f"{path}: no keypoints (shape {pts.shape})")
     if fmt is not None:
         if names is not None and set(fmt.keypoints) <= set(names):
             idx = [names.index(n) for n in fmt.keypoints]
@@ -362,7 +363,7 @@ def read_keypoints(path: str | Path, format: str | KeypointFormat | None = None,
                 hint = ("; motion-capture markers are not joint centres: map them with a "
                         "keypoint format YAML whose derived points are marker midpoints "
                         "(--format my.yaml; see the README, Command line)")
-            raise ValueError(f"{path}: lacks keypoints of format {fmt.name!r}: "
+            raise FormatError(f"{path}: lacks keypoints of format {fmt.name!r}: "
                              f"{_short(lack, 200)}{hint}")
         if pts.shape[1] != fmt.num_keypoints:
             from ..keypoints.layout import formats_with
@@ -370,7 +371,7 @@ def read_keypoints(path: str | Path, format: str | KeypointFormat | None = None,
             like = formats_with(int(pts.shape[1]))
             hint = (f"; looks like {like[0]!r}: pass format={like[0]!r}" if len(like) == 1
                     else f"; formats with {pts.shape[1]}: {like}" if like else "")
-            raise ValueError(f"{path}: {pts.shape[1]} keypoints per frame, format {fmt.name!r} "
+            raise FormatError(f"{path}: {pts.shape[1]} keypoints per frame, format {fmt.name!r} "
                              f"has {fmt.num_keypoints}{hint}")
         if names is not None and names != list(fmt.keypoints):
             extra["file_keypoint_names"] = names  # same count: taken as the format's order

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.errors import FormatError
 from ..core.motion import check_fps
 from ..keypoints.formats import KeypointFormat
 
@@ -34,7 +35,7 @@ def read_text(path: Path) -> str:
     try:
         return path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as e:
-        raise ValueError(f"{path}: not UTF-8 text (byte {e.start}: "
+        raise FormatError(f"{path}: not UTF-8 text (byte {e.start}: "
                          f"{e.object[e.start:e.start + 1]!r}); is it a binary file?") from None
 
 
@@ -76,7 +77,7 @@ def _float(text: str, where: str) -> float:
         return float(text)
     except ValueError:
         shown = text if len(text) <= 40 else text[:37] + "..."
-        raise ValueError(f"{where}: not a number: {shown!r}") from None
+        raise FormatError(f"{where}: not a number: {shown!r}") from None
 
 
 def read_text_keypoints(path: Path, fmt: KeypointFormat | None,
@@ -95,22 +96,22 @@ def read_text_keypoints(path: Path, fmt: KeypointFormat | None,
             continue
         fields = text.replace(",", " ").split()
         if len(fields) != 3:
-            raise ValueError(f"{path}:{lineno}: expected 3 numbers 'x y z', got "
+            raise FormatError(f"{path}:{lineno}: expected 3 numbers 'x y z', got "
                              f"{len(fields)} fields")
         if not current:
             start = lineno
         current.append([_float(f, f"{path}:{lineno}") for f in fields])
     if not blocks:
-        raise ValueError(f"{path}: no keypoints found")
+        raise FormatError(f"{path}: no keypoints found")
     if len(blocks) == 1:
         rows = blocks[0][1]
         if len(rows) % k:
-            raise ValueError(f"{path}: {len(rows)} lines is not a multiple of {k} keypoints "
+            raise FormatError(f"{path}: {len(rows)} lines is not a multiple of {k} keypoints "
                              "per frame")
         return np.asarray(rows).reshape(-1, k, 3), None, None, {}
     for start, rows in blocks:
         if len(rows) != k:
-            raise ValueError(f"{path}:{start}: the frame starting here has {len(rows)} lines, "
+            raise FormatError(f"{path}:{start}: the frame starting here has {len(rows)} lines, "
                              f"expected {k}")
     return np.asarray([b for _, b in blocks], dtype=float), None, None, {}
 
@@ -129,10 +130,10 @@ def read_csv_keypoints(path: Path, fmt: KeypointFormat | None,
     try:
         rows = list(csv.reader(io.StringIO(read_text(path), newline="")))
     except csv.Error as e:
-        raise ValueError(f"{path}: not a readable CSV file ({e})") from None
+        raise FormatError(f"{path}: not a readable CSV file ({e})") from None
     numbered = [(i, r) for i, r in enumerate(rows, 1) if any(c.strip() for c in r)]
     if not numbered:
-        raise ValueError(f"{path}: empty CSV")
+        raise FormatError(f"{path}: empty CSV")
     first_line, header = numbered[0]
     try:
         [float(c) for c in header]
@@ -143,7 +144,7 @@ def read_csv_keypoints(path: Path, fmt: KeypointFormat | None,
         width = len(header)
         k = fmt.num_keypoints if fmt is not None else (num_keypoints or width // 3)
         if width != 3 * k:
-            raise ValueError(f"{path}:{first_line}: {width} columns, expected 3 * {k} (x, y, z "
+            raise FormatError(f"{path}:{first_line}: {width} columns, expected 3 * {k} (x, y, z "
                              "per keypoint) in a CSV without header")
         pts, conf, _, meta = _wide(path, numbered, [(f"kp{i}", 3 * i, 3 * i + 1, 3 * i + 2, None)
                                                     for i in range(k)], None)
@@ -166,12 +167,12 @@ def read_csv_keypoints(path: Path, fmt: KeypointFormat | None,
     for name, d in cols.items():
         if set("xyz") - set(d):
             if set(d) - {"c"}:
-                raise ValueError(f"{path}:{first_line}: keypoint {name!r} lacks column(s) "
+                raise FormatError(f"{path}:{first_line}: keypoint {name!r} lacks column(s) "
                                  f"{sorted(set('xyz') - set(d))}")
             continue
         spec.append((name, d["x"], d["y"], d["z"], d.get("c")))
     if not spec:
-        raise ValueError(f"{path}:{first_line}: header has neither tidy columns (frame, "
+        raise FormatError(f"{path}:{first_line}: header has neither tidy columns (frame, "
                          "keypoint, x, y, z) nor wide columns (<name>_x, <name>_y, <name>_z)")
     pts, conf, names, meta = _wide(path, body, spec, _find(header, ("time", "t")))
     return pts, conf, names, {**meta, "layout": "wide"}
@@ -186,7 +187,7 @@ def _wide(path: Path, body: list, spec: list, time_col: int | None) -> tuple[Any
         where = f"{path}:{lineno}"
         need = max(max(c for c in s[1:] if c is not None) for s in spec)
         if len(row) <= need:
-            raise ValueError(f"{where}: {len(row)} columns, expected at least {need + 1}")
+            raise FormatError(f"{where}: {len(row)} columns, expected at least {need + 1}")
         for k, (_, cx, cy, cz, cc) in enumerate(spec):
             pts[t, k] = [_float(row[c], where) for c in (cx, cy, cz)]
             if cc is not None and conf is not None:
@@ -202,7 +203,7 @@ def _tidy(path: Path, header: list[str], body: list, ixyz: tuple, fmt: KeypointF
     ki = _find(header, ("keypoint", "joint", "name", "landmark", "marker"))
     ci = _find(header, CONF_KEYS)
     if fi is None or ki is None:
-        raise ValueError(f"{path}: tidy CSV needs columns 'frame' and 'keypoint' (or 'joint'); "
+        raise FormatError(f"{path}: tidy CSV needs columns 'frame' and 'keypoint' (or 'joint'); "
                          f"header: {header}")
     ti = _find(header, ("time", "t"))
     records: list[tuple[int, str, list[float], float | None]] = []
@@ -213,13 +214,13 @@ def _tidy(path: Path, header: list[str], body: list, ixyz: tuple, fmt: KeypointF
     for lineno, row in body:
         where = f"{path}:{lineno}"
         if len(row) < len(header):
-            raise ValueError(f"{where}: {len(row)} columns, header has {len(header)}")
+            raise FormatError(f"{where}: {len(row)} columns, header has {len(header)}")
         f = _float(row[fi], where)
         if not math.isfinite(f) or f != int(f):
-            raise ValueError(f"{where}: column 'frame' must be an integer, got {row[fi]!r}")
+            raise FormatError(f"{where}: column 'frame' must be an integer, got {row[fi]!r}")
         name = row[ki].strip()
         if (int(f), name) in seen:
-            raise ValueError(f"{where}: frame {int(f)} keypoint {name!r} repeats line "
+            raise FormatError(f"{where}: frame {int(f)} keypoint {name!r} repeats line "
                              f"{seen[(int(f), name)]}")
         seen[(int(f), name)] = lineno
         frames.setdefault(int(f), len(frames))
@@ -229,7 +230,7 @@ def _tidy(path: Path, header: list[str], body: list, ixyz: tuple, fmt: KeypointF
             times.setdefault(int(f), _float(row[ti], where))
         records.append((int(f), name, vals, _float(row[ci], where) if ci is not None else None))
     if len(frames) * len(names) > _MAX_CELLS:
-        raise ValueError(f"{path}: {len(frames)} frames x {len(names)} keypoints is too many "
+        raise FormatError(f"{path}: {len(frames)} frames x {len(names)} keypoints is too many "
                          f"for {len(records)} rows")
     order = sorted(frames)
     fpos = {f: i for i, f in enumerate(order)}
@@ -247,23 +248,23 @@ def read_trc_keypoints(path: Path, fmt: KeypointFormat | None, **_: Any) -> tupl
     """OpenSim ``.trc`` marker file (header rows, then ``Frame# Time x y z ...`` rows)."""
     lines = read_text(path).splitlines()
     if len(lines) < 5 or not lines[0].startswith("PathFileType"):
-        raise ValueError(f"{path}:1: not a TRC file (expected 'PathFileType' on line 1)")
+        raise FormatError(f"{path}:1: not a TRC file (expected 'PathFileType' on line 1)")
     split = (lambda s: s.split("\t")) if "\t" in lines[3] else (lambda s: s.split())
     keys, vals = lines[1].split(), lines[2].split()
     if len(keys) != len(vals):
-        raise ValueError(f"{path}:3: {len(vals)} header values for {len(keys)} names on line 2")
+        raise FormatError(f"{path}:3: {len(vals)} header values for {len(keys)} names on line 2")
     head = dict(zip(keys, vals, strict=True))
     for k in ("DataRate", "NumMarkers"):
         if k not in head:
-            raise ValueError(f"{path}:2: key {k!r} missing from the header")
+            raise FormatError(f"{path}:2: key {k!r} missing from the header")
     nm = _float(head["NumMarkers"], f"{path}:3")
     if not (math.isfinite(nm) and nm == int(nm) and 1 <= nm <= 100_000):
-        raise ValueError(f"{path}:3: NumMarkers must be a positive integer, got "
+        raise FormatError(f"{path}:3: NumMarkers must be a positive integer, got "
                          f"{head['NumMarkers']!r}")
     n = int(nm)
     names = [s.strip() for s in split(lines[3])[2:] if s.strip()]
     if len(names) != n:
-        raise ValueError(f"{path}:4: {len(names)} marker names, NumMarkers says {n}")
+        raise FormatError(f"{path}:4: {len(names)} marker names, NumMarkers says {n}")
     rows, times = [], []
     for lineno, line in enumerate(lines[5:], 6):
         if not line.strip():
@@ -271,11 +272,11 @@ def read_trc_keypoints(path: Path, fmt: KeypointFormat | None, **_: Any) -> tupl
         f = split(line)
         f = f + [""] * (2 + 3 * n - len(f))  # trailing missing markers may be cut off
         if len(f) > 2 + 3 * n and any(x.strip() for x in f[2 + 3 * n:]):
-            raise ValueError(f"{path}:{lineno}: {len(f)} fields, expected {2 + 3 * n}")
+            raise FormatError(f"{path}:{lineno}: {len(f)} fields, expected {2 + 3 * n}")
         times.append(_float(f[1], f"{path}:{lineno}"))
         rows.append([_float(x, f"{path}:{lineno}") for x in f[2:2 + 3 * n]])
     if not rows:
-        raise ValueError(f"{path}: no data rows")
+        raise FormatError(f"{path}: no data rows")
     meta = {"fps": check_fps(_float(head["DataRate"], f"{path}:3"), f"{path}:3: DataRate"),
             "time": np.asarray(times), "up_axis": "y", "forward_axis": "x"}
     if "Units" in head:

@@ -14,6 +14,8 @@ import importlib
 import importlib.util
 from collections.abc import Iterator
 
+from ..core.errors import OptionsError
+
 __all__ = ["BACKENDS", "KERNEL_PARTS", "KERNEL_MODULES", "ENTRY_KERNELS", "check_backend",
            "numba_available", "kernels_enabled", "kernels_cached", "use_numba", "switched_off"]
 
@@ -84,7 +86,7 @@ def switched_off(*parts: str) -> Iterator[None]:
     (the torch paths run; for comparisons and tests)."""
     bad = [p for p in parts if p not in KERNEL_PARTS]
     if bad:
-        raise ValueError(f"parts: unknown kernel group(s) {bad}; choose from {KERNEL_PARTS}")
+        raise OptionsError(f"parts: unknown kernel group(s) {bad}; choose from {KERNEL_PARTS}")
     added = set(parts) - _OFF
     _OFF.update(added)
     try:
@@ -100,7 +102,7 @@ def check_backend(backend: object, where: str = "backend") -> str:
         ValueError: any other value (naming ``where`` and listing the valid values).
     """
     if not isinstance(backend, str) or backend not in BACKENDS:
-        raise ValueError(f"{where}: expected one of {', '.join(map(repr, BACKENDS))}, "
+        raise OptionsError(f"{where}: expected one of {', '.join(map(repr, BACKENDS))}, "
                          f"got {backend!r}")
     return backend
 
@@ -122,7 +124,7 @@ def use_numba(backend: str, applies: bool, part: str, where: str) -> bool:
         return False
     ok = applies and kernels_enabled(part)
     if backend == "numba" and not ok:
-        raise ValueError(f"{where}: backend='numba' needs numba (pip install "
+        raise OptionsError(f"{where}: backend='numba' needs numba (pip install "
                          f"'kinepose_torch[fast]') and an input the kernels take (CPU "
                          f"tensors); use backend='auto' or 'torch'")
     return ok

@@ -38,6 +38,7 @@ import numpy as np
 import yaml
 
 from ..core.config import SkeletonConfig, config_dir, resolve_config
+from ..core.errors import FormatError
 from ..core.units import KEYPOINT_UNITS
 
 __all__ = ["CANONICAL_FORMAT", "CANONICAL_NAMES", "FOOT_NAMES", "EXTENDED_NAMES", "OPTIONAL_NAMES",
@@ -111,45 +112,45 @@ class KeypointFormat:
 def _validate(fmt: KeypointFormat, where: str) -> None:
     if len(set(fmt.keypoints)) != len(fmt.keypoints):
         dup = sorted({k for k in fmt.keypoints if fmt.keypoints.count(k) > 1})
-        raise ValueError(f"{where}: key 'keypoints' has duplicate names {dup}")
+        raise FormatError(f"{where}: key 'keypoints' has duplicate names {dup}")
     known = set(fmt.keypoints)
     for name, parts in fmt.derived.items():
         if name in known:
-            raise ValueError(f"{where}: key 'derived.{name}' clashes with an existing name")
+            raise FormatError(f"{where}: key 'derived.{name}' clashes with an existing name")
         if not parts:
-            raise ValueError(f"{where}: key 'derived.{name}' needs at least one name")
+            raise FormatError(f"{where}: key 'derived.{name}' needs at least one name")
         bad = [p for p in parts if p not in known]
         if bad:
-            raise ValueError(f"{where}: key 'derived.{name}': unknown names {bad} (keypoints or "
+            raise FormatError(f"{where}: key 'derived.{name}': unknown names {bad} (keypoints or "
                              "earlier derived points)")
         known.add(name)
     for canon, own in fmt.targets.items():
         if canon not in EXTENDED_NAMES:
-            raise ValueError(f"{where}: key 'targets.{canon}': not an H36M-17 name or foot "
+            raise FormatError(f"{where}: key 'targets.{canon}': not an H36M-17 name or foot "
                              f"point; use one of {list(EXTENDED_NAMES)}")
         if own not in known:
-            raise ValueError(f"{where}: key 'targets.{canon}': unknown keypoint {own!r}")
+            raise FormatError(f"{where}: key 'targets.{canon}': unknown keypoint {own!r}")
     for i, pair in enumerate(fmt.anterior):
         if len(pair) != 2 or any(p not in known for p in pair):
-            raise ValueError(f"{where}: key 'anterior[{i}]' must be [from, to] known names, "
+            raise FormatError(f"{where}: key 'anterior[{i}]' must be [from, to] known names, "
                              f"got {list(pair)!r}")
     for key, val in (("default_up_axis", fmt.default_up_axis),
                      ("default_forward_axis", fmt.default_forward_axis)):
         if val is not None and val not in AXES:
-            raise ValueError(f"{where}: key '{key}' must be one of {AXES[:6]}, got {val!r}")
+            raise FormatError(f"{where}: key '{key}' must be one of {AXES[:6]}, got {val!r}")
     mpu = fmt.metres_per_unit
     if mpu is not None and (isinstance(mpu, bool) or not isinstance(mpu, (int, float))
                             or not 0 < mpu < float("inf")):
-        raise ValueError(f"{where}: key 'metres_per_unit' must be a positive number, got "
+        raise FormatError(f"{where}: key 'metres_per_unit' must be a positive number, got "
                          f"{mpu!r}")
     if fmt.default_units not in KEYPOINT_UNITS:
-        raise ValueError(f"{where}: key 'default_units' must be one of {KEYPOINT_UNITS}, "
+        raise FormatError(f"{where}: key 'default_units' must be one of {KEYPOINT_UNITS}, "
                          f"got {fmt.default_units!r}")
 
 
 def _names(value: Any, what: str) -> tuple[str, ...]:
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ValueError(f"{what} must be a list of names, got {value!r}")
+        raise FormatError(f"{what} must be a list of names, got {value!r}")
     return tuple(value)
 
 
@@ -157,21 +158,21 @@ def parse_keypoint_format(data: Any, source: str = "<format>", default_name: str
                           ) -> KeypointFormat:
     """Validate a format mapping (as loaded from YAML) into a :class:`KeypointFormat`."""
     if not isinstance(data, dict):
-        raise ValueError(f"{source}: a keypoint format must be a mapping")
+        raise FormatError(f"{source}: a keypoint format must be a mapping")
     unknown = set(data) - _KEYS
     if unknown:
-        raise ValueError(f"{source}: unknown key(s) {sorted(unknown)}; allowed {sorted(_KEYS)}")
+        raise FormatError(f"{source}: unknown key(s) {sorted(unknown)}; allowed {sorted(_KEYS)}")
     if "keypoints" not in data:
-        raise ValueError(f"{source}: key 'keypoints' (a list of names) missing")
+        raise FormatError(f"{source}: key 'keypoints' (a list of names) missing")
     kps = _names(data["keypoints"], f"{source}: key 'keypoints'")
     derived_raw = data.get("derived") or {}
     targets_raw = data.get("targets") or {}
     if not isinstance(derived_raw, dict) or not isinstance(targets_raw, dict):
-        raise ValueError(f"{source}: keys 'derived' and 'targets' must be mappings")
+        raise FormatError(f"{source}: keys 'derived' and 'targets' must be mappings")
     derived = {str(k): _names(v, f"{source}: key 'derived.{k}'") for k, v in derived_raw.items()}
     anterior = data.get("anterior") or []
     if not isinstance(anterior, list):
-        raise ValueError(f"{source}: key 'anterior' must be a list of [from, to] pairs")
+        raise FormatError(f"{source}: key 'anterior' must be a list of [from, to] pairs")
     fwd = data.get("default_forward_axis")
     try:
         return KeypointFormat(
@@ -184,7 +185,7 @@ def parse_keypoint_format(data: Any, source: str = "<format>", default_name: str
             anterior=tuple(tuple(p) if isinstance(p, list) else (p,) for p in anterior),
             description=str(data.get("description", "")), source=str(data.get("source", "")))
     except ValueError as e:
-        raise ValueError(f"{source}: {e}") from None
+        raise FormatError(f"{source}: {e}") from None
 
 
 def load_keypoint_format(name_or_path: str | Path) -> KeypointFormat:
@@ -200,7 +201,7 @@ def load_keypoint_format(name_or_path: str | Path) -> KeypointFormat:
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as e:
-        raise ValueError(f"{path}: not valid YAML: {e}") from e
+        raise FormatError(f"{path}: not valid YAML: {e}") from e
     fmt = parse_keypoint_format(data, source=str(path), default_name=path.stem)
     _FORMAT_CACHE[key] = fmt
     return fmt
@@ -258,7 +259,7 @@ def named_points(points: Any, fmt: str | KeypointFormat) -> dict[str, Any]:
     fmt = as_format(fmt)
     shape = tuple(points.shape)
     if len(shape) < 2 or shape[-1] != 3 or shape[-2] != fmt.num_keypoints:
-        raise ValueError(f"points: expected shape (..., {fmt.num_keypoints}, 3) for format "
+        raise FormatError(f"points: expected shape (..., {fmt.num_keypoints}, 3) for format "
                          f"{fmt.name!r}, got {shape}")
     out = {n: points[..., i, :] for i, n in enumerate(fmt.keypoints)}
     for name, parts in fmt.derived.items():
@@ -315,7 +316,7 @@ def canonical_confidence(confidence: Any, fmt: str | KeypointFormat,
     """
     fmt = as_format(fmt)
     if tuple(confidence.shape)[-1:] != (fmt.num_keypoints,):
-        raise ValueError(f"confidence: expected shape (..., {fmt.num_keypoints}), got "
+        raise FormatError(f"confidence: expected shape (..., {fmt.num_keypoints}), got "
                          f"{tuple(confidence.shape)}")
     c = {n: confidence[..., i] for i, n in enumerate(fmt.keypoints)}
     for name, parts in fmt.derived.items():
@@ -342,7 +343,7 @@ def as_skeleton_config(skeleton: Any) -> SkeletonConfig:
     cfg = getattr(skeleton, "config", None)
     if isinstance(cfg, SkeletonConfig):
         return cfg
-    raise ValueError(f"skeleton: expected a Skeleton, SkeletonConfig or name, got "
+    raise FormatError(f"skeleton: expected a Skeleton, SkeletonConfig or name, got "
                      f"{type(skeleton).__name__}")
 
 
@@ -392,7 +393,7 @@ def missing_for(skeleton: Any, fmt: str | KeypointFormat, *, raise_error: bool =
         if kp is None or _lookup(cfg, fmt, kp) is None:
             missing.append(f"{j} (keypoint {kp!r})")
     if missing and raise_error:
-        raise ValueError(f"keypoint format {fmt.name!r} lacks keypoints that skeleton "
+        raise FormatError(f"keypoint format {fmt.name!r} lacks keypoints that skeleton "
                          f"{cfg.name!r} needs: {missing}; add them to the format's 'targets' "
                          "or 'derived' points")
     return missing

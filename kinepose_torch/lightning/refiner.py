@@ -40,6 +40,7 @@ from ..eval.metrics import link_direction_error, mpjas
 from ..ik.fitter import KinePose
 from ..ik.layer import KinePoseLayer
 from ..ik.objective import KinePoseLoss, direction_loss, link_vectors
+from ..ik.options import LayerOptions
 from ..keypoints.formats import CANONICAL_NAMES
 
 __all__ = ["TemporalRefiner", "RefinerModule", "center_windows"]
@@ -170,8 +171,9 @@ class RefinerModule(L.LightningModule):
         self.fitter = KinePose(sk)
         targets = sk.target_indices(list(CANONICAL_NAMES))
         chain = KinePoseLoss(sk.local_pairs, sk.global_pairs, targets)
-        self.layer = KinePoseLayer(sk, keypoint_format="h36m17", mode="frame",
-                                   backward=plausibility_backward, max_iter=plausibility_iters)
+        self.layer = KinePoseLayer(sk, LayerOptions(mode="frame", backward=plausibility_backward,
+                                                    max_iter=plausibility_iters),
+                                   keypoint_format="h36m17")
         # keypoint index pairs of the chain's loss vectors (for the direction term)
         self.kp_pairs: torch.Tensor
         pairs = torch.cat([chain.local_kp, chain.global_kp])

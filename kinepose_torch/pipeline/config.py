@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+from ..core.errors import OptionsError
 from ..core.units import KEYPOINT_UNITS, UNIT_M
 from ..ik.options import FitOptions, OptionsBase
 from ..io.opensim_coords import CONVENTIONS
@@ -36,7 +37,7 @@ DTYPES = ("float32", "float64")
 
 def _optional_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
     if value is not None and (not isinstance(value, str) or value not in choices):
-        raise ValueError(f"FileFitConfig.{name}: one of {choices} or None, got {value!r}")
+        raise OptionsError(f"FileFitConfig.{name}: one of {choices} or None, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -117,7 +118,7 @@ class FileFitConfig(OptionsBase):
     def __post_init__(self) -> None:
         super().__post_init__()
         if not isinstance(self.fit, FitOptions):
-            raise ValueError(f"FileFitConfig.fit: expected FitOptions, got "
+            raise OptionsError(f"FileFitConfig.fit: expected FitOptions, got "
                              f"{type(self.fit).__name__}")
         for name in ("up_axis", "forward_axis"):
             _optional_choice(name, getattr(self, name), AXES)
@@ -142,7 +143,7 @@ class FileFitConfig(OptionsBase):
         :meth:`flat_names`."""
         bad = sorted(set(names) - set(cls.flat_names()))
         if bad:
-            raise ValueError(f"{where or cls.__name__}: unknown option(s) {bad}; valid: "
+            raise OptionsError(f"{where or cls.__name__}: unknown option(s) {bad}; valid: "
                              f"{sorted(cls.flat_names())}")
 
     @classmethod
@@ -176,22 +177,22 @@ def check_device(name: str):
     try:
         dev = torch.device(name)
     except (RuntimeError, ValueError, TypeError):
-        raise ValueError(f"--device {name}: not a torch device (use cpu, cuda, cuda:N or "
+        raise OptionsError(f"--device {name}: not a torch device (use cpu, cuda, cuda:N or "
                          "mps)") from None
     if dev.type == "cuda":
         if not torch.cuda.is_available():
             build = (f"built with CUDA {torch.version.cuda}" if torch.version.cuda
                      else "a CPU-only build")
-            raise ValueError(f"--device {name}: CUDA is not available (torch "
+            raise OptionsError(f"--device {name}: CUDA is not available (torch "
                              f"{torch.__version__}, {build}; no usable GPU found); use "
                              "--device cpu, or install a CUDA build of torch (see README, "
                              "Set up)")
         if dev.index is not None and dev.index >= torch.cuda.device_count():
-            raise ValueError(f"--device {name}: only {torch.cuda.device_count()} CUDA "
+            raise OptionsError(f"--device {name}: only {torch.cuda.device_count()} CUDA "
                              "device(s) here")
     elif dev.type == "mps":
         if not (getattr(torch.backends, "mps", None) and torch.backends.mps.is_available()):
-            raise ValueError(f"--device {name}: MPS is not available here; use --device cpu")
+            raise OptionsError(f"--device {name}: MPS is not available here; use --device cpu")
     elif dev.type != "cpu":
-        raise ValueError(f"--device {name}: only cpu, cuda and mps are supported")
+        raise OptionsError(f"--device {name}: only cpu, cuda and mps are supported")
     return dev

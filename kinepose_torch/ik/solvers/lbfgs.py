@@ -38,17 +38,12 @@ from ..result import SolverResult, StopReason
 from .bounds import box_penalty, box_to_sigmoid, sigmoid_to_box, widen_box
 from .lbfgs_smooth import BlockPreconditioner
 
-__all__ = ["solve_lbfgs", "take_problems", "LBFGSOptions", "AUTO_MEMORY", "AUTO_SMOOTH_ITER"]
+__all__ = ["solve_lbfgs", "LBFGSOptions", "AUTO_MEMORY", "AUTO_SMOOTH_ITER"]
 
 #: L-BFGS memory where ``history`` is None and a problem has more than ``dense_max`` variables
 AUTO_MEMORY = 20
 #: Smooth first-phase iterations of one-frame problems where ``smooth_iter`` is None
 AUTO_SMOOTH_ITER = 50
-
-
-def take_problems(problem: IKProblem, index: torch.Tensor) -> IKProblem:
-    """The sub-batch ``index`` of ``problem``: :meth:`IKProblem.select` (former name)."""
-    return problem.select(index)
 
 
 class _Objective:
