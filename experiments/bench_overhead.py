@@ -51,7 +51,11 @@ import kinepose_torch as kp  # noqa: E402
 from kinepose_torch.eval.synthetic import generate_sequences  # noqa: E402
 from kinepose_torch.ik.options import StreamOptions  # noqa: E402
 
-REAL_CLIP = Path(__file__).resolve().parents[2] / "shared" / "data" / "videopose3d_h36m17.npy"
+#: ``../shared`` of the checkout (or of a folder above it, for a git worktree)
+REAL_CLIP = next((p / "shared" / "data" / "videopose3d_h36m17.npy"
+                  for p in Path(__file__).resolve().parents[1:4]
+                  if (p / "shared" / "data" / "videopose3d_h36m17.npy").exists()),
+                 Path(__file__).resolve().parents[2] / "shared" / "data" / "videopose3d_h36m17.npy")
 
 #: stage -> (file suffix, function name) of the fit pipeline (cumulative time per call)
 STAGES = {"checks + format mapping": [("ik/fitter.py", "_checked"),

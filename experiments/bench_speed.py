@@ -34,7 +34,11 @@ import kinepose_torch as kp  # noqa: E402
 from kinepose_torch.eval.metrics import link_direction_error  # noqa: E402
 from kinepose_torch.eval.synthetic import generate_sequences  # noqa: E402
 
-REAL_CLIP = Path(__file__).resolve().parents[2] / "shared" / "data" / "videopose3d_h36m17.npy"
+#: ``../shared`` of the checkout (or of a folder above it, for a git worktree)
+REAL_CLIP = next((p / "shared" / "data" / "videopose3d_h36m17.npy"
+                  for p in Path(__file__).resolve().parents[1:4]
+                  if (p / "shared" / "data" / "videopose3d_h36m17.npy").exists()),
+                 Path(__file__).resolve().parents[2] / "shared" / "data" / "videopose3d_h36m17.npy")
 
 
 def _best(fn, repeat: int):

@@ -154,6 +154,7 @@ def test_rest_init_and_previous(data):
                                rtol=0, atol=0)
 
 
+@pytest.mark.slow
 def test_constrained_root_chain(data):
     """A chain whose first joint is a bounded Euler joint: analytic init projects into its
     ROM, lbfgs fits it, lm refuses with a clear message."""

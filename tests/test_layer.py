@@ -84,6 +84,7 @@ def kp19_noisy():
     return sk, data.keypoints[0]
 
 
+@pytest.mark.slow
 def test_small_chain_gradcheck_sequence(chain):
     layer = KinePoseLayer(chain, keypoint_format=NAMES, mode="sequence")
     pts = small_points(chain, 2, seed=0).requires_grad_()

@@ -70,6 +70,7 @@ def test_frame_mode_matches_reference(sk64):
     _same(problem, robust=0, max_iter=7)
 
 
+@pytest.mark.slow
 def test_temporal_and_stitched_match_reference(sk64):
     gen = torch.Generator().manual_seed(1)
     gt = _bent(sk64, (3, 1), gen) + 0.05 * torch.arange(6, dtype=F64)[None, :, None]

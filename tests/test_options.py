@@ -118,6 +118,7 @@ def points():
     return sk, paper_sequences(sk, seed=2, frames=6).keypoints[:2, :4]
 
 
+@pytest.mark.slow
 def test_old_keywords_equal_option_objects(points):
     sk, pts = points
     model = kp.KinePose(sk)

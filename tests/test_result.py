@@ -95,6 +95,7 @@ def test_converged_when_allowed_to(skeleton):
     assert bool(out.converged.all()) and bool((out.iterations < 100).all())
 
 
+@pytest.mark.slow
 def test_slsqp_stop_reason_follows_scipy(skeleton):
     """scipy's success -> converged; its iteration limit -> max_iter (here the kinked loss
     keeps one problem iterating to the limit)."""
