@@ -127,6 +127,13 @@ def test_report_in_chromium_offline(tmp_path, skeleton64):
         assert any(colour_near(shots[0], (x, y), side, radius=0, tol=10)
                    for y in range(0, 500, 2) for x in range(0, 700, 2))
         assert not np.array_equal(shots[0], shots[30])  # the motion moved the drawing
+        # a user focuses the slider and presses End, then Left: the last frame but one
+        b.eval("document.getElementById('frame').focus(); true")
+        b.key("End", "End", 35)
+        b.key("ArrowLeft", "ArrowLeft", 37)
+        last = view.num_frames - 2
+        assert b.eval("window.kinepose.frame()") == last
+        check_skeleton_drawn(b, view, last, b.screenshot())
 
 
 @needs_browser

@@ -198,11 +198,11 @@ def motion_view_from_result(result: Any, keypoints: Any = None, *, fps: float = 
                          f"{tuple(result.batch_shape)}; pass result[i]-style single fits")
     info = {"method": result.method, "mode": result.mode, "fit_s": float(result.time_s),
             "frames": int(result.num_frames), "stop_reason": str(result.stop_reason)}
-    if result.options is not None:
-        info["options"] = _jsonable(result.options)
     lines = fit_quality_lines(result)
     if lines:
         info["quality"] = lines
+    if result.options is not None:
+        info["options"] = _jsonable(result.options)
     return motion_view_from_arrays(result.skeleton, result.params, fps=fps,
                                    root_positions=root_positions, keypoints=keypoints,
                                    keypoint_names=keypoint_names, name=name, info=info)
