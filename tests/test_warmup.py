@@ -20,6 +20,7 @@ def test_first_run_compiles_in_the_background_and_fits_on_torch(monkeypatch, cap
     with cli_warmup.first_run("fit", background=False, spawn=lambda: spawned.append(2)):
         assert support.kernels_enabled("lm") == support.numba_available()
     assert spawned == [1]
+    assert cli_warmup.COMPILE_MESSAGE in capsys.readouterr().err
     with cli_warmup.first_run("formats", background=True, spawn=lambda: spawned.append(3)):
         pass
     monkeypatch.setattr(support, "kernels_cached", lambda: True)

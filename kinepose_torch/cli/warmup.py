@@ -4,9 +4,8 @@ numba compiles the kernels once (about a minute of CPU on a 2-core machine) and 
 disk; every later process loads them in about a second. ``kinepose warmup`` does it after
 installing. Without it, the first ``kinepose fit`` of a file (or ``demo``) does not wait: it
 starts the compile in a background process (niced) and fits with the torch implementation (the
-same results, tested), saying so on stderr; a folder fit compiles first (with the first-run
-line of :mod:`kinepose_torch.kernels.first_run`), as the kernels pay for themselves over many
-files.
+same results, tested), saying so on stderr; a folder fit compiles first (saying so), as the
+kernels pay for themselves over many files.
 """
 
 from __future__ import annotations
@@ -20,8 +19,11 @@ import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-__all__ = ["add_warmup_arguments", "run_warmup_command", "BACKGROUND_MESSAGE", "first_run",
-           "start_background_warmup"]
+__all__ = ["add_warmup_arguments", "run_warmup_command", "BACKGROUND_MESSAGE", "COMPILE_MESSAGE",
+           "first_run", "start_background_warmup"]
+
+COMPILE_MESSAGE = ("kinepose: first run: compiling the numba kernels, about a minute, once "
+                   "(cached on disk for later runs; `kinepose warmup` does it ahead)")
 
 BACKGROUND_MESSAGE = ("kinepose: first run: the numba kernels are compiling in the background "
                       "(about a minute, once; `kinepose warmup` waits for them); this run uses "
@@ -71,13 +73,17 @@ def start_background_warmup() -> None:
 def first_run(command: str, background: bool,
               spawn: Callable[[], None] = start_background_warmup) -> Iterator[None]:
     """Run a command while the kernels may be uncompiled: nothing to do when they are cached
-    (or the command fits nothing, or ``background`` is off: the fit compiles them, announced
-    by :mod:`kinepose_torch.kernels.first_run`); else :func:`spawn` the compile and run on the
-    torch path (:data:`BACKGROUND_MESSAGE`)."""
+    (or the command fits nothing); else, with ``background``, :func:`spawn` the compile and run
+    on the torch path (:data:`BACKGROUND_MESSAGE`), without, the fit compiles them
+    (:data:`COMPILE_MESSAGE`)."""
     from ..core.progress import message
     from ..kernels.support import kernels_cached, switched_off
 
-    if command not in ("fit", "demo") or not background or kernels_cached():
+    if command not in ("fit", "demo") or kernels_cached():
+        yield
+        return
+    if not background:
+        message(COMPILE_MESSAGE)
         yield
         return
     spawn()

@@ -44,8 +44,8 @@ _STATE: dict[str, bool] = {}
 _OFF: set[str] = set()
 
 
-def _kernels_import() -> bool:
-    """numba installed and the kernel modules import (cached; nothing printed)."""
+def numba_available() -> bool:
+    """Whether numba is installed and the kernel modules import (cached)."""
     if "numba" not in _STATE:
         ok = importlib.util.find_spec("numba") is not None
         if ok:
@@ -58,23 +58,11 @@ def _kernels_import() -> bool:
     return _STATE["numba"]
 
 
-def numba_available() -> bool:
-    """Whether numba is installed and the kernel modules import (cached). The first call
-    that finds kernels missing from numba's cache says so (:mod:`.first_run`)."""
-    ok = _kernels_import()
-    if ok and not _STATE.get("announced"):  # before a first run's compilation, once
-        _STATE["announced"] = True
-        from .first_run import announce_compile
-
-        announce_compile(KERNEL_MODULES)
-    return ok
-
-
 def kernels_cached() -> bool:
     """Whether numba's on-disk cache holds every entry kernel for this source (a fit then
     loads them in about a second; else the first fit compiles them, about a minute). True
-    without numba (nothing to compile). Prints nothing."""
-    if not _kernels_import():
+    without numba (nothing to compile)."""
+    if not numba_available():
         return True
     for module, name in ENTRY_KERNELS:
         dispatcher = getattr(importlib.import_module(f"kinepose_torch.kernels.{module}"), name)
