@@ -1,9 +1,10 @@
-"""Progress on long work (:mod:`kinepose_torch.core.progress`) and ``--quiet`` on a folder
-fit."""
+"""Progress on long work (:mod:`kinepose_torch.core.progress`), the first-run message of the
+numba kernels (:mod:`kinepose_torch.kernels.first_run`) and ``--quiet`` on a folder fit."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from kinepose_torch.core import progress as prog
@@ -28,6 +29,22 @@ def test_quiet_from_the_environment(monkeypatch):
     assert prog.is_quiet()
     monkeypatch.setenv("KINEPOSE_QUIET", "0")
     assert not prog.is_quiet()
+
+
+def test_first_run_message(monkeypatch, capsys):
+    pytest.importorskip("numba")
+    from kinepose_torch.kernels import first_run
+    from kinepose_torch.kernels.support import KERNEL_MODULES
+
+    missing, total = first_run.uncached_kernels(KERNEL_MODULES)
+    assert total > 0 and len(missing) <= total
+    monkeypatch.setattr(first_run.os.path, "exists", lambda p: False)  # a fresh environment
+    assert first_run.announce_compile(KERNEL_MODULES)
+    err = capsys.readouterr().err
+    assert "first run" in err and f"{total} of {total} not cached" in err
+    with prog.quiet():
+        first_run.announce_compile(KERNEL_MODULES)
+    assert capsys.readouterr().err == ""
 
 
 def test_quiet_folder_fit(tmp_path, capsys):
