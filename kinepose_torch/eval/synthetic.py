@@ -63,6 +63,7 @@ __all__ = [
     "SPEEDS",
     "EXTENDED_PHASES",
     "SyntheticSet",
+    "root_rotvecs",
     "paper_sequences",
     "ablation_sequences",
     "generate_sequences",
@@ -214,7 +215,7 @@ def _fit_signals(sig: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor, vel: tor
     return base[:, None] + scale[:, None] * (sig - sig.amin(-1, keepdim=True))
 
 
-def _root_rotvecs(yaw_pitch_roll: torch.Tensor) -> torch.Tensor:
+def root_rotvecs(yaw_pitch_roll: torch.Tensor) -> torch.Tensor:
     """``(N, T, 3)`` heading/pitch/roll to rotation vectors, continuous along ``T``.
 
     The unit quaternions' signs are made continuous in time (cumulative sign flips), then
@@ -314,7 +315,7 @@ def generate_sequences(skeleton: Skeleton, speeds: list[str] | tuple[str, ...] =
                        device=g.device).repeat(n)
     ypr = _fit_signals(rsig, rlo, -rlo, lim.repeat_interleave(3) * rfrac, g)
     ypr = ypr.reshape(n, 3, frames).transpose(1, 2)
-    params[..., ~cardan] = _root_rotvecs(ypr)
+    params[..., ~cardan] = root_rotvecs(ypr)
 
     diffs = (params[:, 1:] - params[:, :-1]).abs()[..., cardan]
     max_step = diffs.amax(dim=(-1, -2))

@@ -47,6 +47,7 @@ from ..keypoints.formats import (
 )
 from .continuity import REPAIR_LM_SCHEDULE, REPAIR_ROUNDS, repair_far_jumps
 from .fast_eval import forward_nograd
+from .fidelity import GuardOutcome, guard_sequence_fit
 from .gaps import fill_gaps, observed_joints, observed_params
 from .initialization import analytic_init
 from .inputs import normalize_points, prepare_confidence, prepare_points
@@ -54,7 +55,7 @@ from .objective import frame_losses, motion_scale, problem_loss
 from .options import MODES, SOLVER_OPTIONS, FitOptions, LMOptions, OptionsBase
 from .options import solver_options as make_solver_options
 from .problem import IKProblem, build_problem
-from .result import FitResult, SolverResult
+from .result import FitResult, SolverResult, StopReason
 from .solvers import get_solver
 from .solvers.lm import lm_backend
 from .temporal_weights import ROBUST_NOISE, temporal_angle_weights
@@ -215,6 +216,7 @@ class KinePose(nn.Module):
         temporal = opts.mode in ("patch", "sequence")
         lam = opts.resolved_temporal_weight * REFERENCE_SPEED / motion_scale(full.target_local)
         solves: list[SolverResult] = []
+        guard: GuardOutcome | None = None
 
         def start(prob: IKProblem) -> torch.Tensor:
             if opts.init == "rest":
@@ -245,6 +247,14 @@ class KinePose(nn.Module):
                 pre = first
             else:
                 pre = fill_gaps(sk, run(frame_prob).reshape(B, T, -1), obs_p)
+            plain, lam_plain = full, lam
+
+            def frame_fit(index: torch.Tensor) -> torch.Tensor:
+                """The frame-by-frame fit of sequences ``index`` (the fidelity guard's
+                reference where no pre-fit ran)."""
+                rows = (index[:, None] * T + torch.arange(T, device=index.device)).flatten()
+                got = solve(frame_prob.select(rows), solver_opts).params
+                return fill_gaps(sk, got.reshape(index.numel(), T, -1), obs_p[index])
             if opts.temporal == "adaptive" and T >= 3:
                 tw, scale, noise = temporal_angle_weights(full, pre)
                 lam = opts.resolved_temporal_weight * REFERENCE_SPEED / scale
@@ -256,6 +266,11 @@ class KinePose(nn.Module):
                     short = REPAIR_LM_SCHEDULE if opts.method == "lm" else {}
                     full, params = repair_far_jumps(full, params, lambda p: run(
                         dataclasses.replace(p, temporal_weight=lam), **short), REPAIR_ROUNDS)
+                if T >= 3:
+                    guard = self._guard(full, plain, lam, lam_plain, params, pre if
+                                        opts.resolved_preoptimize else frame_fit,
+                                        lambda p: solve(p, solver_opts))
+                    params = guard.params
             else:
                 params = self._patches(full, pre, lam, opts.patch_size, run, T)
 
@@ -265,13 +280,19 @@ class KinePose(nn.Module):
             # one sequence solve (no far-jump re-solve, which keeps results per sequence):
             # its loss is problem_loss of the final problem at params
             if opts.mode == "sequence" and opts.method == "lm" and \
-                    len(solves) == 1 + int(opts.resolved_preoptimize):
+                    len(solves) == 1 + int(opts.resolved_preoptimize) and (
+                        guard is None or not bool(guard.resolved.any())):
                 loss = solves[-1].loss
             else:
                 final = dataclasses.replace(full, init=params, temporal_weight=lam if temporal
                                             else torch.zeros_like(lam))
                 loss = problem_loss(final, params, frame_loss=fl)
         iters, conv, code = _tallies(solves, B, kp.device)
+        if guard is not None:
+            iters = iters + guard.iterations
+            stuck = guard.local_minimum & (code != int(StopReason.FAILED))
+            code = torch.where(stuck, int(StopReason.LOCAL_MINIMUM), code)
+            conv = conv & ~stuck
 
         def shaped(x: torch.Tensor, tail: int) -> torch.Tensor:
             return x.reshape(lead + tuple(x.shape[x.dim() - tail:]) if tail else lead)
@@ -287,9 +308,24 @@ class KinePose(nn.Module):
                          solver_options=solver_opts, solves=tuple(solves),
                          observed=shaped(observed, 2), keypoints=shaped(kp, 3),
                          keypoint_names=tuple(names),
-                         outliers=None if outliers is None else shaped(outliers, 2))
+                         outliers=None if outliers is None else shaped(outliers, 2),
+                         local_minimum=None if guard is None else shaped(guard.local_minimum, 0),
+                         frame_fit_excess=None if guard is None else shaped(guard.excess, 1))
 
     # ------------------------------------------------------------------ algorithms
+    @staticmethod
+    def _guard(full: IKProblem, plain: IKProblem, lam: torch.Tensor, lam_plain: torch.Tensor,
+               params: torch.Tensor, frame_fit: Any, solve: Callable) -> GuardOutcome:
+        """The fidelity guard (:mod:`.fidelity`) of a sequence fit: deviating sequences are
+        solved again from the frame fit with the paper's uniform term, then with the fit's
+        own term from there (adaptive); with the uniform term, from the frame fit."""
+        own = dataclasses.replace(full, temporal_weight=lam)
+        restarts: list[tuple[IKProblem, str | None]] = [(own, "frame")]
+        if full.temporal_weights is not None:
+            restarts = [(dataclasses.replace(plain, temporal_weight=lam_plain), "frame"),
+                        (own, None)]
+        return guard_sequence_fit(own, params, frame_fit, restarts, solve)
+
     def _warm_frames(self, full: IKProblem, start: Callable, run: Callable, T: int,
                      chain: bool = False) -> torch.Tensor:
         """Paper 1b: frames in order, each from its predecessor's solution (batched over B);

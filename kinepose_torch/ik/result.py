@@ -31,6 +31,10 @@ class StopReason(enum.IntEnum):
     * ``LINE_SEARCH`` — L-BFGS: no step with sufficient decrease was found.
     * ``FAILED`` — a numerical failure (non-finite cost, SciPy error, worse than the start);
       the start is returned.
+    * ``LOCAL_MINIMUM`` — a fit-level verdict, not a solver's: the temporal fit of the
+      sequence ends with frame losses far above the frame-by-frame fit's (what the data
+      allow) even after the fidelity guard's re-solves (:mod:`~kinepose_torch.ik.fidelity`;
+      ``FitResult.local_minimum``). It replaces any code but ``FAILED``.
     """
 
     CONVERGED = 0
@@ -38,6 +42,7 @@ class StopReason(enum.IntEnum):
     MAX_DAMPING = 2
     LINE_SEARCH = 3
     FAILED = 4
+    LOCAL_MINIMUM = 5
 
     @property
     def label(self) -> str:
@@ -129,6 +134,13 @@ class FitResult:
         observed: ``(..., T, J)`` bool, joints the keypoints observe in each frame (the
             others were bridged by the temporal term, or filled from the nearest observed
             frames in frame mode; :mod:`~kinepose_torch.ik.gaps`).
+        local_minimum: ``(...)`` bool, the temporal fit ends far above the frame-by-frame
+            fit's frame losses (a wrong branch, e.g. a limb's twist, that the fidelity guard
+            of :mod:`~kinepose_torch.ik.fidelity` could not leave; the stop reason is then
+            ``"local_minimum"``); None where no frame pre-fit ran (frame mode, no
+            ``preoptimize``).
+        frame_fit_excess: ``(..., T)`` ``max(0, frame_loss - the frame fit's)`` per frame,
+            radians (None as ``local_minimum``).
     """
 
     params: torch.Tensor
@@ -153,6 +165,8 @@ class FitResult:
     keypoints: torch.Tensor | None = field(default=None, repr=False)
     keypoint_names: tuple[str, ...] | None = field(default=None, repr=False)
     outliers: torch.Tensor | None = field(default=None, repr=False)
+    local_minimum: torch.Tensor | None = field(default=None, repr=False)
+    frame_fit_excess: torch.Tensor | None = field(default=None, repr=False)
 
     @functools.cached_property
     def quality(self) -> Any:
@@ -184,7 +198,7 @@ class FitResult:
         changes = {f: pick(getattr(self, f)) for f in (
             "params", "angles", "local_rotations", "global_rotations", "positions",
             "frame_loss", "loss", "iterations", "converged", "stop_code", "observed",
-            "keypoints", "outliers")}
+            "keypoints", "outliers", "local_minimum", "frame_fit_excess")}
         return dataclasses.replace(self, solves=(), **changes)
 
     @property
