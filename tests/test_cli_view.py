@@ -95,6 +95,7 @@ def test_fbx_needs_blender(fitted_npz, capsys, monkeypatch):
     assert not (fitted_npz / "x.fbx").exists()
 
 
+@pytest.mark.slow
 def test_view_command_serves_the_page(fitted_npz):
     pytest.importorskip("viser")
     import socket

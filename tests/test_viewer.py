@@ -134,6 +134,7 @@ def wait_for_joints(browser, viewer, frame, box, timeout=60.0, shot_path=None, t
         time.sleep(0.5)
 
 
+@pytest.mark.slow
 def test_viewer_page_draws_and_slider_moves(viewer, browser):
     view = viewer.views[0]
     viewer.show_keypoints.value = False  # they sit on the joints here (keypoints = FK)
@@ -163,6 +164,7 @@ def test_viewer_page_draws_and_slider_moves(viewer, browser):
         assert sum(dark_near(img30, xy[j], radius=3) for j in moved) <= len(moved) // 3
 
 
+@pytest.mark.slow
 def test_viewer_of_the_shared_clip(tmp_path, browser):
     """Default vs the paper's temporal weighting side by side (the README's screenshot)."""
     a = shared_clip_view(150)
