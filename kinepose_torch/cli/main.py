@@ -202,8 +202,10 @@ def main(argv: list[str] | None = None) -> int:
                 from .view import report_command, view_command
 
                 return (view_command if args.command == "view" else report_command)(args)
+            # compile in the background only for one file in a terminal (someone waiting);
+            # folders, scripts and CI compile in this process, announced
             one_file = not os.path.isdir(str(getattr(args, "input", "")))
-            with first_run(args.command, background=one_file):
+            with first_run(args.command, background=one_file and sys.stderr.isatty()):
                 if args.command == "demo":
                     return demo(args)
                 from .fit import run_command

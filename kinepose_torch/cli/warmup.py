@@ -2,10 +2,11 @@
 
 numba compiles the kernels once (about a minute of CPU on a 2-core machine) and caches them on
 disk; every later process loads them in about a second. ``kinepose warmup`` does it after
-installing. Without it, the first ``kinepose fit`` of a file (or ``demo``) does not wait: it
-starts the compile in a background process (niced) and fits with the torch implementation (the
-same results, tested), saying so on stderr; a folder fit compiles first (saying so), as the
-kernels pay for themselves over many files.
+installing. Without it, the first ``kinepose fit`` of a file (or ``demo``) run in a terminal
+does not wait: it starts the compile in a background process (niced) and fits with the torch
+implementation (the same results, tested), saying so on stderr. A folder fit, or one whose
+stderr is not a terminal (scripts, CI), compiles first and says so, as the kernels pay for
+themselves over many files.
 """
 
 from __future__ import annotations
