@@ -55,8 +55,11 @@ def test_bad_files_do_not_stop_the_batch(mm_clip, tmp_path, capsys, monkeypatch)
     cap = capsys.readouterr()
     assert "Traceback" not in cap.err
     written = sorted(p.name for p in out.iterdir())
-    assert written == ["a.bvh", "a.npz", "pose.csv.bvh", "pose.csv.npz", "pose.npy.bvh",
-                       "pose.npy.npz"]
+    assert written == ["a.bvh", "a.npz", "a.quality.json", "pose.csv.bvh", "pose.csv.npz",
+                       "pose.csv.quality.json", "pose.npy.bvh", "pose.npy.npz",
+                       "pose.npy.quality.json", "quality.md"]
+    table = (out / "quality.md").read_text()
+    assert "| broken.npz |" in table and "error:" in table and "| a.npy | " in table
     for name in ("broken.npz", "metres.npy", "boom.npy"):
         assert f"kinepose fit: {name}: error:" in cap.err
     assert "internal error (RuntimeError: something deep inside)" in cap.err

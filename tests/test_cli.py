@@ -71,7 +71,9 @@ def test_fit_folder_batch_mode(clip, tmp_path, capsys):
         (src / f"c{i}.npy").write_bytes(clip.read_bytes())
     out = tmp_path / "out"
     assert main(["fit", str(src), "--out", str(out), "--ext", "mot", "--mode", "frame"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["c0.mot", "c0.osim", "c1.mot", "c1.osim"]
+    assert sorted(p.name for p in out.iterdir()) == ["c0.mot", "c0.osim", "c0.quality.json",
+                                                     "c1.mot", "c1.osim", "c1.quality.json",
+                                                     "quality.md"]
 
 
 def test_bad_input_is_a_clear_error(tmp_path, capsys):
@@ -127,7 +129,8 @@ def test_one_fit_many_outputs(clip, tmp_path, capsys):
     folder = tmp_path / "o"
     folder.mkdir()
     assert main(argv + ["--out", str(folder), "--ext", "npz", "--ext", "csv"]) == 0
-    assert sorted(p.name for p in folder.iterdir()) == ["clip.csv", "clip.npz"]
+    assert sorted(p.name for p in folder.iterdir()) == ["clip.csv", "clip.npz",
+                                                        "clip.quality.json"]
     # the same output twice, --ext with a file, the input as output: errors, nothing written
     assert main(argv + ["--out", str(tmp_path / "b.bvh"), "--out", str(tmp_path / "b.bvh")]) == 1
     assert main(argv + ["--out", str(tmp_path / "c.bvh"), "--ext", "npz"]) == 1
@@ -327,7 +330,7 @@ def test_min_confidence_bridges_frames_and_reports_them(clip, tmp_path, capsys):
     np.save(src, np.concatenate([pts, conf], -1))
     argv = ["fit", str(src), "--fps", "25", "--out"]
     assert main(argv + [str(tmp_path / "all.npz")]) == 0
-    assert "bridged" not in capsys.readouterr().out  # 0.2 > 0: every frame is observed
+    assert "frames bridged (no keypoint" not in capsys.readouterr().out  # 0.2 > 0: observed
     assert main(argv + [str(tmp_path / "cut.npz"), "--min-confidence", "0.5"]) == 0
     assert "2 frames bridged (no keypoint observed)" in capsys.readouterr().out
     cut = read_npz(tmp_path / "cut.npz")

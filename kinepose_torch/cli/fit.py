@@ -16,7 +16,7 @@ import functools
 from pathlib import Path
 
 from ..core.progress import is_quiet
-from .errors import print_warning
+from .errors import print_warning, strict_exit
 from .options import check_device, check_fit_options, file_fit_config
 
 __all__ = ["run_command", "fit_command", "single_outputs"]
@@ -53,24 +53,31 @@ def fit_command(args: argparse.Namespace) -> int:
     if src.is_dir():
         from .batch import fit_folder
 
-        return fit_folder(src, [Path(o) for o in args.out], args.ext or ["bvh"], config)
+        return fit_folder(src, [Path(o) for o in args.out], args.ext or ["bvh"], config, args)
     from ..pipeline import fit_and_export
 
     summary = fit_and_export(src, single_outputs(src, args), config,
                              on_warning=functools.partial(print_warning, src))
     if is_quiet():
-        return 0 if summary else 1
+        return strict_exit(args, summary["warnings"])
     print(summary["line"])
-    top = sorted(summary["frames_on_bound_per_dof"].items(), key=lambda kv: -kv[1])[:5]
-    if top:
-        print("  frames on a bound per DOF (top 5): " + ", ".join(f"{n} {c}" for n, c in top))
-    return 0 if summary else 1
+    for line in summary["quality_lines"]:
+        print(f"  {line}")
+    if summary["sidecars"]:
+        print(f"  quality report: {', '.join(summary['sidecars'])}")
+    return strict_exit(args, summary["warnings"])
 
 
 def single_outputs(src: Path, args: argparse.Namespace) -> list[Path]:
     """The outputs of a one-file fit: the ``--out`` files, or ``FOLDER/<stem>.<ext>`` per
     ``--ext`` when the only ``--out`` is an existing folder."""
+    from ..pipeline import OUT_TYPES
+
     outs = [Path(o) for o in args.out]
+    for o in outs:
+        if o.is_dir() and o.suffix.lower() in OUT_TYPES:
+            raise ValueError(f"--out {o}: is a folder, not a {o.suffix} file ({src} is one "
+                             f"file); name a file, or a folder without the {o.suffix} suffix")
     if len(outs) == 1 and outs[0].is_dir():
         return [outs[0] / f"{src.stem}.{e}" for e in (args.ext or ["bvh"])]
     if args.ext:

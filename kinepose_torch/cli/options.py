@@ -73,7 +73,7 @@ def add_fit_arguments(f: argparse.ArgumentParser) -> None:
                    help="patch size M (implies --mode patch)")
     f.add_argument("--lambda", dest="lam", type=nonnegative_float, default=None,
                    help="temporal weight lambda, motion-scaled (default 0.5 sequence, 0.1 patch)")
-    f.add_argument("--method", default="lm", choices=METHODS,
+    f.add_argument("--method", default=None, choices=METHODS,
                    help="solver (default lm)")
     f.add_argument("--min-confidence", dest="min_confidence", type=nonnegative_float,
                    default=None, help="keypoints whose confidence (from the file: MediaPipe "
@@ -106,7 +106,15 @@ def add_fit_arguments(f: argparse.ArgumentParser) -> None:
     f.add_argument("--force", action="store_true", help="overwrite existing outputs")
     f.add_argument("--online", action="store_true", help="fit causally frame by frame with "
                    "KinePoseStream (as a live stream would; --lag frames of delay)")
-    f.add_argument("--lag", type=int, default=0, help="--online: frames of delay (default 0)")
+    f.add_argument("--lag", type=int, default=None,
+                   help="--online: frames of delay (default 0)")
+    f.add_argument("--subject-height", dest="subject_height", type=positive_float,
+                   default=None, help="the subject's standing height in metres: the keypoints "
+                   "are scaled to it whatever their units (default: from --units, the file "
+                   "or the format's documented scale)")
+    f.add_argument("--strict", action="store_true",
+                   help="exit with code 3 when the fit gives any warning (outputs are still "
+                        "written): for pipelines that must not pass a doubtful result on")
     add_distributed_arguments(f)
 
 
@@ -141,6 +149,18 @@ def check_fit_options(args: argparse.Namespace) -> None:
         ValueError: naming the options in command-line spelling.
     """
     mode, _ = resolve_mode(args)
+    if args.online:
+        given = [o for o, v in (("--mode", args.mode), ("--patch", args.patch),
+                                ("--warm-start", args.warm_start or None),
+                                ("--temporal", args.temporal or None),
+                                ("--method", args.method)) if v is not None]
+        if given:
+            raise ValueError(f"--online fits frame by frame with the stream's own LM solver; "
+                             f"{' / '.join(given)} would be ignored: drop one of them")
+    elif args.lag is not None:
+        raise ValueError(f"--lag {args.lag} applies to --online; add --online or drop --lag")
+    if args.lag is not None and args.lag < 0:
+        raise ValueError(f"--lag: frames of delay, >= 0, got {args.lag}")
     if args.patch is not None and mode != "patch":
         raise ValueError(f"--patch {args.patch} applies to --mode patch, not --mode {mode}; "
                          "drop one of them")
@@ -177,14 +197,15 @@ def file_fit_config(args: argparse.Namespace) -> FileFitConfig:
     from ..ik.options import FitOptions
 
     mode, patch = resolve_mode(args)
-    fit = FitOptions(mode=mode, method=args.method, warm_start=args.warm_start,
+    fit = FitOptions(mode=mode, method=args.method or "lm", warm_start=args.warm_start,
                      patch_size=patch, temporal_weight=args.lam,
                      min_confidence=args.min_confidence or 0.0,
                      **({} if args.temporal is None else {"temporal": args.temporal}))
     return FileFitConfig(
         format=args.format, skeleton=args.skeleton, static=args.static,
         convention=args.convention, ground=args.ground, fit=fit, online=args.online,
-        lag=args.lag, fps=args.fps, up_axis=args.up_axis, forward_axis=args.forward_axis,
+        lag=args.lag or 0, fps=args.fps, subject_height=args.subject_height,
+        up_axis=args.up_axis, forward_axis=args.forward_axis,
         handedness=args.handedness, units=args.units, key=args.key,
         scale=not args.no_scale, save_skeleton=args.save_skeleton, out_units=args.out_units,
         bvh_up=args.bvh_up, overwrite=args.force, device=args.device,

@@ -60,6 +60,9 @@ class FitQuality:
         rom_bound_fraction: Joint name -> fraction of frames with a DOF on a ROM bound
             (joints with DOFs).
         frames_on_bound_fraction: Fraction of frames with any DOF on a bound.
+        untargeted_joints: Joints with DOFs but no keypoint of their own (kinepose19: the
+            lower spine and the clavicles), set only through their children's links: a
+            bound is their usual answer, so they do not warn.
         bone_length_cv: Input link name -> coefficient of variation of its length.
         input_jitter_mm: Input keypoints (root-relative, at the chain's size), mm/frame².
         output_jitter_mm: Fitted joints (root-relative), mm/frame².
@@ -68,6 +71,7 @@ class FitQuality:
             no ground truth).
         outliers: Keypoints rejected as outliers (frame-keypoint pairs).
         outlier_keypoints: Keypoint name -> how many of its detections were rejected.
+        outlier_list: The first 100 rejected ``(frame, keypoint name)`` pairs, in time order.
         frames_bridged: Frames without any observed joint (filled by the temporal term).
         joints_bridged_fraction: Fraction of joint-frames not observed.
         far_jumps: Steps where a joint turns > 90 deg while its links barely move.
@@ -88,6 +92,7 @@ class FitQuality:
     worst_links: tuple[tuple[str, float, int, float], ...]
     rom_bound_fraction: dict[str, float]
     frames_on_bound_fraction: float
+    untargeted_joints: tuple[str, ...]
     bone_length_cv: dict[str, float]
     input_jitter_mm: float
     output_jitter_mm: float
@@ -95,6 +100,7 @@ class FitQuality:
     accel_error_mm: float | None
     outliers: int
     outlier_keypoints: dict[str, int]
+    outlier_list: tuple[tuple[int, str], ...]
     frames_bridged: int
     joints_bridged_fraction: float
     far_jumps: int
@@ -238,9 +244,11 @@ def evaluate_fit(result: Any, keypoints: torch.Tensor | None = None,
         acc = accel_error(pos_rel, (gt - gt[:, :1]) * mm)
     out_mask = getattr(result, "outliers", None) if outliers is None else outliers
     per_kp: dict[str, int] = {}
+    found: list[tuple[int, str]] = []
     if out_mask is not None:
-        counts = torch.as_tensor(out_mask).reshape(t_n, -1).sum(0).tolist()
-        per_kp = {str(names[k]): int(c) for k, c in enumerate(counts) if c}
+        mask = torch.as_tensor(out_mask).reshape(t_n, -1)
+        per_kp = {str(names[k]): int(c) for k, c in enumerate(mask.sum(0).tolist()) if c}
+        found = [(int(t), str(names[k])) for t, k in mask.nonzero()[:100].tolist()]
     observed = getattr(result, "observed", None)
     bridged, joint_gap = 0, 0.0
     if observed is not None:
@@ -253,12 +261,15 @@ def evaluate_fit(result: Any, keypoints: torch.Tensor | None = None,
     q = dict(frames=t_n, num_keypoints=int(kp.shape[1]), fps=fps, link_names=link_names,
              link_error_deg=err, frame_error_deg=frame_err, mean_link_error_deg=_nanmean(frame_err),
              worst_frames=worst_frames, worst_links=tuple(worst_links),
-             rom_bound_fraction=rom, frames_on_bound_fraction=any_bound, bone_length_cv=cv,
+             rom_bound_fraction=rom, frames_on_bound_fraction=any_bound,
+             untargeted_joints=tuple(n for n in rom if n not in sk.config.targets),
+             bone_length_cv=cv,
              input_jitter_mm=mean_jitter(kp_rel), output_jitter_mm=mean_jitter(pos_rel),
              output_jitter_deg=mean_jitter(angles, vector=False), accel_error_mm=acc,
-             outliers=sum(per_kp.values()), outlier_keypoints=per_kp, frames_bridged=bridged,
+             outliers=sum(per_kp.values()), outlier_keypoints=per_kp,
+             outlier_list=tuple(found), frames_bridged=bridged,
              joints_bridged_fraction=joint_gap, far_jumps=jumps,
              stop_reason=str(result.stop_reason), subject_height_m=height)
-    found = quality_warnings(q, th, assumed_units=assumed_units,
+    advice = quality_warnings(q, th, assumed_units=assumed_units,
                              stuck=getattr(result, "stuck", None))
-    return FitQuality(**q, warnings=tuple(found), thresholds=th)
+    return FitQuality(**q, warnings=tuple(advice), thresholds=th)

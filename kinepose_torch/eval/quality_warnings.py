@@ -34,8 +34,8 @@ class QualityThresholds:
             the shared VideoPose3D clip: 0.02-0.20, its forearms the most).
         jitter_ratio: Output over input position jitter (default 1.5: the fit should
             smooth, not add jitter).
-        outlier_fraction: Fraction of keypoint detections rejected as outliers (default
-            0.01).
+        outlier_fraction: Fraction of keypoint detections rejected as outliers above which
+            it warns (default 0: any rejected detection is named).
         bridged_fraction: Fraction of joint-frames not observed (default 0.2).
         subject_height_m: Plausible standing heights of the fitted chain (default 1.0 to
             2.3 m), checked when the input's units are known.
@@ -47,7 +47,7 @@ class QualityThresholds:
     rom_bound_fraction: float = 0.5
     bone_length_cv: float = 0.25
     jitter_ratio: float = 1.5
-    outlier_fraction: float = 0.01
+    outlier_fraction: float = 0.0
     bridged_fraction: float = 0.2
     subject_height_m: tuple[float, float] = (1.0, 2.3)
     top_k: int = 5
@@ -102,13 +102,15 @@ def quality_warnings(q: dict[str, Any], th: QualityThresholds, *,
         link = q["worst_links"][0][0] if q["worst_links"] else "?"
         warn("worst_frame", f"frame {t} fits at {e:.0f} deg (> {th.worst_frame_deg:g}; worst "
              f"link {link}): look at that frame's keypoints")
-    tight = _top(q["rom_bound_fraction"], th.rom_bound_fraction)
+    own = {k: v for k, v in q["rom_bound_fraction"].items()
+           if k not in q.get("untargeted_joints", ())}
+    tight = _top(own, th.rom_bound_fraction)
     if tight:
         shown = ", ".join(f"{n} {100 * v:.0f} %" for n, v in tight[:4])
         warn("rom_bound", f"joints on a ROM bound in most frames: {shown} (> "
              f"{100 * th.rom_bound_fraction:.0f} %): the subject moves past the chain's "
-             "ROMs, or the keypoints are mirrored or wrongly scaled; a wider chain (skeleton "
-             "kinepose19) or checking the keypoints helps")
+             "ROMs there, or the keypoints are mirrored, swapped or wrongly scaled; check the "
+             "keypoints of those frames, or use a chain with wider ROMs (--skeleton)")
     spread = _top(q["bone_length_cv"], th.bone_length_cv)
     if spread:
         shown = ", ".join(f"{n} {v:.2f}" for n, v in spread[:4])
@@ -120,12 +122,12 @@ def quality_warnings(q: dict[str, Any], th: QualityThresholds, *,
         warn("jitter", f"the fitted motion jitters more than its input ({outp:.1f} vs "
              f"{inp:.1f} mm/frame^2): flips or a temporal weight too low (raise lambda, "
              "--lambda)")
-    k = len(q["outlier_keypoints"])
     if q["outliers"] and q["outliers"] > th.outlier_fraction * q["frames"] * q["num_keypoints"]:
-        worst = max(q["outlier_keypoints"].items(), key=lambda kv: kv[1])
-        warn("outliers", f"{q['outliers']} keypoint detections rejected as outliers "
-             f"({k} keypoint(s); most {worst[0]} x{worst[1]}): the input is noisy; they "
-             "were bridged like missing keypoints")
+        where = ", ".join(f"{n} in frame {t}" for t, n in q["outlier_list"][:3])
+        more = f" and {q['outliers'] - 3} more" if q["outliers"] > 3 else ""
+        warn("outliers", f"{q['outliers']} keypoint detection(s) rejected as outliers "
+             f"({where}{more}): they leave their own trajectory and were bridged like "
+             "missing keypoints; check the input there")
     if q["joints_bridged_fraction"] > th.bridged_fraction:
         warn("bridged", f"{100 * q['joints_bridged_fraction']:.0f} % of joint-frames are not "
              f"observed ({q['frames_bridged']} frames without any keypoint): those were "

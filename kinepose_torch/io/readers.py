@@ -322,7 +322,8 @@ def read_keypoints(path: str | Path, format: str | KeypointFormat | None = None,
 
     Returns:
         ``points (T, K, 3)`` float64 (NaN = missing) and ``meta``: ``path``, ``reader``,
-        ``keypoint_names`` (list or ``None``), ``format`` (name or ``None``), and when known
+        ``keypoint_names`` (list or ``None``), ``format`` (name or ``None``),
+        ``named_by_file`` (the file named its points, so their order is known), and when known
         ``confidence (T, K)``, ``fps``, ``units``, ``time (T,)``, ``key``, ``layout``.
 
     Raises:
@@ -350,6 +351,7 @@ def read_keypoints(path: str | Path, format: str | KeypointFormat | None = None,
         raise FormatError(f"{path}: cannot read: {e.strerror or e}") from None
     if pts.ndim != 3 or 0 in pts.shape:
         raise FormatError(f"{path}: no keypoints (shape {pts.shape})")
+    named_by_file = names is not None
     if fmt is not None:
         if names is not None and set(fmt.keypoints) <= set(names):
             idx = [names.index(n) for n in fmt.keypoints]
@@ -375,13 +377,15 @@ def read_keypoints(path: str | Path, format: str | KeypointFormat | None = None,
                              f"has {fmt.num_keypoints}{hint}")
         if names is not None and names != list(fmt.keypoints):
             extra["file_keypoint_names"] = names  # same count: taken as the format's order
+            named_by_file = False  # names the format does not know: order unknown
         names = list(fmt.keypoints)
     if fmt is None and names is not None and "detected_format" not in extra:
         from .bvh_keypoints import detect_format
 
         extra["detected_format"] = detect_format(names)
     meta: dict[str, Any] = {"path": str(path), "reader": suffix[1:], "keypoint_names": names,
-                            "format": None if fmt is None else fmt.name, **extra}
+                            "format": None if fmt is None else fmt.name,
+                            "named_by_file": named_by_file, **extra}
     if conf is not None:
         meta["confidence"] = conf
     return np.ascontiguousarray(pts, dtype=np.float64), meta

@@ -35,7 +35,7 @@ from lightning.pytorch.callbacks import BasePredictionWriter
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from ..io.atomic import atomic_write
-from ..pipeline import FileFitConfig, check_outputs, export, fit_file
+from ..pipeline import FileFitConfig, check_outputs, export, fit_file, output_names
 
 __all__ = ["FileList", "ShardSampler", "FitFilesModule", "FitWriter", "FileOutcome",
            "REPORT_DIR", "merge_reports"]
@@ -111,12 +111,15 @@ class FitFilesModule(L.LightningModule):
         super().__init__()
         self.files = [str(f) for f in files]
         self.out_dir = Path(out_dir)
+        self._names = output_names([Path(f) for f in self.files])
         self.config = config
         self.ext = ext
 
     def output_for(self, path: str) -> Path:
-        """``OUT/<stem>.<ext>``, as the single-process folder mode names it."""
-        return self.out_dir / f"{Path(path).stem}.{self.ext}"
+        """``OUT/<stem>.<ext>``, as the single-process folder mode names it (inputs that
+        share a stem, ``pose.npy`` and ``pose.csv``, keep their whole names apart:
+        :func:`~kinepose_torch.pipeline.output_names`)."""
+        return self.out_dir / f"{self._names.get(Path(path), Path(path).stem)}.{self.ext}"
 
     def predict_dataloader(self) -> DataLoader:
         world = self.trainer.world_size if self._trainer is not None else 1

@@ -17,6 +17,7 @@ from typing import Any, ClassVar
 
 from ..core.errors import OptionsError
 from ..core.units import KEYPOINT_UNITS, UNIT_M
+from ..eval.quality_warnings import QualityThresholds
 from ..ik.options import FitOptions, OptionsBase
 from ..io.opensim_coords import CONVENTIONS
 from ..io.placement import UP_CHOICES
@@ -80,6 +81,13 @@ class FileFitConfig(OptionsBase):
         overwrite: Replace existing outputs (``--force``).
         device: Torch device name (``"cpu"``, ``"cuda:1"``, ...).
         dtype: ``"float32"`` or ``"float64"``.
+        subject_height: The subject's standing height, metres (``--subject-height``): the
+            data are scaled to it whatever their units
+            (:func:`~kinepose_torch.keypoints.subject_scale.input_scale`); ``None``: the
+            units (or the format's documented scale) decide.
+        quality: Thresholds of the quality report's warnings
+            (:class:`~kinepose_torch.eval.quality_warnings.QualityThresholds`).
+        sidecar: Write ``<output stem>.quality.json`` beside every output.
     """
 
     format: str | None = None
@@ -103,6 +111,9 @@ class FileFitConfig(OptionsBase):
     overwrite: bool = False
     device: str = "cpu"
     dtype: str = "float32"
+    subject_height: float | None = None
+    quality: QualityThresholds = field(default_factory=QualityThresholds)
+    sidecar: bool = True
 
     _spec: ClassVar[dict[str, tuple]] = {
         "online": ("bool",),
@@ -113,10 +124,18 @@ class FileFitConfig(OptionsBase):
         "dtype": ("choice", DTYPES),
         "convention": ("choice", CONVENTIONS),
         "ground": ("bool",),
+        "subject_height": ("float", 0, True, True),
+        "sidecar": ("bool",),
     }
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if not isinstance(self.quality, QualityThresholds):
+            raise ValueError(f"FileFitConfig.quality: expected QualityThresholds, got "
+                             f"{type(self.quality).__name__}")
+        if self.subject_height is not None and not 0.3 <= self.subject_height <= 3.0:
+            raise ValueError(f"--subject-height {self.subject_height:g}: a standing height in "
+                             "metres (0.3 to 3.0)")
         if not isinstance(self.fit, FitOptions):
             raise OptionsError(f"FileFitConfig.fit: expected FitOptions, got "
                              f"{type(self.fit).__name__}")

@@ -32,6 +32,8 @@ class FittedClip:
         fps: Frame rate.
         summary: Quality figures (``frames``, ``fit_s``, ``link_error_deg``, ...).
         config: The subject-scaled ``SkeletonConfig`` (``None`` when not scaled).
+        report: The quality report (:class:`~kinepose_torch.eval.quality.FitQuality`).
+        units: How one data unit became metres, in words (e.g. ``"mm (--units)"``).
     """
 
     skeleton: Any
@@ -43,6 +45,8 @@ class FittedClip:
     summary: dict
     config: Any = None
     time: Any = None
+    report: Any = None
+    units: str = ""
 
 
 def _frame_options(config: FileFitConfig, meta: dict[str, Any], fmt, path: Path
@@ -95,6 +99,42 @@ def _check_anatomy(points, fmt, up: str, units: str, config: FileFitConfig, path
                      "--handedness left if the axes are left-handed")
 
 
+def _check_layout(points, fmt, meta: dict[str, Any], config: FileFitConfig, path: Path,
+                  notes: list[str]) -> None:
+    """Unnamed points in a layout their geometry contradicts (COCO order read as H36M):
+    an error when the format was not given, else a warning."""
+    if meta.get("named_by_file") or points.shape[0] < 3:
+        return  # the file names its points: the reader put them in the format's order
+    from ..keypoints.layout import check_layout
+
+    chk = check_layout(points, fmt)
+    if chk.ok:
+        return
+    own = next(s for s in chk.scores if s.format == fmt.name)
+    best = chk.scores[0]
+    what = (f"the keypoints look like {chk.likely!r}, not {fmt.name!r} (as {fmt.name}, link "
+            f"lengths vary {own.constancy:.2f} and left/right differ {own.symmetry:.2f}; as "
+            f"{best.format}: {best.constancy:.2f} / {best.symmetry:.2f}): pass --format "
+            f"{chk.likely}")
+    if config.format is None:
+        raise ValueError(f"{path}: {what} (or --format {fmt.name} to fit it anyway)")
+    notes.append(f"{what}; fitting anyway as --format {fmt.name} was given")
+
+
+def _units_source(config: FileFitConfig, meta: dict[str, Any], fmt, scale) -> str:
+    """The assumption behind the data's size, in command-line words."""
+    if scale.source == "subject_height":
+        return f"scaled to --subject-height {config.subject_height:g} m"
+    if scale.source == "units":
+        where = ("--units" if config.units else "the file's units" if meta.get("units")
+                 else f"format {fmt.name}'s default units")
+        return f"{scale.units} ({where})"
+    if scale.source == "format":
+        return scale.description
+    return f"{scale.description.replace('(give subject_height)', '')}".strip() + \
+        " (pass --subject-height)"
+
+
 def _fps(config: FileFitConfig, meta: dict[str, Any]) -> tuple[float, str]:
     from ..io.text_readers import fps_from_time
 
@@ -143,6 +183,7 @@ def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = 
     notes = [] if notes is None else notes
     device = check_device(config.device)
     fmt, pts, meta = read_points(path, config, notes)
+    units_said = meta.get("units_assumed", "")
     fps, fps_from = _fps(config, meta)
     dtype = config.torch_dtype
     sk = load_skeleton(config.skeleton or default_skeleton(fmt), dtype=dtype)
@@ -209,7 +250,12 @@ def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = 
     stamps = meta.get("time")
     if stamps is not None and len(stamps) != res.num_frames:
         stamps = None
-    return FittedClip(sk, res, root, canon, quality, fps, summary, cfg, stamps)
+    report = _quality(res, canon, canonical_names_for(sk), fps,
+                      units_said if config.scale else None, config)
+    summary.update(units=units_said, quality_report=report)
+    notes.extend(w.message for w in report.warnings)
+    return FittedClip(sk, res, root, canon, quality, fps, summary, cfg, stamps, report,
+                      units_said)
 
 
 def _ground(positions: Any, sk: Any, fps: float, root: Any, world: bool,
@@ -254,7 +300,10 @@ def read_points(path: Path, config: FileFitConfig, notes: list[str]
     """``(format, points (T, K, 3) in the skeleton frame, metres, meta)`` of one keypoint
     file: the format given, else the one detected from the file's keypoint names (a .bvh:
     from its joints), else h36m17; the file's axes (a .trc: OpenSim's Y-up ground frame,
-    kept by the outputs); units and up axis checked against the subject.
+    kept by the outputs); the layout of unnamed points, the units and the up axis checked
+    against the subject; metres through
+    :func:`~kinepose_torch.keypoints.subject_scale.input_scale` (``meta["units_assumed"]``
+    says how).
 
     Raises:
         ValueError: named keypoints that match no built-in format (the two closest named),
@@ -264,6 +313,7 @@ def read_points(path: Path, config: FileFitConfig, notes: list[str]
     from ..io.readers import read_keypoints
     from ..keypoints.formats import as_format
     from ..keypoints.reference_frames import to_skeleton_frame
+    from ..keypoints.subject_scale import input_scale
 
     names = None
     if config.format is not None or path.suffix.lower() == ".bvh":
@@ -281,9 +331,14 @@ def read_points(path: Path, config: FileFitConfig, notes: list[str]
                          f"built-in format ({closest_formats(names)}): pass --format with a "
                          "format YAML mapping them (`kinepose formats` lists them)") from None
     up, fwd, units = _frame_options(config, meta, fmt, path)
-    _check_anatomy(points, fmt, up, units, config, path, notes)
-    pts = to_skeleton_frame(points, up_axis=up, forward_axis=fwd, units=units, fmt=fmt,
-                            handedness=config.handedness or "right", check=False)
+    _check_layout(points, fmt, meta, config, path, notes)
+    if config.subject_height is None:
+        _check_anatomy(points, fmt, up, units, config, path, notes)
+    scale = input_scale(points, fmt, units, config.subject_height)
+    meta["units_assumed"] = _units_source(config, meta, fmt, scale)
+    pts = to_skeleton_frame(points, up_axis=up, forward_axis=fwd, units="normalized",
+                            fmt=fmt, handedness=config.handedness or "right",
+                            check=False) * scale.metres_per_unit
     return fmt, pts, meta
 
 
@@ -299,3 +354,13 @@ def closest_formats(names: list[str], count: int = 2) -> str:
         scored.append((len(lack), name, lack))
     scored.sort()
     return "; ".join(f"{n} lacks {', '.join(lack[:4])}" for _, n, lack in scored[:count])
+
+
+def _quality(res, canon, names, fps: float, units: str | None, config: FileFitConfig):
+    """The fit's quality report (the stream's result carries no keypoints: the canonical
+    ones are passed)."""
+    from ..eval.quality import evaluate_fit
+
+    own = res.keypoints is not None
+    return evaluate_fit(res, None if own else canon, None if own else names,
+                        fps=fps, assumed_units=units, thresholds=config.quality)

@@ -22,7 +22,11 @@ def fit_metadata(fitted: FittedClip, config: FileFitConfig) -> dict:
     import dataclasses
     import json
 
-    summary = {k: v for k, v in fitted.summary.items() if k != "line"}
+    summary = {k: v for k, v in fitted.summary.items() if k not in ("line", "quality_report")}
+    if fitted.report is not None:
+        from ..eval.quality_report import quality_dict
+
+        summary["quality_report"] = quality_dict(fitted.report)
     res = fitted.result
     info = {"method": res.method, "mode": summary.get("mode", res.mode),
             "fit_s": float(res.time_s), "stop_reason": str(res.stop_reason),
