@@ -141,3 +141,14 @@ def test_subject_height_warns_naming_the_units(sk, fitted):
     ok = evaluate_fit(fitted.sequence(0), assumed_units="m")
     assert 1.0 < ok.subject_height_m < 2.3
     assert not [w for w in ok.warnings if w.code == "subject_height"]
+
+
+def test_local_minimum_verdict_warns(fitted):
+    one = fitted.sequence(0)
+    excess = torch.zeros(one.num_frames, dtype=torch.float64)
+    excess[5:9] = math.radians(12.0)
+    stuck = dataclasses.replace(one, local_minimum=torch.tensor(True), frame_fit_excess=excess)
+    w = [w for w in evaluate_fit(stuck).warnings if w.code == "stuck"]
+    assert w and "4 frames end > 3 deg above the frame-by-frame fit, at most 12 deg" in \
+        w[0].message
+    assert not [w for w in evaluate_fit(one).warnings if w.code == "stuck"]

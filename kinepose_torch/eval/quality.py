@@ -270,6 +270,12 @@ def evaluate_fit(result: Any, keypoints: torch.Tensor | None = None,
              outlier_list=tuple(found), frames_bridged=bridged,
              joints_bridged_fraction=joint_gap, far_jumps=jumps,
              stop_reason=str(result.stop_reason), subject_height_m=height)
+    stuck = getattr(result, "local_minimum", None)
+    excess = getattr(result, "frame_fit_excess", None)
+    far = None
+    if excess is not None:
+        e = torch.rad2deg(excess.detach().reshape(-1).to(torch.float64))
+        far = (int((e > 3.0).sum()), float(e.max()) if e.numel() else 0.0)
     advice = quality_warnings(q, th, assumed_units=assumed_units,
-                             stuck=getattr(result, "stuck", None))
+                              stuck=None if stuck is None else bool(stuck.any()), excess=far)
     return FitQuality(**q, warnings=tuple(advice), thresholds=th)

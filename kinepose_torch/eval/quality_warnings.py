@@ -83,10 +83,12 @@ def _top(d: dict[str, float], above: float) -> list[tuple[str, float]]:
 
 
 def quality_warnings(q: dict[str, Any], th: QualityThresholds, *,
-                     assumed_units: str | None = None, stuck: Any = None
-                     ) -> list[QualityWarning]:
+                     assumed_units: str | None = None, stuck: bool | None = None,
+                     excess: tuple[int, float] | None = None) -> list[QualityWarning]:
     """The warnings of the figures ``q`` (the fields of a
-    :class:`~kinepose_torch.eval.quality.FitQuality`) under ``th``."""
+    :class:`~kinepose_torch.eval.quality.FitQuality`) under ``th``; ``stuck`` is the fit's
+    ``local_minimum`` verdict (:mod:`kinepose_torch.ik.fidelity`), ``excess`` the count of
+    frames whose loss ends > 3 deg above the frame-by-frame fit's and the largest excess."""
     out: list[QualityWarning] = []
 
     def warn(code: str, msg: str) -> None:
@@ -139,9 +141,12 @@ def quality_warnings(q: dict[str, Any], th: QualityThresholds, *,
     if q["stop_reason"] in ("max_damping", "line_search", "failed"):
         warn("solver", f"the solver stopped with {q['stop_reason']!r}: the result may not "
              "be a minimum (try method 'lm', more iterations, or check the keypoints)")
-    if stuck is not None and bool(getattr(stuck, "any", lambda: stuck)()):
-        warn("stuck", "the fit looks stuck in a local minimum (its error is far above what "
-             "the data allow); a different start (init 'analytic') or mode may help")
+    if stuck or q["stop_reason"] == "local_minimum":
+        where = (f" ({excess[0]} frames end > 3 deg above the frame-by-frame fit, at most "
+                 f"{excess[1]:.0f} deg)" if excess else "")
+        warn("stuck", f"the temporal fit looks stuck in a local minimum{where}: a limb took "
+             "the wrong branch (e.g. its twist) and the re-solves could not leave it; compare "
+             "a frame-by-frame fit (--mode frame) or check the keypoints there")
     h = q["subject_height_m"]
     lo, hi = th.subject_height_m
     if h is not None and assumed_units is not None and not lo <= h <= hi:
