@@ -238,7 +238,8 @@ class FitOptions(OptionsBase):
         if self.init == "previous" and self.mode != "frame":
             raise OptionsError(f"FitOptions.init: 'previous' applies to mode='frame', not "
                              f"mode={self.mode!r}; use 'analytic' or 'rest'")
-        if self.temporal_weight is not None and self.mode == "frame":
+        # (0 is no temporal term: the layer and frame-mode callers pass it explicitly)
+        if self.temporal_weight not in (None, 0) and self.mode == "frame":
             raise OptionsError(f"FitOptions.temporal_weight: mode='frame' has no temporal term "
                              f"(got temporal_weight={self.temporal_weight:g}); use mode "
                              "'patch' or 'sequence', or drop it")
