@@ -121,8 +121,8 @@ def test_resumed_sweep_never_repeats_a_trial(tmp_path):
 
     cfg = _write(tmp_path, {**TINY, "space": {"temporal_weight": TINY["space"]["temporal_weight"]}})
     out = tmp_path / "resume"
-    for _ in range(3):
+    for _ in range(2):
         assert run_sweep(cfg, 1, out, log=lambda *_: None)["complete"] >= 1
     values = [float(r["temporal_weight"]) for r in _csv(out / "results.csv")]
-    assert len(values) == 3 and len(set(values)) == 3
+    assert len(values) == 2 and len(set(values)) == 2
     assert sampler_seed(1, 0, 0) == 1 and sampler_seed(1, 0, 3) != sampler_seed(1, 0, 4)

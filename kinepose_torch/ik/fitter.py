@@ -369,6 +369,10 @@ class KinePose(nn.Module):
             return kp, None
         from ..keypoints.outliers import OutlierOptions, detect_outliers
 
+        opts = OutlierOptions(threshold=threshold)
+        if kp.shape[1] < opts.min_frames:  # no window can judge: nothing to test
+            return kp, torch.zeros(kp.shape[:-1], dtype=torch.bool, device=kp.device)
+
         sk = self.skeleton
         try:
             pairs = sk.target_indices(names).to(kp.device)[sk.local_pairs.to(kp.device)]
@@ -376,7 +380,7 @@ class KinePose(nn.Module):
             pairs = None  # canonical_keypoints checked the layout; a loss vector without a
             # target is reported by the fit itself
         with torch.no_grad():
-            mask = detect_outliers(kp, pairs, OutlierOptions(threshold=threshold))
+            mask = detect_outliers(kp, pairs, opts)
         if bool(mask.any()):
             kp = torch.where(mask[..., None], torch.full_like(kp, float("nan")), kp)
         return kp, mask
