@@ -179,3 +179,17 @@ def test_lightning_folder_names_keep_stems_apart(tmp_path):
     m = FitFilesModule(files, str(tmp_path / "o"), FileFitConfig())
     names = [m.output_for(f).name for f in files]
     assert names == ["pose.csv.bvh", "pose.npy.bvh", "a.bvh"]
+
+
+def test_left_right_swapped_is_an_error(mm, tmp_path, capsys):
+    x = np.load(mm)
+    left = [I[n] for n in ("LHip", "LKnee", "LAnkle", "LShoulder", "LElbow", "LWrist")]
+    right = [I[n] for n in ("RHip", "RKnee", "RAnkle", "RShoulder", "RElbow", "RWrist")]
+    x[:, left + right] = x[:, right + left]
+    src = tmp_path / "swapped.npy"
+    np.save(src, x)
+    assert main(["fit", str(src), "--out", str(tmp_path / "s.bvh")]) == 1
+    err = _err(capsys)
+    assert "look mirrored (agreement -1.00)" in err and "swapped" in err
+    assert main(["fit", str(src), "--out", str(tmp_path / "s.bvh"), "--handedness", "right"]) \
+        == 0

@@ -11,6 +11,11 @@ from typing import Any
 
 from .config import DEFAULT_FPS, ON_BOUND_TOL, FileFitConfig, check_device
 
+MIRRORED_ERROR = -0.5
+"""Handedness agreement (:func:`~kinepose_torch.keypoints.reference_frames.check_handedness`)
+at or below which mirrored input is an error unless ``handedness`` is given (above, down to
+-0.2, a warning): left/right swapped in every frame gives -1."""
+
 __all__ = ["FittedClip", "fit_file", "bridged_frames", "default_skeleton", "read_points",
            "closest_formats"]
 
@@ -94,9 +99,13 @@ def _check_anatomy(points, fmt, up: str, units: str, config: FileFitConfig, path
                              "that way)")
         notes.append(f"{what}; fitting anyway as --up-axis {up} was given")
     if chk.mirrored and config.handedness is None:
-        notes.append(f"the keypoints look mirrored (agreement {chk.handedness:.2f}): the input "
-                     "axes are left-handed or left/right labels are swapped; pass "
-                     "--handedness left if the axes are left-handed")
+        what = (f"the keypoints look mirrored (agreement {chk.handedness:.2f}): the input "
+                "axes are left-handed or left/right labels are swapped; pass "
+                "--handedness left if the axes are left-handed")
+        if chk.handedness is not None and chk.handedness <= MIRRORED_ERROR:
+            raise ValueError(f"{path}: {what}, swap the labels if they are swapped (or "
+                             "--handedness right to fit it anyway)")
+        notes.append(what)
 
 
 def _check_layout(points, fmt, meta: dict[str, Any], config: FileFitConfig, path: Path,
