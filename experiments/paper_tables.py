@@ -87,7 +87,8 @@ def evaluate(model: KinePose, data, idx: list[int], method: str, algorithm: str,
     sk = model.skeleton
     kp = data.keypoints[idx].to(dtype)
     t0 = time.perf_counter()
-    res = model.fit(kp, method=method, temporal_weight=temporal_weight,
+    frame_mode = ALGORITHMS[algorithm].get("mode") == "frame"  # no temporal term to weigh
+    res = model.fit(kp, method=method, temporal_weight=None if frame_mode else temporal_weight,
                     **ALGORITHMS[algorithm], **options)
     wall = time.perf_counter() - t0
     gt_g = data.gt_global_rotations[idx].to(torch.float64)
