@@ -1,5 +1,5 @@
 """Training losses: KinePoseLoss.from_skeleton, plausibility, ROM violation, bone lengths;
-and the README's training examples run as written."""
+and the guide's training examples run as written."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from kinepose_torch.ik.objective import joint_bounds
 from kinepose_torch.keypoints.formats import load_keypoint_format, to_canonical
 
 F64 = torch.float64
-README = Path(__file__).resolve().parents[1] / "README.md"
+GUIDE = Path(__file__).resolve().parents[1] / "docs" / "guide.md"
 
 
 def _keypoints(sk, params):
@@ -69,7 +69,7 @@ def test_kinepose_loss_from_skeleton_matches_manual(sk, bent):
 
 
 def _readme_blocks(title: str) -> list[str]:
-    text = README.read_text()
+    text = GUIDE.read_text()
     start = text.index(title)
     nxt = re.search(r"\n##+ ", text[start + len(title):])
     section = text[start:start + len(title) + (nxt.start() if nxt else len(text))]
@@ -77,11 +77,11 @@ def _readme_blocks(title: str) -> list[str]:
 
 
 @pytest.mark.parametrize("title", ["### As a training loss", "## Differentiable layer"])
-def test_readme_training_examples_run_as_written(title):
+def test_guide_training_examples_run_as_written(title):
     blocks = _readme_blocks(title)
     assert blocks
     for code in blocks:
-        exec(compile(code, f"README {title}", "exec"), {})
+        exec(compile(code, f"docs/guide.md {title}", "exec"), {})
 
 
 def test_plausibility_zero_for_reachable_and_grows_outside(sk, bent):
