@@ -46,9 +46,12 @@ def test_same_chain_as_the_paper_wider_where_real_clips_bind(adult, paper):
     assert torch.equal(adult.local_pairs, paper.local_pairs)
     assert adult.config.targets == paper.config.targets
     assert torch.equal(adult.rest_positions, paper.rest_positions)
-    for name in ("spine.x", "spine.y", "spine.z", "ClavicleL.y", "ClavicleR.z", "Neck.x"):
+    for name in ("spine.x", "spine.y", "spine.z", "ClavicleL.y", "ClavicleR.y", "Neck.x"):
         p = adult.param_names.index(name)
         assert adult.lower[p] < paper.lower[p] and adult.upper[p] > paper.upper[p], name
+    # clavicle elevation (where real clips bind) wider; depression 10 deg, the paper's 11.5
+    assert adult.upper[adult.param_names.index("ClavicleL.z")] > 0.2
+    assert adult.lower[adult.param_names.index("ClavicleR.z")] < -0.2
     assert bool((adult.rest_params() == paper.rest_params()).all())  # rest pose inside both
 
 
@@ -94,6 +97,47 @@ def test_rom_bounds_are_the_published_motions(adult):
     trunk = _link(_pose(adult, spine_x=lo["spine.x"]), adult, "SpineUp", "Neck")
     assert float(angle_between(trunk, up)) == pytest.approx(80 * DEG, abs=0.2 * DEG)
     assert float(trunk[0]) > 0  # forward
+
+
+
+def test_clavicle_bounds_are_the_published_sc_motions(adult):
+    """Neumann's sternoclavicular ranges by FK: elevation 45, depression 10, protraction and
+    retraction 30 deg, in the anatomical direction on each side."""
+    lo = {n: float(v) for n, v in zip(adult.param_names, adult.lower, strict=True)}
+    hi = {n: float(v) for n, v in zip(adult.param_names, adult.upper, strict=True)}
+    for side, out in (("L", 1.0), ("R", -1.0)):
+        z, y = f"Clavicle{side}.z", f"Clavicle{side}_y"
+        up_, down_ = (hi[z], lo[z]) if side == "L" else (lo[z], hi[z])
+        for value, deg, vertical in ((up_, 45, 1.0), (down_, 10, -1.0)):
+            c = _link(_pose(adult, **{z.replace(".", "_"): value}), adult,
+                      f"Clavicle{side}", f"Shoulder{side}")
+            assert float(torch.atan2(c[2], out * c[1])) == pytest.approx(vertical * deg * DEG,
+                                                                         abs=0.1 * DEG)
+        for value in (lo[f"Clavicle{side}.y"], hi[f"Clavicle{side}.y"]):
+            c = _link(_pose(adult, **{y: value}), adult, f"Clavicle{side}", f"Shoulder{side}")
+            assert float(torch.atan2(c[0].abs(), out * c[1])) == pytest.approx(30 * DEG,
+                                                                             abs=0.1 * DEG)
+
+
+def test_shoulder_is_not_gimbal_locked_at_anatomical_neutral(adult):
+    """Arm hanging, forearm forward (y = +-90 deg, elbow 90 deg): the three shoulder angles
+    move the arm and forearm independently (the default xyz order loses one there)."""
+    for side, sign in (("L", 1.0), ("R", -1.0)):
+        names = [f"Shoulder{side}.{a}" for a in "xyz"]
+        idx = [adult.param_names.index(n) for n in names]
+        p0 = adult.rest_params((1,), dtype=F64).clone()
+        p0[0, idx[1]] = sign * math.pi / 2
+        p0[0, adult.param_names.index(f"Elbow{side}.z")] = -sign * math.pi / 2
+
+        def links(q, p0=p0, idx=idx, side=side):
+            p = p0.clone()
+            p[0, idx] = q
+            pos = adult(p).positions[0]
+            return torch.cat([_link(pos, adult, f"Shoulder{side}", f"Elbow{side}"),
+                              _link(pos, adult, f"Elbow{side}", f"Wrist{side}")])
+
+        jac = torch.autograd.functional.jacobian(links, p0[0, idx])
+        assert int(torch.linalg.matrix_rank(jac, atol=1e-6)) == 3, side
 
 
 def lm_normal_equations(problem, params):

@@ -1,8 +1,9 @@
 # kinepose19 with ranges of motion (ROMs) of healthy adults, instead of the paper's.
 #
 # Same joints, rest pose, targets and loss vectors as kinepose19.yaml (see it for the schema);
-# only the `rom` entries differ. Use it for real clips (pose estimators, motion capture): the
-# paper's spine (+-0.05 rad) and clavicle (+-0.2 rad) ROMs bind in 85-97 % of frames there.
+# only the `rom` entries and the shoulders' Cardan order (yzx, see below) differ. Use it for
+# real clips (pose estimators, motion capture): the paper's spine (+-0.05 rad) and clavicle
+# (+-0.2 rad) ROMs bind in 85-97 % of frames there.
 # Keep kinepose19 for the paper's protocol (its synthetic motion is drawn inside those ROMs).
 #
 # Source of the values: the normal adult ROMs of the American Academy of Orthopaedic
@@ -27,11 +28,23 @@
 #           y (anterior axis): lateral bending 17.5 -> +-0.305; z (vertical): 22.5 -> +-0.393
 #   Neck    cervical flexion / extension 45 / 45 -> x +-0.785; lateral flexion 45 -> y +-0.785
 #           (the chain has no neck rotation: the head-neck vector cannot see it)
-#   Clavicle  not in the AAOS table (the shoulder girdle is measured with the arm): an
-#           engineering choice, not a published value: +-0.35 rad (20 deg) about both axes,
-#           wide enough for the shoulders of real clips, narrow enough to leave the arm's
-#           motion to the shoulder.
-#   Shoulder  x (lateral axis): flexion 180 -> -3.142, extension 60 -> +1.047;
+#   Clavicle  sternoclavicular ranges of Neumann D.A., "Kinesiology of the Musculoskeletal
+#           System" (2nd ed., Mosby 2010), ch. 5 (the clavicle's motion at the SC joint, from
+#           its resting position): elevation 45, depression 10, protraction and retraction
+#           15-30 each (the upper value, 30, used). Axes: z (anterior axis): +z lifts the left
+#           clavicle, lowers the right -> left [-0.175, 0.785], right [-0.785, 0.175];
+#           y (vertical axis): +y retracts the left, protracts the right -> +-0.524 both.
+#           (Was +-0.35 rad about both axes, an engineering choice, which bound on most
+#           frames of the shared real clips.) The SC axial rotation is not a DOF here.
+#   Shoulder  euler yzx (extrinsic = intrinsic XZY: flexion about the lateral axis, then
+#           abduction in the flexed plane, then rotation about the humerus; one of the
+#           sequences compared by Senk M., Cheze L., Clin Biomech 21 (2006) S3-S8, with
+#           its gimbal lock at 90 deg abduction). The chain's default
+#           xyz has its gimbal lock (middle angle 90 deg) exactly at the anatomical neutral
+#           below (y = +-90 deg), where x and z turn about one axis and a fit slides along
+#           that line onto both bounds (CMU 01_01: 56 % of frames on ShoulderL.z's bound).
+#           The ROM values below are unchanged.
+#           x (lateral axis): flexion 180 -> -3.142, extension 60 -> +1.047;
 #           z (anterior axis): abduction 180 -> +3.142 left / -3.142 right, adduction 30 ->
 #           -0.524 left / +0.524 right; y (vertical at rest): this chain's elbow hinge turns
 #           about the anterior axis, so the anatomical neutral (forearm flexing forward) is
@@ -64,15 +77,15 @@ joints:
      rom: {x: [-0.785, 0.785], y: [-0.785, 0.785]}}
   - {name: Head,      parent: Neck,      position: [0.0,  0.0,  0.71724], axes: [[0, -1, 0], [1, 0, 0], [0, 0, 1]], type: fixed}
   - {name: ClavicleL, parent: SpineUp,   position: [0.0,  0.04, 0.5],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
-     rom: {y: [-0.35, 0.35], z: [-0.35, 0.35]}}
-  - {name: ShoulderL, parent: ClavicleL, position: [0.0,  0.18, 0.5],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
+     rom: {y: [-0.524, 0.524], z: [-0.175, 0.785]}}
+  - {name: ShoulderL, parent: ClavicleL, position: [0.0,  0.18, 0.5],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]], euler: yzx,
      rom: {x: [-3.142, 1.047], y: [-0.2, 3.142], z: [-0.524, 3.142]}}
   - {name: ElbowL,    parent: ShoulderL, position: [0.0,  0.18, 0.22],    axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
      rom: {z: [-2.618, 0.0]}}
   - {name: WristL,    parent: ElbowL,    position: [0.0,  0.18, -0.04],   type: fixed}
   - {name: ClavicleR, parent: SpineUp,   position: [0.0, -0.04, 0.5],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
-     rom: {y: [-0.35, 0.35], z: [-0.35, 0.35]}}
-  - {name: ShoulderR, parent: ClavicleR, position: [0.0, -0.18, 0.5],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
+     rom: {y: [-0.524, 0.524], z: [-0.785, 0.175]}}
+  - {name: ShoulderR, parent: ClavicleR, position: [0.0, -0.18, 0.5],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]], euler: yzx,
      rom: {x: [-3.142, 1.047], y: [-3.142, 0.2], z: [-3.142, 0.524]}}
   - {name: ElbowR,    parent: ShoulderR, position: [0.0, -0.18, 0.22],    axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
      rom: {z: [0.0, 2.618]}}

@@ -2,8 +2,8 @@
 # joints driven by heel, big-toe and small-toe keypoints (BODY_25, BODY_25B, HALPE_26,
 # COCO-WholeBody / COCO_133, MediaPipe heel and foot_index, OpenCap's video keypoints).
 #
-# Everything above the ankles is kinepose19_adult's (joints, ROMs, targets, loss vectors;
-# see that file for the sources of its ROMs), but the rest positions of the knee and ankle
+# Everything above the ankles is kinepose19_adult's (joints, ROMs, Cardan orders, targets,
+# loss vectors; see that file for the sources of its ROMs), but the rest positions of the knee and ankle
 # centres: 4.7 mm and 15.5 mm posterior, the femur (0.6 deg) and tibia (1.4 deg) of
 # LaiUhlrich 2022's generic model, so that the knee and ankle angles are zero where the
 # models' are (the line through the joint centres is not their bones' axis). Added per side:
@@ -64,15 +64,15 @@ joints:
      rom: {x: [-0.785, 0.785], y: [-0.785, 0.785]}}
   - {name: Head,      parent: Neck,      position: [0.0,  0.0,  0.71724], axes: [[0, -1, 0], [1, 0, 0], [0, 0, 1]], type: fixed}
   - {name: ClavicleL, parent: SpineUp,   position: [0.0,  0.04, 0.5],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
-     rom: {y: [-0.35, 0.35], z: [-0.35, 0.35]}}
-  - {name: ShoulderL, parent: ClavicleL, position: [0.0,  0.18, 0.5],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
+     rom: {y: [-0.524, 0.524], z: [-0.175, 0.785]}}
+  - {name: ShoulderL, parent: ClavicleL, position: [0.0,  0.18, 0.5],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]], euler: yzx,
      rom: {x: [-3.142, 1.047], y: [-0.2, 3.142], z: [-0.524, 3.142]}}
   - {name: ElbowL,    parent: ShoulderL, position: [0.0,  0.18, 0.22],    axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
      rom: {z: [-2.618, 0.0]}}
   - {name: WristL,    parent: ElbowL,    position: [0.0,  0.18, -0.04],   type: fixed}
   - {name: ClavicleR, parent: SpineUp,   position: [0.0, -0.04, 0.5],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
-     rom: {y: [-0.35, 0.35], z: [-0.35, 0.35]}}
-  - {name: ShoulderR, parent: ClavicleR, position: [0.0, -0.18, 0.5],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
+     rom: {y: [-0.524, 0.524], z: [-0.785, 0.175]}}
+  - {name: ShoulderR, parent: ClavicleR, position: [0.0, -0.18, 0.5],     axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]], euler: yzx,
      rom: {x: [-3.142, 1.047], y: [-3.142, 0.2], z: [-3.142, 0.524]}}
   - {name: ElbowR,    parent: ShoulderR, position: [0.0, -0.18, 0.22],    axes: [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
      rom: {z: [0.0, 2.618]}}
