@@ -94,6 +94,7 @@ def test_formats_lists_builtins(capsys):
     assert "left_hip" in capsys.readouterr().out.lower()
 
 
+@pytest.mark.slow
 def test_plot_from_npz(clip, tmp_path, capsys):
     pytest.importorskip("matplotlib")
     npz = tmp_path / "m.npz"

@@ -398,6 +398,7 @@ def test_fk_vmap_matches_batched_call(skeleton, make_params, gen):
     torch.testing.assert_close(grad, p.grad, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_fk_torch_compile_matches_eager(skeleton, make_params, gen):
     """``torch.compile`` (aot_eager: traced forward and backward graphs, no code generation,
     so it stays fast) gives the eager FK and its gradient."""

@@ -42,6 +42,7 @@ def test_smooth_recovers_ground_truth(sk, frames):
     assert out.iterations.shape == (3,) and out.converged.dtype == torch.bool
 
 
+@pytest.mark.slow
 def test_default_improves_and_stays_in_box(sk, frames):
     pr, gt = frames
     out = solve_lbfgs(pr)
@@ -60,6 +61,7 @@ def test_straight_limbs_reach_the_bound(sk):
     assert float(out.loss.max()) < 1e-3
 
 
+@pytest.mark.slow
 def test_temporal_patch(sk):
     pr, gt = make_problem(sk, b=2, m=3, lam=0.05, prev=True, seed=7)
     out = solve_lbfgs(pr, max_iter=150)
@@ -178,6 +180,7 @@ def test_smooth_residuals_are_the_least_squares_cost(sk):
     assert float(t1[:, 1:].abs().sum()) > 0.1 + float(t0[:, 1:].abs().sum())
 
 
+@pytest.mark.slow
 def test_preconditioner_blocks_are_gauss_newton_blocks(sk):
     # temporal, stitched to a previous frame for one problem only: the colouring must
     # attribute every residual to the right frame
@@ -202,6 +205,7 @@ def test_preconditioner_blocks_are_gauss_newton_blocks(sk):
             assert torch.allclose(blocks[f], ref, atol=1e-6 * float(ref.abs().max()) + 1e-12)
 
 
+@pytest.mark.slow
 def test_dense_and_limited_memory_paths(sk):
     pr, gt = make_problem(sk, b=2, m=3, lam=0.05, prev=True, seed=7)
     start = problem_loss(pr, pr.init)
@@ -214,6 +218,7 @@ def test_dense_and_limited_memory_paths(sk):
     assert in_box(sk, out.params) and bool((out.loss < 0.5 * start).all())
 
 
+@pytest.mark.slow
 def test_frames_close_to_slsqp(sk):
     """The default (smooth phase, preconditioned dense BFGS) against the SciPy reference on
     the same one-frame problems: the paper's objective within 10 % (plus 1e-6 rad)."""

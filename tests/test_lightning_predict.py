@@ -43,6 +43,7 @@ def test_shard_sampler_partitions_without_padding():
         ShardSampler(3, 2, 2)
 
 
+@pytest.mark.slow
 def test_ddp_two_processes_match_single_process(folder, tmp_path, capsys):
     single, multi = tmp_path / "single", tmp_path / "ddp"
     opts = ["--ext", "npz", "--mode", "frame"]

@@ -37,6 +37,7 @@ def _csv(path: Path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
+@pytest.mark.slow
 def test_sweep_resumes_and_fails_killed_trials(tmp_path, capsys):
     cfg = _write(tmp_path, TINY)
     out = tmp_path / "run"

@@ -334,6 +334,7 @@ def test_losses_vmap_match_batched_call(loss_fn, skeleton, make_params, make_key
     torch.testing.assert_close(grad, p.grad, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_losses_torch_compile_match_eager(loss_fn, skeleton, make_params, make_keypoints, gen):
     """``torch.compile`` (aot_eager) of the frame loss and the temporal energy: same values
     and gradients as eager."""

@@ -31,6 +31,7 @@ def sk():
     return load_skeleton("kinepose19", dtype=torch.float64)
 
 
+@pytest.mark.slow
 def test_frames_recover_gt_and_match_lbfgs(sk):
     pr, gt = make_problem(sk)
     ref = solve_slsqp(pr)
@@ -44,6 +45,7 @@ def test_frames_recover_gt_and_match_lbfgs(sk):
     assert float(mpjas(sk, out.params, ref.params).max()) < 0.02
 
 
+@pytest.mark.slow
 def test_temporal_patch_matches_lbfgs(sk):
     # seed 5: with seed 7, since the root's temporal change is a relative rotation, L-BFGS
     # stops on a kink of the L1 frame term (|grad| 0.44, the loss rises along -grad) 60 %
