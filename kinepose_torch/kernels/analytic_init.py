@@ -2,7 +2,7 @@
 (:func:`~kinepose_torch.ik.initialization.analytic_init`).
 
 The same computation as the torch implementation in :mod:`kinepose_torch.ik.initialization`, frame
-by frame in float64 (tested equal to it, ``tests/test_initialization.py``): per joint, top-down,
+by frame in float64 (tested equal to it, ``tests/ik/test_initialization.py``): per joint, top-down,
 the regularised Kabsch fit of its rest vectors to the targets (the nearest rotation from Horn's
 quaternion, as roma, with a Jacobi eigensolver), projected onto the joint's DOFs (the exact 1-DOF
 angle, or Cardan angles with the twin solution tried) and clamped into its ROM. A Python loop over

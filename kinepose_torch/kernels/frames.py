@@ -3,7 +3,7 @@
 
 The same computation as :meth:`~kinepose_torch.core.skeleton.Skeleton.forward` and
 :func:`~kinepose_torch.ik.objective.link_direction_loss`, frame by frame in float64 (tested
-equal to them, ``tests/test_fast_eval.py``): per joint the local reorientation (the root's
+equal to them, ``tests/ik/test_fast_eval.py``): per joint the local reorientation (the root's
 rotation vector by Rodrigues, first order below 1e-6 as roma; Cardan angles in the joint's
 order), ``G_j = G_parent L_j R_j``, ``p_j = p_parent + G_parent o_j``; then per loss vector
 the angle ``atan2(|d x t|, d . t)`` and the weighted mean per group. For the small batches of

@@ -1,6 +1,6 @@
 """Numba kernel of :func:`~kinepose_torch.ik.inputs.normalize_points` (centre, scale, mark
 coincident frames), the same float64 arithmetic per sequence as the torch version (tested
-equal, ``tests/test_inputs.py``), without its ~40 tensor operations per call. Importing this
+equal, ``tests/ik/test_inputs.py``), without its ~40 tensor operations per call. Importing this
 module needs ``numba`` (the ``fast`` extra).
 """
 

@@ -1,6 +1,6 @@
 """The objective: the one torch definition of each term, its weights, and its least-squares
 form. Every solver, the differentiable layer and the numba kernels are tested equal to these
-(tests/test_objective_parity.py; the map from term to implementation: docs/design.md).
+(tests/ik/objective/test_objective_parity.py; the map from term to implementation: docs/design.md).
 
 * :mod:`.directions` — target directions from keypoints, angles between directions, the
   motion scale that makes lambda rate-free.

@@ -21,7 +21,7 @@ Sum of squares of
 
 The LM's analytic residuals and Jacobians, its numba kernels and the layer's
 :class:`~kinepose_torch.ik.implicit.SmoothObjective` are tested equal to
-:func:`least_squares_cost` term by term (tests/test_objective_parity.py).
+:func:`least_squares_cost` term by term (tests/ik/objective/test_objective_parity.py).
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ Terms (``docs/design.md`` maps each to its least-squares form, LM residual, kern
 
 :func:`problem_loss` is their sum, the paper objective per problem. Without autograd on CPU
 (numba installed) the frame and temporal terms run the kernels of :mod:`..fast_eval`, tested
-equal to these (tests/test_objective_parity.py).
+equal to these (tests/ik/objective/test_objective_parity.py).
 """
 
 from __future__ import annotations

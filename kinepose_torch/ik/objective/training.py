@@ -9,7 +9,8 @@
   bones should not stretch).
 
 All are ``>= 0``, zero exactly when the property holds, and have finite gradients at aligned
-vectors, zero-length links, the identity and the ROM bounds (tests/test_training_losses.py).
+vectors, zero-length links, the identity and the ROM bounds
+(tests/ik/objective/test_training_losses.py).
 """
 
 from __future__ import annotations

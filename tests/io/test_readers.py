@@ -11,7 +11,7 @@ import pytest
 from kinepose_torch.io.readers import read_keypoints
 from kinepose_torch.keypoints.formats import load_keypoint_format
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 H36M = load_keypoint_format("h36m17")
 
 

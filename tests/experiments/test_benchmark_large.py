@@ -9,7 +9,10 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("jsonargparse")
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
+
+#: experiment smoke tests: a few seconds each (still run by default and in CI)
+pytestmark = pytest.mark.slow
 
 
 def test_large_section_runs_on_cpu(tmp_path):

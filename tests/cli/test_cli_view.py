@@ -103,7 +103,7 @@ def test_view_command_serves_the_page(fitted_npz):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
     proc = subprocess.Popen([sys.executable, "-m", "kinepose_torch", "view",
                              str(fitted_npz / "clip.npz"), str(fitted_npz / "clip.glb"),
                              "--port", str(port)], stdout=subprocess.PIPE,

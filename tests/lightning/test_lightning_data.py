@@ -21,7 +21,7 @@ from kinepose_torch.lightning.data import (  # noqa: E402
     split_groups,
 )
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 
 
 def test_corruption_statistics_and_determinism():

@@ -135,7 +135,7 @@ def test_bad_options_raise(data, kw, match):
 def test_only_a_sequence_without_any_finite_keypoint_raises(data):
     sk, ds = data
     pts = ds.keypoints[:2, :4].clone()
-    pts[0, 2] = float("nan")  # one empty frame: bridged (tests/test_gaps.py)
+    pts[0, 2] = float("nan")  # one empty frame: bridged (tests/ik/test_gaps.py)
     kp.KinePose(sk).fit(pts)
     pts[1] = float("nan")
     with pytest.raises(ValueError, match="sequence 1 has no finite keypoint"):

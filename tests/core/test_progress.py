@@ -61,6 +61,7 @@ def test_quiet_folder_fit(tmp_path, capsys):
     assert main(["fit", str(src), "--out", str(tmp_path / "out"), "--quiet"]) == 0
     out = capsys.readouterr()
     assert out.out == "" and out.err == ""
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["c0.bvh", "c1.bvh"]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
+        "c0.bvh", "c0.quality.json", "c1.bvh", "c1.quality.json", "quality.md"]
     assert main(["fit", str(src), "--out", str(tmp_path / "out2")]) == 0
     assert "fitted 2/2 files" in capsys.readouterr().out

@@ -14,7 +14,7 @@ from kinepose_torch.ik.objective import joint_bounds
 from kinepose_torch.keypoints.formats import load_keypoint_format, to_canonical
 
 F64 = torch.float64
-GUIDE = Path(__file__).resolve().parents[1] / "docs" / "guide.md"
+GUIDE = Path(__file__).resolve().parents[3] / "docs" / "guide.md"
 
 
 def _keypoints(sk, params):

@@ -16,7 +16,7 @@ from kinepose_torch.lightning.cli import main  # noqa: E402
 from kinepose_torch.lightning.data import corrupt_keypoints  # noqa: E402
 from kinepose_torch.lightning.refiner import RefinerModule, TemporalRefiner  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "experiments" / "refiner.yaml"
 TINY = ["--trainer.max_epochs=1", "--trainer.check_val_every_n_epoch=1",
         "--trainer.limit_train_batches=2",

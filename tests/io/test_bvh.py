@@ -14,7 +14,7 @@ from kinepose_torch import Skeleton
 from kinepose_torch.io.bvh import read_bvh, write_bvh
 from kinepose_torch.io.bvh_skeleton import skeleton_from_bvh
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 # our frame (Z up, X forward, Y left) -> the file's: "y" = Y up, Z forward, X left
 _C = {"z": np.eye(3), "y": np.array([[0.0, 1, 0], [0, 0, 1], [1, 0, 0]])}
 

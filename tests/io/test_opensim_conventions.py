@@ -17,7 +17,7 @@ from kinepose_torch.io.opensim import read_mot, write_mot, write_opensim
 from kinepose_torch.io.opensim_coords import opensim_coordinates
 from kinepose_torch.io.placement import world_rotation
 
-SHARED = Path(os.environ.get("KINEPOSE_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+SHARED = Path(os.environ.get("KINEPOSE_SHARED", Path(__file__).resolve().parents[3] / "shared"))
 LAI = SHARED / "data" / "opensim" / "LaiUhlrich2022.osim"
 
 
@@ -137,10 +137,11 @@ def test_knees_bend_the_right_way_on_laiuhlrich(tmp_path, feet):
     assert bent_l - knee_flexion(0, "l")[0] == pytest.approx(np.degrees(0.5), abs=4.0)
 
 
-def test_opensim_ik_takes_our_trc_with_our_osim(tmp_path):
+def test_opensim_ik_takes_our_trc_with_our_osim(tmp_path, monkeypatch):
     """``--out joints.trc`` + the ``.osim`` beside the ``.mot``: OpenSim's own IK tool runs
     on them and lands on our coordinates."""
     osim = pytest.importorskip("opensim")
+    monkeypatch.chdir(tmp_path)  # the tool writes _ik_marker_errors.sto into the cwd
     osim.Logger.setLevelString("error")
     from kinepose_torch.io.opensim_markers import write_trc
 

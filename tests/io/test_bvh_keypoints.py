@@ -15,7 +15,7 @@ from kinepose_torch.io.readers import read_keypoints
 from kinepose_torch.io.tables import read_npz
 from kinepose_torch.keypoints.formats import CANONICAL_NAMES, load_keypoint_format, to_canonical
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 
 # a standing body, Y up, facing +Z, X to its left, centimetres: (name, parent, position)
 _BODY = [("Hips", None, (0, 95, 0)), ("Spine", "Hips", (0, 105, 0)),

@@ -6,7 +6,12 @@ import importlib.util
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: experiment smoke tests: a few seconds each (still run by default and in CI)
+pytestmark = pytest.mark.slow
 
 
 def test_bench_overhead_runs(tmp_path):

@@ -23,7 +23,7 @@ from kinepose_torch.keypoints.reference_frames import (
     to_skeleton_frame,
 )
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 AXES = ["x", "y", "z", "-x", "-y", "-z"]
 _MAP = {"Hip": "Pelvis", "RHip": "HipR", "RKnee": "KneeR", "RAnkle": "AnkleR", "LHip": "HipL",
         "LKnee": "KneeL", "LAnkle": "AnkleL", "Spine": "SpineUp", "Thorax": "Neck",

@@ -11,7 +11,10 @@ import yaml
 
 pytest.importorskip("jsonargparse")
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
+
+#: experiment smoke tests: a few seconds each (still run by default and in CI)
+pytestmark = pytest.mark.slow
 SCRIPTS = ("paper_tables", "benchmark", "slsqp_compare")
 INT_KEY = {"paper_tables": "seed", "benchmark": "threads", "slsqp_compare": "frames"}
 

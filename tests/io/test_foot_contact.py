@@ -87,7 +87,7 @@ def test_cli_ground_carries_the_path(tmp_path, capsys):
     # than the keypoints; its own stance foot is what is held still
     assert walked > 0.4 * speed * (rel.shape[0] - 1) / fps
     out = capsys.readouterr().out.splitlines()
-    assert "(pelvis fixed:" in out[-1] or "(pelvis fixed:" in out[-2]
+    assert any("(pelvis fixed:" in line for line in out)  # the --ground fit's summary line
     bvh = (tmp_path / "ground.bvh").read_text().split("MOTION")[1].splitlines()
     first, last = (np.array(r.split()[:3], float) for r in (bvh[3], bvh[-1]))
     assert np.linalg.norm(last - first) > 0.5 * walked  # the BVH root travels too

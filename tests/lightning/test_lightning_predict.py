@@ -19,7 +19,7 @@ from kinepose_torch.cli.main import main  # noqa: E402
 from kinepose_torch.eval.synthetic import paper_sequences  # noqa: E402
 from kinepose_torch.lightning.predict import ShardSampler, merge_reports  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from kinepose_torch.cli.main import main  # noqa: E402
 from kinepose_torch.lightning.sweep import open_study, run_sweep  # noqa: E402
 from kinepose_torch.lightning.sweep_config import load_sweep_config  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TINY = {"name": "tiny", "sampler": {"type": "random", "seed": 1},
         "heartbeat": {"interval": 1, "grace": 2},
         "objective": {"kind": "synthetic_mpjas",

@@ -15,7 +15,7 @@ from kinepose_torch import Skeleton, load_skeleton, load_skeleton_config
 from kinepose_torch.keypoints.formats import CANONICAL_NAMES
 from kinepose_torch.keypoints.scaling import robust_length, scale_skeleton, write_skeleton_yaml
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 
 
 def scaled_config(factor_of):

@@ -19,7 +19,7 @@ from kinepose_torch.io import read_bvh
 from kinepose_torch.keypoints.formats import CANONICAL_NAMES
 
 DATA = Path(os.environ.get("KINEPOSE_SHARED_DATA") or
-            Path(__file__).resolve().parents[2] / "shared" / "data")
+            Path(__file__).resolve().parents[3] / "shared" / "data")
 I = {n: i for i, n in enumerate(CANONICAL_NAMES)}
 
 

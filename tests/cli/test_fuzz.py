@@ -35,7 +35,7 @@ from kinepose_torch.keypoints.formats import load_keypoint_format  # noqa: E402
 
 NAMES = list(load_keypoint_format("h36m17").keypoints)
 # KINEPOSE_FUZZ=N multiplies the example counts and draws fresh random cases (a campaign):
-# KINEPOSE_FUZZ=50 python -m pytest tests/test_fuzz.py
+# KINEPOSE_FUZZ=50 python -m pytest tests/cli/test_fuzz.py
 SCALE = int(os.environ.get("KINEPOSE_FUZZ", "0") or 0)
 FAST = dict(deadline=None, derandomize=not SCALE, database=None,
             suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

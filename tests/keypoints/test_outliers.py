@@ -15,7 +15,7 @@ from kinepose_torch.keypoints.formats import CANONICAL_NAMES
 from kinepose_torch.keypoints.outliers import OutlierOptions, detect_outliers
 
 DATA = Path(os.environ.get("KINEPOSE_SHARED_DATA") or
-            Path(__file__).resolve().parents[2] / "shared" / "data")
+            Path(__file__).resolve().parents[3] / "shared" / "data")
 VP3D = DATA / "videopose3d_h36m17.npy"
 LWRIST = CANONICAL_NAMES.index("LWrist")
 

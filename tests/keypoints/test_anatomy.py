@@ -18,7 +18,7 @@ from kinepose_torch.keypoints.anatomy import (
     suggest_units,
 )
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 
 
 @pytest.fixture(scope="module")
