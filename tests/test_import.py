@@ -9,6 +9,13 @@ HEAVY = ("scipy", "matplotlib", "lightning", "pytorch_lightning", "pytorch_kinem
          "jsonargparse", "roma", "numba", "opensim", "viser", "bpy", "pygltflib")
 
 
+def _runs_ok(code: str) -> None:
+    """``code`` in a fresh interpreter (nothing imported yet) ends by printing ``ok``."""
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "ok"
+
+
 def test_import_loads_no_heavy_modules():
     code = (
         "import sys, kinepose_torch\n"
@@ -18,9 +25,7 @@ def test_import_loads_no_heavy_modules():
         "assert kinepose_torch.__version__\n"
         "print('ok')\n"
     )
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.strip() == "ok"
+    _runs_ok(code)
 
 
 def test_a_fit_loads_no_roma_nor_dynamo():
@@ -68,9 +73,7 @@ def test_version_and_help_import_no_torch():
         "assert not bad, bad\n"
         "print('ok')\n"
     )
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.strip() == "ok"
+    _runs_ok(code)
 
 
 def test_every_public_name_loads_without_heavy_modules():
@@ -86,6 +89,4 @@ def test_every_public_name_loads_without_heavy_modules():
         "assert 'torch._dynamo' not in sys.modules\n"
         "print('ok')\n"
     )
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.strip() == "ok"
+    _runs_ok(code)

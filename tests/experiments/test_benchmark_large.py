@@ -2,31 +2,19 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
 
 pytest.importorskip("jsonargparse")
-ROOT = Path(__file__).resolve().parents[2]
 
 #: experiment smoke tests: a few seconds each (still run by default and in CI)
 pytestmark = pytest.mark.slow
 
 
-def test_large_section_runs_on_cpu(tmp_path):
-    sys.path.insert(0, str(ROOT / "experiments"))
-    try:
-        spec = importlib.util.spec_from_file_location("_exp_benchmark_large",
-                                                      ROOT / "experiments" / "benchmark.py")
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-        report = mod.main(["--sections", "large", "--device", "cpu", "--large-frames", "60",
-                           "--dtypes", "float32", "--methods", "lm", "--threads", "1",
-                           "--out", str(tmp_path)])
-    finally:
-        sys.path.remove(str(ROOT / "experiments"))
+def test_large_section_runs_on_cpu(tmp_path, load_experiment):
+    mod = load_experiment("benchmark")
+    report = mod.main(["--sections", "large", "--device", "cpu", "--large-frames", "60",
+                       "--dtypes", "float32", "--methods", "lm", "--threads", "1",
+                       "--out", str(tmp_path)])
     rows = report["large"]
     assert [(r["mode"], r["batch"], r["frames"]) for r in rows] == [("frame", 2, 30),
                                                                     ("sequence", 1, 60)]

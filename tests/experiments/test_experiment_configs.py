@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
@@ -19,17 +17,6 @@ SCRIPTS = ("paper_tables", "benchmark", "slsqp_compare")
 INT_KEY = {"paper_tables": "seed", "benchmark": "threads", "slsqp_compare": "frames"}
 
 
-def _script(name: str):
-    sys.path.insert(0, str(ROOT / "experiments"))
-    try:
-        spec = importlib.util.spec_from_file_location(f"_exp_{name}",
-                                                      ROOT / "experiments" / f"{name}.py")
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-    finally:
-        sys.path.remove(str(ROOT / "experiments"))
-    return mod
-
 
 def _run(mod, argv, capsys) -> tuple[int, str, str]:
     with pytest.raises(SystemExit) as e:
@@ -39,8 +26,8 @@ def _run(mod, argv, capsys) -> tuple[int, str, str]:
 
 
 @pytest.mark.parametrize("name", SCRIPTS)
-def test_config_holds_every_option_and_overrides_win(name, capsys):
-    mod = _script(name)
+def test_config_holds_every_option_and_overrides_win(name, capsys, load_experiment):
+    mod = load_experiment(name)
     shipped = yaml.safe_load((ROOT / "configs" / "experiments" / f"{name}.yaml").read_text())
     rc, out, _ = _run(mod, ["--print_config", "--out", "elsewhere/"], capsys)
     assert rc == 0
@@ -53,8 +40,8 @@ def test_config_holds_every_option_and_overrides_win(name, capsys):
 
 
 @pytest.mark.parametrize("name", SCRIPTS)
-def test_bad_config_is_named_before_work(name, tmp_path, capsys):
-    mod = _script(name)
+def test_bad_config_is_named_before_work(name, tmp_path, capsys, load_experiment):
+    mod = load_experiment(name)
     for text, needle in (("no_such_option: 1\n", "no_such_option"),
                          (f"{INT_KEY[name]}: many\n", INT_KEY[name])):
         bad = tmp_path / "bad.yaml"
