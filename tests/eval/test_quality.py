@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from kinepose_torch import KinePose, load_skeleton
+from kinepose_torch import KinePose
 from kinepose_torch.eval.jitter import accel_error, mean_jitter, second_difference
 from kinepose_torch.eval.quality import FitQuality, QualityThresholds, evaluate_fit
 from kinepose_torch.eval.quality_report import (
@@ -25,8 +25,8 @@ from kinepose_torch.ik.fast_eval import forward_nograd
 
 
 @pytest.fixture(scope="module")
-def sk():
-    return load_skeleton("kinepose19", dtype=torch.float64)
+def sk(skeleton64):
+    return skeleton64  # the shared float64 paper chain of tests/conftest.py
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import math
 import pytest
 import torch
 
-from kinepose_torch import KinePose, load_skeleton
+from kinepose_torch import KinePose
 from kinepose_torch.eval.holdout_motion import holdout_clips
 from kinepose_torch.ik.fidelity import (
     deviating,
@@ -22,8 +22,8 @@ from kinepose_torch.keypoints.formats import load_keypoint_format
 
 
 @pytest.fixture(scope="module")
-def sk():
-    return load_skeleton("kinepose19", dtype=torch.float64)
+def sk(skeleton64):
+    return skeleton64  # the shared float64 paper chain of tests/conftest.py
 
 
 @pytest.fixture(scope="module")

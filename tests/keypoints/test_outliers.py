@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from kinepose_torch import KinePose, load_skeleton
+from kinepose_torch import KinePose
 from kinepose_torch.eval.synthetic import generate_sequences, paper_sequences
 from kinepose_torch.keypoints.formats import CANONICAL_NAMES
 from kinepose_torch.keypoints.outliers import OutlierOptions, detect_outliers
@@ -21,8 +21,8 @@ LWRIST = CANONICAL_NAMES.index("LWrist")
 
 
 @pytest.fixture(scope="module")
-def sk():
-    return load_skeleton("kinepose19", dtype=torch.float64)
+def sk(skeleton64):
+    return skeleton64  # the shared float64 paper chain of tests/conftest.py
 
 
 @pytest.fixture(scope="module")
