@@ -30,6 +30,7 @@ import torch
 
 from ..core.rotations import angle_between
 from ..core.units import UNIT_M
+from ..ik.gaps import bridged_frames
 from ..ik.objective import link_vectors
 from ..keypoints.subject_scale import ANKLE_HEIGHT_FRACTION
 from .jitter import accel_error, mean_jitter
@@ -253,7 +254,7 @@ def evaluate_fit(result: Any, keypoints: torch.Tensor | None = None,
     bridged, joint_gap = 0, 0.0
     if observed is not None:
         obs = observed.reshape(t_n, -1)
-        bridged = int((~obs.any(-1)).sum())
+        bridged = bridged_frames(obs)
         joint_gap = float((~obs).to(torch.float64).mean())
     jumps = int(far_jumps(result.global_rotations.detach(), kp.to(result.global_rotations),
                           sk, targets).sum()) if t_n > 1 else 0

@@ -18,7 +18,7 @@ from ..core.skeleton import Skeleton
 from .problem import IKProblem
 from .temporal_weights import crossing_vectors
 
-__all__ = ["observed_joints", "observed_params", "fill_gaps"]
+__all__ = ["observed_joints", "observed_params", "fill_gaps", "bridged_frames"]
 
 
 def observed_joints(problem: IKProblem) -> torch.Tensor:
@@ -93,3 +93,11 @@ def fill_gaps(skeleton: Skeleton, params: torch.Tensor, observed: torch.Tensor
         root = rotmat_to_rotvec(ra @ rotvec_to_rotmat(rel))
         out[..., :3] = torch.where(observed[..., :1], params[..., :3], root)
     return out
+
+
+def bridged_frames(observed: torch.Tensor | None) -> int:
+    """Frames in which no joint is observed (filled by the temporal term), from an ``(..., J)``
+    bool mask such as :attr:`FitResult.observed` (leading dims flattened); 0 without a mask."""
+    if observed is None:
+        return 0
+    return int((~observed.reshape(-1, observed.shape[-1]).any(-1)).sum())

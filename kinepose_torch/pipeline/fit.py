@@ -16,7 +16,7 @@ MIRRORED_ERROR = -0.5
 at or below which mirrored input is an error unless ``handedness`` is given (above, down to
 -0.2, a warning): left/right swapped in every frame gives -1."""
 
-__all__ = ["FittedClip", "fit_file", "bridged_frames", "default_skeleton", "read_points",
+__all__ = ["FittedClip", "fit_file", "default_skeleton", "read_points",
            "closest_formats"]
 
 
@@ -158,14 +158,6 @@ def _fps(config: FileFitConfig, meta: dict[str, Any]) -> tuple[float, str]:
     return DEFAULT_FPS, "default; pass --fps"
 
 
-def bridged_frames(observed: Any) -> int:
-    """Frames in which no joint is observed (filled by the temporal term), from
-    :attr:`FitResult.observed` ``(T, J)`` bool tensor; 0 when the result carries no mask."""
-    if observed is None:
-        return 0
-    return int((~observed.reshape(-1, observed.shape[-1]).any(-1)).sum())
-
-
 def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = None
              ) -> FittedClip:
     """Read, check, convert, scale and fit one keypoint file; no output is written.
@@ -185,6 +177,7 @@ def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = 
     from ..core.skeleton import load_skeleton
     from ..eval.metrics import fit_quality, on_bound, quality_line
     from ..ik.fitter import KinePose
+    from ..ik.gaps import bridged_frames
     from ..io.placement import root_trajectory
     from ..keypoints.formats import canonical_names_for, joint_points, to_canonical
 
