@@ -27,6 +27,7 @@ from common import machine_info, machine_line, md_table, write_json  # noqa: E40
 from kinepose_torch import KinePose, load_skeleton  # noqa: E402
 from kinepose_torch.eval.metrics import mpjas  # noqa: E402
 from kinepose_torch.eval.synthetic import generate_sequences  # noqa: E402
+from kinepose_torch.ik.options import solver_options  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -48,14 +49,16 @@ def main(argv: list[str] | None = None) -> int:
                               per_speed=1, frames=args.frames, extended=False, seed=0)
     pts, gt = data.keypoints.to(dtype), data.gt_global_rotations
     model = KinePose(sk)
-    model.fit(pts[:, :5], method="lbfgs", mode="sequence", max_iter=2)  # warm-up
+    model.fit(pts[:, :5], method="lbfgs", mode="sequence",
+              solver_options={"max_iter": 2})  # warm-up
     runs = [(name, "lbfgs", kw) for name, kw in json.loads(args.configs).items()]
     if not args.no_lm:
         runs.append(("lm (reference)", "lm", {}))
     rows = []
     for name, method, kw in runs:
+        solver = solver_options(method, kw)
         t0 = time.perf_counter()
-        res = model.fit(pts, method=method, mode="sequence", **kw)
+        res = model.fit(pts, method=method, mode="sequence", solver_options=solver)
         wall = time.perf_counter() - t0
         e = float(mpjas(res.global_rotations.to(torch.float64), gt, skeleton=sk))
         rows.append({"config": name, "method": method, "options": kw, "time_s": wall,

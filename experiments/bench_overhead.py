@@ -49,7 +49,7 @@ from common import machine_info, machine_line, md_table, write_json  # noqa: E40
 
 import kinepose_torch as kp  # noqa: E402
 from kinepose_torch.eval.synthetic import generate_sequences  # noqa: E402
-from kinepose_torch.ik.options import StreamOptions  # noqa: E402
+from kinepose_torch.ik.options import FitOptions, StreamOptions  # noqa: E402
 
 #: ``../shared`` of the checkout (or of a folder above it, for a git worktree)
 REAL_CLIP = next((p / "shared" / "data" / "videopose3d_h36m17.npy"
@@ -78,19 +78,19 @@ def _clip(frames: int) -> tuple[torch.Tensor, str]:
 
 
 def _cases(pts: torch.Tensor) -> dict:
-    return {"30-frame default fit": (pts[:30], {}),
-            "30-frame fit, root_temporal='vector'": (pts[:30], {"root_temporal": "vector"}),
-            "1 frame, frame mode": (pts[:1], {"mode": "frame"})}
+    return {"30-frame default fit": (pts[:30], FitOptions()),
+            "30-frame fit, root_temporal='vector'": (pts[:30], FitOptions(root_temporal="vector")),
+            "1 frame, frame mode": (pts[:1], FitOptions(mode="frame"))}
 
 
 def short(model, pts, repeat: int, log) -> list[dict]:
     rows = []
     for name, (x, kw) in _cases(pts).items():
-        model.fit(x, **kw)  # warm-up
+        model.fit(x, options=kw)  # warm-up
         best = best_cpu = float("inf")
         for _ in range(repeat):
             t0, c0 = time.perf_counter(), time.process_time()
-            res = model.fit(x, **kw)
+            res = model.fit(x, options=kw)
             best = min(best, time.perf_counter() - t0)
             best_cpu = min(best_cpu, time.process_time() - c0)
         rows.append({"what": name, "frames": x.shape[0], "ms": 1e3 * best,
@@ -103,11 +103,11 @@ def short(model, pts, repeat: int, log) -> list[dict]:
 def stages(model, pts, calls: int, log) -> list[dict]:
     rows = []
     for name, (x, kw) in _cases(pts).items():
-        model.fit(x, **kw)
+        model.fit(x, options=kw)
         prof = cProfile.Profile()
         prof.enable()
         for _ in range(calls):
-            model.fit(x, **kw)
+            model.fit(x, options=kw)
         prof.disable()
         stats = pstats.Stats(prof).stats  # type: ignore[attr-defined]
 
@@ -137,7 +137,7 @@ def ops(model, pts, log) -> list[dict]:
     st = kp.KinePoseStream(model.skeleton)
     for t in range(10):
         st.step(pts[t])
-    cases = {name: (lambda x=x, kw=kw: model.fit(x, **kw))
+    cases = {name: (lambda x=x, kw=kw: model.fit(x, options=kw))
              for name, (x, kw) in _cases(pts).items()}
     cases["stream step (lag 0)"] = lambda: st.step(pts[12])
     rows = []

@@ -33,6 +33,7 @@ from common import machine_info, machine_line, md_table, write_json  # noqa: E40
 import kinepose_torch as kp  # noqa: E402
 from kinepose_torch.eval.metrics import link_direction_error  # noqa: E402
 from kinepose_torch.eval.synthetic import generate_sequences  # noqa: E402
+from kinepose_torch.ik.options import FitOptions, LMOptions  # noqa: E402
 
 #: ``../shared`` of the checkout (or of a folder above it, for a git worktree)
 REAL_CLIP = next((p / "shared" / "data" / "videopose3d_h36m17.npy"
@@ -65,7 +66,8 @@ def offline(model, repeat: int, log) -> list[dict]:
     targets = sk.target_indices(list(kp.load_keypoint_format("h36m17").keypoints))
     rows, base = [], None
     for be in ("torch", "numba"):
-        wall, res = _best(lambda be=be: model.fit(pts, backend=be), repeat)
+        lm = LMOptions(backend=be)
+        wall, res = _best(lambda lm=lm: model.fit(pts, solver_options=lm), repeat)
         link = float(link_direction_error(res.positions, pts, res.skeleton, targets).mean())
         row = {"what": f"{what}, sequence", "backend": be, "frames": pts.shape[0],
                "time_s": wall, "fps": pts.shape[0] / wall, "objective": float(res.loss),
@@ -80,15 +82,17 @@ def offline(model, repeat: int, log) -> list[dict]:
 
 def short(model, repeat: int, log) -> list[dict]:
     pts, _ = _clip(30)
-    cases = {"30-frame sequence fit": dict(),
-             "1 frame, frame mode": dict(mode="frame"),
-             "1b loop, 30 frames": dict(mode="frame", warm_start=True)}
+    cases = {"30-frame sequence fit": FitOptions(),
+             "1 frame, frame mode": FitOptions(mode="frame"),
+             "1b loop, 30 frames": FitOptions(mode="frame", warm_start=True)}
     rows = []
     for name, kw in cases.items():
         x = pts[:1] if name.startswith("1 frame") else pts
         base = None
         for be in ("torch", "numba"):
-            wall, res = _best(lambda x=x, be=be, kw=kw: model.fit(x, backend=be, **kw), repeat)
+            lm = LMOptions(backend=be)
+            wall, res = _best(lambda x=x, lm=lm, kw=kw: model.fit(x, options=kw,
+                                                                  solver_options=lm), repeat)
             row = {"what": name, "backend": be, "frames": x.shape[0], "time_s": wall,
                    "ms": 1e3 * wall, "objective": float(res.loss.mean())}
             base = base or row
@@ -105,7 +109,7 @@ def scaling(model, repeat: int, log) -> list[dict]:
         data = generate_sequences(sk64, ("b",), 1, frames, extended=False,
                                   generator=torch.Generator().manual_seed(0))
         pts = data.keypoints[0].float()
-        wall, _ = _best(lambda pts=pts: model.fit(pts, backend="numba"),
+        wall, _ = _best(lambda pts=pts: model.fit(pts, solver_options=LMOptions(backend="numba")),
                         1 if frames > 900 else repeat)
         rows.append({"frames": frames, "time_s": wall, "fps": frames / wall,
                      "ms_per_frame": 1e3 * wall / frames})
@@ -144,8 +148,8 @@ def main(argv: list[str] | None = None) -> dict:
     model = kp.KinePose(kp.load_skeleton())
     warm, _ = _clip(5)
     for be in ("torch", "numba"):  # compile / load the kernels outside the timings
-        model.fit(warm, backend=be)
-        model.fit(warm[:1], mode="frame", backend=be)
+        model.fit(warm, solver_options=LMOptions(backend=be))
+        model.fit(warm[:1], mode="frame", solver_options=LMOptions(backend=be))
 
     def log(msg: str) -> None:
         print(msg, flush=True)

@@ -39,9 +39,10 @@ import kinepose_torch.ik.temporal_weights as tw  # noqa: E402
 from kinepose_torch import KinePose, load_skeleton  # noqa: E402
 from kinepose_torch.core.rotations import angle_between, geodesic_angle  # noqa: E402
 from kinepose_torch.eval.fast_motion import fast_motion_clips  # noqa: E402
+from kinepose_torch.ik.options import FitOptions  # noqa: E402
 
-CONFIGS = {"frame": {"mode": "frame"}, "sequence": {}, "sequence, no local scale": {},
-           "paper": {"temporal": "paper"}}
+CONFIGS = {"frame": FitOptions(mode="frame"), "sequence": FitOptions(),
+           "sequence, no local scale": FitOptions(), "paper": FitOptions(temporal="paper")}
 SEGMENTS = {"forearm": (("ElbowL", "WristL"), ("ElbowR", "WristR")),
             "upper arm": (("ShoulderL", "ElbowL"), ("ShoulderR", "ElbowR"))}
 
@@ -96,7 +97,7 @@ def run(noise_mm: list[float], n_clips: int, seed: int, log) -> list[dict]:
         for name, opts in CONFIGS.items():
             with _local_scale(name != "sequence, no local scale"):
                 t0 = time.perf_counter()
-                res = model.fit(clips.keypoints.to(torch.float32), **opts)
+                res = model.fit(clips.keypoints.to(torch.float32), options=opts)
                 dt = time.perf_counter() - t0
             row = {"noise_mm": mm, "config": name, "peak_forearm_step_deg": peak,
                    "time_s": dt, **evaluate(sk64, res, clips)}

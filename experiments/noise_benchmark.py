@@ -38,6 +38,7 @@ from kinepose_torch import KinePose, load_skeleton  # noqa: E402
 from kinepose_torch.eval.metrics import mpjas  # noqa: E402
 from kinepose_torch.eval.noise import keypoint_noise  # noqa: E402
 from kinepose_torch.eval.synthetic import paper_sequences  # noqa: E402
+from kinepose_torch.ik.options import FitOptions  # noqa: E402
 
 TARGETS = {0.0: 0.5, 10.0: 2.5, 20.0: 4.0}  # mm -> deg, speed b, i.i.d.
 SPEEDS = ("a", "b", "c")
@@ -61,7 +62,8 @@ def run(noise_mm: list[float], kinds: list[str], temporal: list[str], seed: int,
                 t0 = time.perf_counter()
                 for sp in SPEEDS:
                     idx = data.indices(sp)
-                    res = model.fit(noisy[idx].to(torch.float32), temporal=tw)
+                    res = model.fit(noisy[idx].to(torch.float32),
+                                    options=FitOptions(temporal=tw))
                     e = mpjas(res.global_rotations.to(torch.float64),
                               data.gt_global_rotations[idx], skeleton=sk64, keep_dims=1)
                     row[f"E_{sp}"] = math.degrees(float(e.mean()))

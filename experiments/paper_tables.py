@@ -50,6 +50,7 @@ from kinepose_torch.eval.synthetic import (  # noqa: E402
     ablation_sequences,
     paper_sequences,
 )
+from kinepose_torch.ik.options import split_options  # noqa: E402
 
 ALGORITHMS = PAPER_ALGORITHMS
 SPEED_LABELS = ("a", "b", "c")
@@ -86,10 +87,12 @@ def evaluate(model: KinePose, data, idx: list[int], method: str, algorithm: str,
     """Fit sequences ``idx`` as one batch; E per sequence, per joint, timing."""
     sk = model.skeleton
     kp = data.keypoints[idx].to(dtype)
+    flat = {**ALGORITHMS[algorithm], **options, "method": method}
+    if ALGORITHMS[algorithm].get("mode") != "frame":  # frame mode: no temporal term to weigh
+        flat["temporal_weight"] = temporal_weight
+    fit_opts, solver_opts = split_options(flat)
     t0 = time.perf_counter()
-    frame_mode = ALGORITHMS[algorithm].get("mode") == "frame"  # no temporal term to weigh
-    res = model.fit(kp, method=method, temporal_weight=None if frame_mode else temporal_weight,
-                    **ALGORITHMS[algorithm], **options)
+    res = model.fit(kp, options=fit_opts, solver_options=solver_opts)
     wall = time.perf_counter() - t0
     gt_g = data.gt_global_rotations[idx].to(torch.float64)
     pred_g = res.global_rotations.to(torch.float64)
@@ -201,7 +204,7 @@ def main(argv: list[str] | None = None) -> dict:
     except json.JSONDecodeError as err:
         raise SystemExit(f"--fit: not JSON ({err})") from None
     if not isinstance(extra, dict):
-        raise SystemExit("--fit: expected a JSON object of fit keywords")
+        raise SystemExit("--fit: expected a JSON object of FitOptions / solver option names")
     options.update(extra)
 
     def log(msg: str) -> None:

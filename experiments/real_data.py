@@ -39,6 +39,7 @@ from kinepose_torch.eval.metrics import (
     mpjas,
     rom_report,
 )
+from kinepose_torch.ik.options import FitOptions
 from kinepose_torch.keypoints.formats import CANONICAL_NAMES, to_canonical
 from kinepose_torch.keypoints.reference_frames import to_skeleton_frame
 from kinepose_torch.keypoints.scaling import scale_skeleton
@@ -146,7 +147,7 @@ def main(argv: list[str] | None = None) -> dict:
         out = {}
         for label, chain, opts in configurations():
             sk = subject(chain, pts, fmt)
-            res = kp.KinePose(sk).fit(kpt, keypoint_format=fmt, **opts)
+            res = kp.KinePose(sk).fit(kpt, keypoint_format=fmt, options=FitOptions(**opts))
             ev = evaluate(sk, res, kpt, fmt)
             if opts.get("soft_rom"):
                 ev["rom_report"] = rom_report(res.params, sk)[:5]

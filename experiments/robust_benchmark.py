@@ -36,6 +36,7 @@ from kinepose_torch import KinePose, load_skeleton  # noqa: E402
 from kinepose_torch.eval.holdout_motion import holdout_clips  # noqa: E402
 from kinepose_torch.eval.metrics import mpjas  # noqa: E402
 from kinepose_torch.eval.noise import keypoint_noise  # noqa: E402
+from kinepose_torch.ik.options import FitOptions  # noqa: E402
 
 
 def run_rows(clips: int, frames: list[int], noise_mm: list[float], temporal: list[str],
@@ -53,7 +54,8 @@ def run_rows(clips: int, frames: list[int], noise_mm: list[float], temporal: lis
                 t0 = time.perf_counter()
                 errs, flagged, resolved = [], 0, 0
                 for s in range(0, clips, chunk):
-                    res = model.fit(kp[s:s + chunk].to(torch.float32), temporal=tw)
+                    res = model.fit(kp[s:s + chunk].to(torch.float32),
+                                    options=FitOptions(temporal=tw))
                     e = mpjas(res.global_rotations.to(torch.float64),
                               data.global_rotations[s:s + chunk], skeleton=sk64, keep_dims=1)
                     errs.append(torch.rad2deg(e))

@@ -20,12 +20,13 @@ import torch
 import kinepose_torch as kp
 from kinepose_torch.eval.metrics import mpjas
 from kinepose_torch.eval.synthetic import paper_sequences
+from kinepose_torch.ik.options import FitOptions
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import config_parser, machine_info  # noqa: E402
 
-ALGORITHMS = {"1a": dict(mode="frame"), "1b": dict(mode="frame", warm_start=True),
-              "2_5": dict(mode="patch", patch_size=5), "seq": dict(mode="sequence")}
+ALGORITHMS = {"1a": FitOptions(mode="frame"), "1b": FitOptions(mode="frame", warm_start=True),
+              "2_5": FitOptions(mode="patch", patch_size=5), "seq": FitOptions(mode="sequence")}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,11 +46,11 @@ def main(argv: list[str] | None = None) -> int:
     methods = args.methods.split(",")
     for method in methods:  # warm-up outside the timings (lazy imports, numba kernels' load)
         for alg in args.algorithms.split(","):
-            model.fit(pts[:1, :2], method=method, **ALGORITHMS[alg])
+            model.fit(pts[:1, :2], method=method, options=ALGORITHMS[alg])
     rows = []
     for alg in args.algorithms.split(","):
         for method in methods:
-            res = model.fit(pts, method=method, **ALGORITHMS[alg])
+            res = model.fit(pts, method=method, options=ALGORITHMS[alg])
             rows.append({"algorithm": alg, "method": method, "time_s": res.time_s,
                          "fps": res.fps, "E": float(mpjas(res.global_rotations, gt, skeleton=sk)),
                          "objective": float(res.loss.mean())})

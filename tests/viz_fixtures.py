@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -41,7 +42,7 @@ def synthetic_view(skeleton, t_len: int = 40, seed: int = 0) -> MotionView:
                                    name="synthetic", info={"method": "lm", "mode": "sequence"})
 
 
-def shared_clip_view(frames: int = 150, **fit_kw) -> MotionView:
+def shared_clip_view(frames: int = 150, options: Any = None) -> MotionView:
     """The first ``frames`` of the shared VideoPose3D clip (mm, Z up), fitted."""
     if not SHARED_CLIP.is_file():
         pytest.skip("shared data (../shared/data/videopose3d_h36m17.npy) not present")
@@ -53,7 +54,7 @@ def shared_clip_view(frames: int = 150, **fit_kw) -> MotionView:
                             fmt="h36m17")
     x = torch.as_tensor(pts, dtype=torch.float64)
     sk = kp.load_skeleton(dtype=torch.float64)
-    res = kp.KinePose(sk).fit(x, **fit_kw)
+    res = kp.KinePose(sk).fit(x, options=options)
     return motion_view_from_result(res, x, fps=50.0, name="videopose3d_h36m17")
 
 

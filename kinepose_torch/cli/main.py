@@ -120,7 +120,7 @@ def demo(args: argparse.Namespace) -> int:
     """``kinepose demo``: the paper's protocol end to end on a bundled default."""
     import torch
 
-    from .. import KinePose, load_skeleton
+    from .. import FitOptions, KinePose, load_skeleton
     from ..eval.metrics import mpjas
     from ..eval.synthetic import paper_sequences
     from .options import check_device
@@ -134,8 +134,9 @@ def demo(args: argparse.Namespace) -> int:
                            device=args.device)
     model = KinePose(sk)
     model.fit(data.keypoints[:1, :2], mode=args.mode, method=args.method)  # warm-up
-    res = model.fit(data.keypoints, keypoint_format=list(data.keypoint_names), mode=args.mode,
-                    patch_size=args.patch, temporal_weight=args.lam, method=args.method)
+    opts = FitOptions(mode=args.mode, method=args.method, patch_size=args.patch,
+                      temporal_weight=args.lam)
+    res = model.fit(data.keypoints, keypoint_format=list(data.keypoint_names), options=opts)
     gt = data.gt_global_rotations
     print(f"kinepose demo: {len(data)} sequences x {data.frames} frames (paper protocol, "
           f"seed {args.seed}), method={args.method}, mode={args.mode}, "

@@ -1,6 +1,6 @@
 """``KinePose``: fit a constrained skeleton to 3D keypoint sequences (the paper's algorithms).
 
-Algorithms, chosen by keyword (names fixed: scripts and users call them):
+Algorithms, chosen by :class:`~kinepose_torch.ik.options.FitOptions` fields:
 
 * ``mode="frame", warm_start=False`` — paper 1a: every frame on its own (all frames batched).
 * ``mode="frame", warm_start=True`` — paper 1b: frame ``t`` starts from frame ``t-1``'s answer.
@@ -18,9 +18,9 @@ for ``patch``) are the values picked per algorithm by the lambda ablation of
 ``experiments/paper_tables.py`` on its 12 ablation sequences.
 
 Options: the algorithm in :class:`~kinepose_torch.ik.options.FitOptions`, the solver's in
-:class:`~kinepose_torch.ik.options.LMOptions` / ``LBFGSOptions`` / ``SLSQPOptions``; the loose
-keywords of :meth:`KinePose.fit` (``mode=``, ``max_iter=``, ``robust=``, ...) fill the same
-objects. The result is a frozen :class:`~kinepose_torch.ik.result.FitResult`.
+:class:`~kinepose_torch.ik.options.LMOptions` / ``LBFGSOptions`` / ``SLSQPOptions``;
+:meth:`KinePose.fit` also takes ``mode=`` and ``method=`` as keywords. The result is a frozen
+:class:`~kinepose_torch.ik.result.FitResult`.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import torch
@@ -52,8 +52,7 @@ from .gaps import fill_gaps, observed_joints, observed_params
 from .initialization import analytic_init
 from .inputs import normalize_points, prepare_confidence, prepare_points
 from .objective import frame_losses, motion_scale, problem_loss
-from .options import MODES, SOLVER_OPTIONS, FitOptions, LMOptions, OptionsBase
-from .options import solver_options as make_solver_options
+from .options import MODES, FitOptions, LMOptions, OptionsBase, fit_options, removed_keywords
 from .problem import IKProblem, build_problem
 from .result import FitResult, SolverResult, StopReason
 from .solvers import get_solver
@@ -67,8 +66,6 @@ __all__ = ["KinePose", "FitResult", "FitOptions", "MODES", "REFERENCE_SPEED",
 REFERENCE_SPEED = math.pi / 200  # rad/frame at which temporal_weight equals the paper's lambda
 #: Default lambda per mode: the optima of the lambda ablation (experiments/paper_tables.py)
 DEFAULT_TEMPORAL_WEIGHT = FitOptions.DEFAULT_TEMPORAL_WEIGHT
-
-_UNSET: Any = object()  # "keyword not given" (None is a meaningful num_threads)
 
 
 class KinePose(nn.Module):
@@ -131,18 +128,15 @@ class KinePose(nn.Module):
             confidence=None, options: FitOptions | None = None,
             solver_options: OptionsBase | Mapping[str, Any] | None = None,
             mode: str | None = None, method: str | None = None,
-            warm_start: bool | None = None, patch_size: int | None = None,
-            temporal_weight: float | None = None, preoptimize: bool | None = None,
-            init: str | None = None, num_threads: int | None = _UNSET,
-            max_iter: int | None = None, temporal: str | None = None,
-            soft_rom: float | None = None, min_confidence: float | None = None,
-            root_temporal: str | None = None, outlier_threshold: float | None = None,
-            **solver_kwargs: Any) -> FitResult:
+            **removed: NoReturn) -> FitResult:
         """Fit the skeleton to keypoint sequences.
 
-        Options come as objects or as the loose keywords of earlier versions; a loose keyword
-        overrides the same field of the object (``None`` / not given: keep it). All are
-        validated before anything runs (``ValueError`` naming the option).
+        How to fit lives in two options objects: the algorithm in ``options``
+        (:class:`~kinepose_torch.ik.options.FitOptions`), the solver's own in
+        ``solver_options``. ``mode`` and ``method``, the two choices most calls make,
+        are keywords too and override the same fields of ``options``. Everything is
+        validated before anything runs (``OptionsError``, a ``ValueError``, naming the
+        option).
 
         Args:
             points: ``(..., T, K, 3)`` keypoints (tensor or array): ``(T, K, 3)`` one
@@ -157,40 +151,19 @@ class KinePose(nn.Module):
             solver_options: The method's options object
                 (:class:`~kinepose_torch.ik.options.LMOptions`, ``LBFGSOptions``,
                 ``SLSQPOptions``; its type sets the method when ``method`` is not given) or
-                a mapping of option names.
-            mode, method, warm_start, patch_size, temporal_weight, preoptimize, init,
-                num_threads, temporal, soft_rom, min_confidence, root_temporal,
-                outlier_threshold: Fields of
-                :class:`~kinepose_torch.ik.options.FitOptions`.
-            max_iter: The solver's iteration cap (solver default if None).
-            **solver_kwargs: Further fields of the method's options class (e.g.
-                ``robust=0`` for ``"lm"``); an unknown name raises ``ValueError`` listing
-                the valid ones.
+                a mapping of its option names.
+            mode: ``"frame"``, ``"patch"`` or ``"sequence"`` (``FitOptions.mode``).
+            method: ``"lm"``, ``"lbfgs"`` or ``"slsqp"`` (``FitOptions.method``).
         Returns:
             :class:`~kinepose_torch.ik.result.FitResult` with leading dims ``...``.
         Raises:
             ValueError: bad shapes, a sequence without any finite keypoint, unknown or
-                invalid option.
+                invalid option; any other keyword (the loose option keywords of earlier
+                versions) raises ``OptionsError`` naming the options object that holds it.
         """
-        given = dict(mode=mode, method=method, warm_start=warm_start, patch_size=patch_size,
-                     temporal_weight=temporal_weight, preoptimize=preoptimize, init=init,
-                     temporal=temporal, soft_rom=soft_rom, min_confidence=min_confidence,
-                     root_temporal=root_temporal, outlier_threshold=outlier_threshold)
-        changes: dict[str, Any] = {k: v for k, v in given.items() if v is not None}
-        if num_threads is not _UNSET:
-            changes["num_threads"] = num_threads
-        base = options if options is not None else FitOptions()
-        if not isinstance(base, FitOptions):
-            raise ValueError(f"options: expected FitOptions, got {type(base).__name__}")
-        if method is None and solver_options is not None and not isinstance(
-                solver_options, Mapping):
-            for name, cls in SOLVER_OPTIONS.items():
-                if type(solver_options) is cls:
-                    changes["method"] = name
-        fit_opts = dataclasses.replace(base, **changes) if changes else base
-        if max_iter is not None:
-            solver_kwargs["max_iter"] = max_iter
-        solver_opts = make_solver_options(fit_opts.method, solver_options, **solver_kwargs)
+        fit_opts, solver_opts = fit_options(options, solver_options, mode=mode, method=method)
+        if removed:
+            raise removed_keywords(removed, fit_opts.method)
         with torch_threads(fit_opts.num_threads):
             return self._fit(points, keypoint_format, confidence, fit_opts, solver_opts)
 

@@ -16,6 +16,7 @@ from ..core.skeleton import load_skeleton
 from ..eval.synthetic import paper_sequences
 from ..kernels.support import kernels_cached, numba_available
 from .fitter import KinePose
+from .options import FitOptions
 from .stream import KinePoseStream
 
 __all__ = ["warm_up"]
@@ -39,7 +40,7 @@ def warm_up() -> dict[str, float | bool]:
             model.fit(points)
             model.fit(points, mode="patch")
             model.fit(points, mode="frame")
-            model.fit(points, mode="frame", warm_start=True)
+            model.fit(points, options=FitOptions(mode="frame", warm_start=True))
         stream = KinePoseStream(sk)
         for frame in clip[0, :3]:
             stream.step(frame)

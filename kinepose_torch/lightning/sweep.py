@@ -83,6 +83,7 @@ def synthetic_mpjas(cfg: SweepConfig, params: dict[str, Any]) -> tuple[float, di
     from ..core.skeleton import load_skeleton
     from ..eval.metrics import mpjas
     from ..ik.fitter import KinePose
+    from ..ik.options import split_options
 
     d = cfg.data
     skeleton, opts = _fit_options({**cfg.fit, **params})
@@ -90,7 +91,9 @@ def synthetic_mpjas(cfg: SweepConfig, params: dict[str, Any]) -> tuple[float, di
     data = _synthetic(d.get("set", "ablation"), d.get("frames", 30), d.get("seed", 0), dtype,
                       "kinepose19")
     sk = load_skeleton(skeleton, dtype=getattr(torch, dtype))
-    res = KinePose(sk).fit(data.keypoints, keypoint_format=list(data.keypoint_names), **opts)
+    fit_opts, solver_opts = split_options(opts)
+    res = KinePose(sk).fit(data.keypoints, keypoint_format=list(data.keypoint_names),
+                           options=fit_opts, solver_options=solver_opts)
     e = mpjas(res.global_rotations, data.gt_global_rotations, skeleton=sk, keep_dims=1)
     attrs = {"fit_s": res.time_s, "fps": res.fps}
     for sp in sorted(set(data.speed)):

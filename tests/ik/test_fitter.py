@@ -9,6 +9,7 @@ import torch
 import kinepose_torch as kp
 from kinepose_torch.eval.metrics import mpjas
 from kinepose_torch.eval.synthetic import paper_sequences
+from kinepose_torch.ik.options import FitOptions
 from kinepose_torch.keypoints.formats import CANONICAL_NAMES, load_keypoint_format, to_canonical
 
 MODES = [("frame", {}), ("frame", {"warm_start": True}), ("patch", {"patch_size": 3}),
@@ -39,7 +40,8 @@ def test_shapes_single_and_batch(data):
 def test_modes_recover_bent_motion_within_rom(data, mode, kw):
     sk, ds = data
     idx = ds.indices(kind="bent")[:3]
-    res = kp.KinePose(sk).fit(ds.keypoints[idx], mode=mode, method="lm", **kw)
+    res = kp.KinePose(sk).fit(ds.keypoints[idx], options=FitOptions(mode=mode, **kw),
+                              method="lm")
     err = float(mpjas(res.global_rotations, ds.gt_global_rotations[idx], skeleton=sk))
     assert err < 0.03, (mode, kw, err)
     assert torch.all(res.params >= sk.lower - 1e-9) and torch.all(res.params <= sk.upper + 1e-9)
@@ -128,8 +130,11 @@ def test_bad_points_raise(data, points, match):
 ])
 def test_bad_options_raise(data, kw, match):
     sk, ds = data
+    fit_kw = {k: v for k, v in kw.items() if k in ("mode", "method", "confidence")}
+    opts = {k: v for k, v in kw.items() if k not in fit_kw}
     with pytest.raises(ValueError, match=match):
-        kp.KinePose(sk).fit(ds.keypoints[0, :3], **kw)
+        kp.KinePose(sk).fit(ds.keypoints[0, :3], options=FitOptions(**opts) if opts else None,
+                            **fit_kw)
 
 
 def test_only_a_sequence_without_any_finite_keypoint_raises(data):
@@ -147,11 +152,11 @@ def test_rest_init_and_previous(data):
     model = kp.KinePose(sk)
     pts, gt = ds.keypoints[0, :3], ds.gt_global_rotations[0, :3]
     for init in ("rest", "previous"):  # a bent clip: both starts reach the ground truth
-        res = model.fit(pts, mode="frame", init=init)
+        res = model.fit(pts, options=FitOptions(mode="frame", init=init))
         assert float(mpjas(res.global_rotations, gt, skeleton=sk)) < 1e-6, init
-    torch.testing.assert_close(model.fit(pts, mode="frame", init="previous").params,
-                               model.fit(pts, mode="frame", warm_start=True).params,
-                               rtol=0, atol=0)
+    previous = model.fit(pts, options=FitOptions(mode="frame", init="previous"))
+    warm = model.fit(pts, options=FitOptions(mode="frame", warm_start=True))
+    torch.testing.assert_close(previous.params, warm.params, rtol=0, atol=0)
 
 
 @pytest.mark.slow
@@ -168,7 +173,8 @@ def test_constrained_root_chain(data):
     model = kp.KinePose(euler_root)
     with pytest.raises(ValueError, match="type 'root'"):
         model.fit(ds.keypoints[0, :2], mode="frame")
-    res = model.fit(ds.keypoints[0, :2], mode="frame", method="lbfgs", max_iter=30)
+    res = model.fit(ds.keypoints[0, :2], mode="frame",
+                    solver_options=kp.LBFGSOptions(max_iter=30))
     assert torch.isfinite(res.params).all()
     assert torch.all(res.params >= euler_root.lower - 1e-9)
     assert torch.all(res.params <= euler_root.upper + 1e-9)

@@ -11,6 +11,7 @@ import kinepose_torch as kp
 from kinepose_torch.eval.metrics import mpjas
 from kinepose_torch.eval.synthetic import paper_sequences
 from kinepose_torch.ik.gaps import fill_gaps, observed_joints, observed_params
+from kinepose_torch.ik.options import FitOptions
 from kinepose_torch.ik.problem import build_problem
 
 F64 = torch.float64
@@ -95,9 +96,9 @@ def test_confidence_as_4th_column_and_min_confidence(clip):
     conf[4:7, 13] = 0.05  # LWrist: barely detected
     x4 = torch.cat([pts, conf[..., None]], -1)
     model = kp.KinePose(sk)
-    a = model.fit(x4, min_confidence=0.1)
+    a = model.fit(x4, options=FitOptions(min_confidence=0.1))
     assert not bool(a.observed[4:7, sk.index("ElbowL")].any())
-    b = model.fit(pts, confidence=conf, min_confidence=0.1)
+    b = model.fit(pts, confidence=conf, options=FitOptions(min_confidence=0.1))
     torch.testing.assert_close(a.params, b.params)
     with pytest.raises(ValueError, match="given twice"):
         model.fit(x4, confidence=conf)

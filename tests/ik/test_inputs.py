@@ -10,6 +10,7 @@ import kinepose_torch as kp
 from kinepose_torch.eval.metrics import mpjas
 from kinepose_torch.eval.synthetic import paper_sequences
 from kinepose_torch.ik.inputs import normalize_points, prepare_confidence, prepare_points
+from kinepose_torch.ik.options import split_options
 from kinepose_torch.kernels import numba_available
 from tests.conftest import without_setup_kernels
 
@@ -145,7 +146,8 @@ def test_options_the_campaign_found_accepted(data):
     for kw in ({"temporal_weight": float("inf")}, {"num_threads": True},
                {"max_iter": float("nan")}, {"temporal_weight": True}):
         with pytest.raises(ValueError):
-            model.fit(points, **kw)
+            opts, solver = split_options(kw)  # the options refuse the value themselves
+            model.fit(points, options=opts, solver_options=solver)
 
 
 @pytest.mark.skipif(not numba_available(), reason="numba not installed")

@@ -1,5 +1,6 @@
 """Options dataclasses: every field validated, one error for a misspelled option per method,
-frozen, the fit's loose keywords mapped onto them, threads restored on every path."""
+frozen, fit's mode/method keywords mapped onto them and its removed keywords named, threads
+restored on every path."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import torch
 from solver_cases import make_problem
 
 import kinepose_torch as kp
+from kinepose_torch.core.errors import OptionsError
 from kinepose_torch.eval.synthetic import paper_sequences
 from kinepose_torch.ik.options import (
     SOLVER_OPTIONS,
@@ -17,7 +19,9 @@ from kinepose_torch.ik.options import (
     LBFGSOptions,
     LMOptions,
     SLSQPOptions,
+    removed_keywords,
     solver_options,
+    split_options,
 )
 from kinepose_torch.ik.solvers import METHODS, get_solver, options_class
 from kinepose_torch.ik.threads import torch_threads
@@ -97,7 +101,7 @@ def test_misspelled_option_same_error_per_method(method, skeleton):
     assert valid in str(err.value)
     ds_points = torch.zeros(2, 17, 3)
     with pytest.raises(ValueError, match="unknown option") as err:
-        kp.KinePose(skeleton).fit(ds_points, method=method, maxiter=3)
+        kp.KinePose(skeleton).fit(ds_points, method=method, solver_options={"maxiter": 3})
     assert valid in str(err.value)
 
 
@@ -119,16 +123,16 @@ def points():
 
 
 @pytest.mark.slow
-def test_old_keywords_equal_option_objects(points):
+def test_mode_and_method_keywords_equal_option_objects(points):
     sk, pts = points
     model = kp.KinePose(sk)
-    old = model.fit(pts, mode="frame", method="lm", robust=0, max_iter=5)
+    kw = model.fit(pts, mode="frame", method="lm", solver_options={"robust": 0, "max_iter": 5})
     new = model.fit(pts, options=FitOptions(mode="frame"),
                     solver_options=LMOptions(robust=0, max_iter=5))
-    torch.testing.assert_close(old.params, new.params, rtol=0, atol=0)
-    assert new.options == FitOptions(mode="frame")
-    assert new.solver_options == LMOptions(robust=0, max_iter=5)
-    # loose keywords override the object's fields; the options' type picks the method
+    torch.testing.assert_close(kw.params, new.params, rtol=0, atol=0)
+    assert new.options == FitOptions(mode="frame") == kw.options
+    assert new.solver_options == LMOptions(robust=0, max_iter=5) == kw.solver_options
+    # the keywords override the object's fields; the options' type picks the method
     mixed = model.fit(pts, options=FitOptions(mode="sequence"), mode="frame",
                       solver_options=LBFGSOptions(max_iter=3))
     assert mixed.mode == "frame" and mixed.method == "lbfgs"
@@ -139,13 +143,40 @@ def test_old_keywords_equal_option_objects(points):
         model.fit(pts, options=LMOptions())
 
 
+@pytest.mark.parametrize("kwargs, needle", [
+    (dict(warm_start=True), r"fit\(warm_start=\.\.\.\) was removed: pass "
+                            r"options=FitOptions\(warm_start=\.\.\.\)"),
+    (dict(max_iter=3), r"pass solver_options=LMOptions\(max_iter=\.\.\.\)"),
+    (dict(method="lbfgs", max_iter=3), r"solver_options=LBFGSOptions\(max_iter"),
+    (dict(backend="torch"), r"solver_options=LMOptions\(backend"),
+    (dict(maxiter=3), r"unknown keyword\(s\) \['maxiter'\].*FitOptions"),
+])
+def test_removed_fit_keywords_name_their_options(points, kwargs, needle):
+    sk, pts = points
+    with pytest.raises(OptionsError, match=needle):
+        kp.KinePose(sk).fit(pts, **kwargs)
+    assert removed_keywords(["patch_size", "robust"]).args[0].count("was removed") == 2
+
+
+def test_split_options_of_a_flat_mapping():
+    fit, solver = split_options({"mode": "patch", "patch_size": 3, "max_iter": 7})
+    assert fit == FitOptions(mode="patch", patch_size=3) and solver == LMOptions(max_iter=7)
+    fit, solver = split_options({"method": "lbfgs", "smooth": True}, FitOptions(mode="frame"))
+    assert fit == FitOptions(mode="frame", method="lbfgs")
+    assert solver == LBFGSOptions(smooth=True)
+    with pytest.raises(OptionsError, match="unknown option.*'nope'"):
+        split_options({"nope": 1})
+
+
 def test_preoptimize_is_a_fit_option(points):
     sk, pts = points
     model = kp.KinePose(sk)
-    res = model.fit(pts, mode="patch", patch_size=2, preoptimize=False, max_iter=3)
+    short = LMOptions(max_iter=3)
+    res = model.fit(pts, options=FitOptions(mode="patch", patch_size=2, preoptimize=False),
+                    solver_options=short)
     assert res.options.preoptimize is False and not res.options.resolved_preoptimize
     assert len(res.solves) == 2  # two patches, no frame pre-fit
-    res = model.fit(pts, mode="patch", patch_size=2, max_iter=3)
+    res = model.fit(pts, options=FitOptions(mode="patch", patch_size=2), solver_options=short)
     assert res.options.resolved_preoptimize and len(res.solves) == 3
     with pytest.raises(ValueError, match="unknown option"):
         get_solver("lm")(make_problem(sk, b=1)[0], preoptimize=True)
@@ -181,9 +212,10 @@ def test_fit_restores_threads_on_error_and_success(points, monkeypatch):
     bad = pts.clone()
     bad[0] = float("nan")  # raises inside the fit, under num_threads=other
     with pytest.raises(ValueError, match="sequence 0 has no finite keypoint"):
-        model.fit(bad, num_threads=other)
+        model.fit(bad, options=FitOptions(num_threads=other))
     assert torch.get_num_threads() == before
-    model.fit(pts[:1, :2], mode="frame", num_threads=other, max_iter=2)
+    model.fit(pts[:1, :2], options=FitOptions(mode="frame", num_threads=other),
+              solver_options=LMOptions(max_iter=2))
     assert torch.get_num_threads() == before
     seen = []
 
@@ -195,10 +227,10 @@ def test_fit_restores_threads_on_error_and_success(points, monkeypatch):
 
     monkeypatch.setattr(fitter, "get_solver", lambda method: spy)
     with pytest.raises(RuntimeError, match="solver failed"):
-        model.fit(pts, mode="frame", num_threads=other)
+        model.fit(pts, options=FitOptions(mode="frame", num_threads=other))
     assert seen == [other] and torch.get_num_threads() == before
     with pytest.raises(ValueError, match="num_threads"):
-        model.fit(pts, num_threads=0)
+        model.fit(pts, options=FitOptions(num_threads=0))
 
 
 @pytest.mark.parametrize("kwargs, needle", [
@@ -210,6 +242,8 @@ def test_fit_restores_threads_on_error_and_success(points, monkeypatch):
 def test_contradicting_fit_options_are_errors(kwargs, needle):
     with pytest.raises(ValueError, match=needle):
         FitOptions(**kwargs)
+    # the mode keyword of fit overrides a valid object into the contradiction: refused too
+    valid = FitOptions(**{**kwargs, "mode": "sequence" if kwargs["mode"] == "frame" else "frame"})
     sk = kp.load_skeleton()
     with pytest.raises(ValueError, match=needle):
-        kp.KinePose(sk).fit(torch.zeros(2, 17, 3), **kwargs)
+        kp.KinePose(sk).fit(torch.zeros(2, 17, 3), options=valid, mode=kwargs["mode"])

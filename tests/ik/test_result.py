@@ -11,6 +11,7 @@ from solver_cases import make_problem
 import kinepose_torch as kp
 from kinepose_torch.eval.synthetic import paper_sequences
 from kinepose_torch.ik.objective import problem_loss
+from kinepose_torch.ik.options import FitOptions, LMOptions
 from kinepose_torch.ik.result import SolverResult, StopReason, stop_reasons
 from kinepose_torch.ik.solvers import get_solver
 
@@ -23,7 +24,7 @@ def data():
 
 def test_fit_result_frozen(data):
     sk, pts = data
-    res = kp.KinePose(sk).fit(pts[0, :3], mode="frame", max_iter=3)
+    res = kp.KinePose(sk).fit(pts[0, :3], mode="frame", solver_options=LMOptions(max_iter=3))
     with pytest.raises(dataclasses.FrozenInstanceError):
         res.params = res.params[None]  # type: ignore[misc]
     again = dataclasses.replace(res, time_s=0.0)
@@ -35,10 +36,11 @@ def test_any_leading_dims(data):
     sk, pts = data
     model = kp.KinePose(sk)
     x = pts[:4, :3]  # (4, 3, 17, 3)
-    flat = model.fit(x, mode="frame", max_iter=4)
-    nested = model.fit(x.reshape(2, 2, 3, 17, 3), mode="frame", max_iter=4,
+    short = LMOptions(max_iter=4)
+    flat = model.fit(x, mode="frame", solver_options=short)
+    nested = model.fit(x.reshape(2, 2, 3, 17, 3), mode="frame", solver_options=short,
                        confidence=torch.ones(2, 2, 3, 17))
-    one = model.fit(x[3], mode="frame", max_iter=4)
+    one = model.fit(x[3], mode="frame", solver_options=short)
     J, P = sk.num_joints, sk.num_params
     assert nested.batch_shape == (2, 2) and one.batch_shape == () and flat.batch_shape == (4,)
     want = {"params": (3, P), "angles": (3, J, 3), "local_rotations": (3, J, 3, 3),
@@ -145,7 +147,8 @@ def test_lm_cost_history_split_frames_and_rounds(skeleton):
 
 def test_fit_stop_code_is_worst_over_solves(data):
     sk, pts = data
-    res = kp.KinePose(sk).fit(pts[:2, :4], mode="frame", warm_start=True, max_iter=1)
+    res = kp.KinePose(sk).fit(pts[:2, :4], options=FitOptions(mode="frame", warm_start=True),
+                              solver_options=LMOptions(max_iter=1))
     assert len(res.solves) == 4  # one solve per frame
     assert res.stop_reason == ["max_iter", "max_iter"]
     codes = torch.stack([s.stop_code for s in res.solves], 1).amax(1)

@@ -11,6 +11,7 @@ import torch
 
 from kinepose_torch import KinePose
 from kinepose_torch.eval.synthetic import generate_sequences, paper_sequences
+from kinepose_torch.ik.options import FitOptions
 from kinepose_torch.keypoints.formats import CANONICAL_NAMES
 from kinepose_torch.keypoints.outliers import OutlierOptions, detect_outliers
 
@@ -40,7 +41,8 @@ def test_clean_clip_has_no_outlier_and_an_unchanged_fit(sk, clip):
     protocol = paper_sequences(sk, frames=30)  # limbs straighten from one frame to the next
     assert not bool(detect_outliers(protocol.keypoints, _pairs(sk)).any())
     model = KinePose(sk)
-    on, off = model.fit(clip, mode="frame"), model.fit(clip, mode="frame", outlier_threshold=0)
+    on = model.fit(clip, mode="frame")
+    off = model.fit(clip, options=FitOptions(mode="frame", outlier_threshold=0))
     assert torch.equal(on.params, off.params)
     assert off.outliers is None and int(on.outliers.sum()) == 0
 
@@ -74,7 +76,7 @@ def test_50m_wrist_keeps_the_elbow(sk, clip):
     bad = clip.clone()
     upper = bad[20, LWRIST - 1] - bad[20, LWRIST - 2]  # LShoulder -> LElbow
     bad[20, LWRIST] = bad[20, LWRIST - 1] + 50.0 * upper / upper.norm()  # straight arm, 50 m
-    kept = model.fit(bad, outlier_threshold=0)
+    kept = model.fit(bad, options=FitOptions(outlier_threshold=0))
     fixed = model.fit(bad)
     frames = slice(18, 23)
     assert float((_elbow(sk, kept, frames) - _elbow(sk, ref, frames)).abs().max()) > 5

@@ -15,6 +15,7 @@ from viz_fixtures import doc_image, shared_clip_view, synthetic_view
 
 pytest.importorskip("viser")
 
+from kinepose_torch.ik.options import FitOptions  # noqa: E402
 from kinepose_torch.viz.viewer import MotionViewer, error_rgb  # noqa: E402
 
 needs_browser = pytest.mark.skipif(find_chromium() is None, reason="no chromium installed")
@@ -168,7 +169,7 @@ def test_viewer_page_draws_and_slider_moves(viewer, browser):
 def test_viewer_of_the_shared_clip(tmp_path, browser):
     """Default vs the paper's temporal weighting side by side (the README's screenshot)."""
     a = shared_clip_view(150)
-    b_ = shared_clip_view(150, temporal="paper")
+    b_ = shared_clip_view(150, FitOptions(temporal="paper"))
     a.name, b_.name = "default (adaptive)", "temporal=paper"
     v = MotionViewer([a, b_], port=free_port())
     try:

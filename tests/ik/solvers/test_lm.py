@@ -268,10 +268,12 @@ def test_one_frame_patches_have_huber_weights(sk64, frames, patch):
     rounds with ``IndexError: median()`` on the empty in-patch differences."""
     from kinepose_torch import KinePose
     from kinepose_torch.eval.synthetic import paper_sequences
+    from kinepose_torch.ik.options import FitOptions
 
     ds = paper_sequences(sk64, seed=1, frames=11)
     i = ds.indices(kind="bent")[0]
-    res = KinePose(sk64).fit(ds.keypoints[i, :frames], mode="patch", patch_size=patch)
+    res = KinePose(sk64).fit(ds.keypoints[i, :frames],
+                             options=FitOptions(mode="patch", patch_size=patch))
     assert res.params.shape == (frames, sk64.num_params) and torch.isfinite(res.params).all()
     gt = ds.gt_global_rotations[i, :frames][..., sk64.reoriented_joints, :, :]
     err = geodesic_angle(res.global_rotations[..., sk64.reoriented_joints, :, :], gt)

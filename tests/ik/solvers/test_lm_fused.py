@@ -12,6 +12,7 @@ import torch
 
 from kinepose_torch import load_skeleton, parse_skeleton_config
 from kinepose_torch.core.skeleton import Skeleton
+from kinepose_torch.ik.options import FitOptions, LMOptions
 from kinepose_torch.ik.problem import build_problem
 from kinepose_torch.ik.solvers.blocktri import blocktri_solve
 from kinepose_torch.ik.solvers.lm import lm_backend, solve_lm
@@ -213,6 +214,7 @@ def test_warm_chain_is_the_1b_loop(sk64):
     kpts = torch.full(gt.shape[:2] + (17, 3), float("nan"), dtype=F64)
     kpts[:, :, targets[targets >= 0]] = sk64(gt).positions[:, :, targets >= 0]
     model = kp.KinePose(sk64)
-    loop = model.fit(kpts, mode="frame", warm_start=True, backend="torch")
-    chain = model.fit(kpts, mode="frame", warm_start=True)
+    warm = FitOptions(mode="frame", warm_start=True)
+    loop = model.fit(kpts, options=warm, solver_options=LMOptions(backend="torch"))
+    chain = model.fit(kpts, options=warm)
     torch.testing.assert_close(chain.params, loop.params, rtol=0, atol=1e-8)
