@@ -55,6 +55,7 @@ from .objective import frame_losses, motion_scale, problem_loss
 from .options import MODES, FitOptions, LMOptions, OptionsBase, fit_options, removed_keywords
 from .problem import IKProblem, build_problem
 from .result import FitResult, SolverResult, StopReason
+from .sequence_init import sequence_init
 from .solvers import get_solver
 from .solvers.lm import lm_backend
 from .temporal_weights import ROBUST_NOISE, temporal_angle_weights
@@ -214,7 +215,10 @@ class KinePose(nn.Module):
             params = fill_gaps(sk, self._warm_frames(full, start, run, T, chain), obs_p)
         else:
             frame_prob = full.as_frames()
-            first = fill_gaps(sk, start(frame_prob).reshape(B, T, -1), obs_p)
+            first = (sequence_init(sk, full.target_local, full.weight_local, full.target_global,
+                                   full.weight_global) if opts.init == "analytic"
+                     else start(frame_prob).reshape(B, T, -1))
+            first = fill_gaps(sk, first, obs_p)
             frame_prob = dataclasses.replace(frame_prob, init=first.reshape(B * T, 1, -1))
             if not opts.resolved_preoptimize:
                 pre = first

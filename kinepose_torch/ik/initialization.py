@@ -28,14 +28,16 @@ from ..kernels.convert import from_np, to_np64
 from ..kernels.support import use_numba
 from ..kernels.tables import chain_tables
 
-__all__ = ["analytic_init"]
+__all__ = ["analytic_init", "hinge_links", "HINGE_SIN_STRAIGHT", "HINGE_SIN_BENT"]
 
 _REG = 1e-3  # weight of the "no rotation" regulariser
 _GLOBAL_W = 0.5  # weight of global (root-stemming) vectors in the root's fit
 _GLOBAL_PATH_ROM = 0.5  # rad: global vectors whose path can bend more than this are skipped
 # hinge-plane weight ramps with the bend, |a x b| = sin(angle) of the two unit target links:
-_HINGE_SIN_STRAIGHT = 0.03  # weight 0 up to here (~1.7 deg: a straight limb, twist ambiguous)
-_HINGE_SIN_BENT = 0.15  # full weight from here (~8.6 deg)
+#: Hinge-plane weight 0 up to this sine of the bend (~1.7 deg: a straight limb, twist ambiguous)
+HINGE_SIN_STRAIGHT = 0.03
+#: Full hinge-plane weight from this sine of the bend (~8.6 deg)
+HINGE_SIN_BENT = 0.15
 
 
 def _plan(sk: Skeleton) -> list[dict]:
@@ -73,6 +75,14 @@ def _plan(sk: Skeleton) -> list[dict]:
                     hinge = (own[0][1], nxt[0], axis, sign)
         plans.append({"cons": cons, "hinge": hinge})
     return plans
+
+
+def hinge_links(sk: Skeleton) -> list[tuple[int, int, int]]:
+    """Limbs whose twist the init takes from the plane of two links (hip + knee, shoulder +
+    elbow): ``(parent joint of the limb, upper local vector, lower local vector)`` each."""
+    plans = sk.cached("analytic_init_plan", lambda: _plan(sk))
+    return [(int(sk.parents[j]), int(p["hinge"][0]), int(p["hinge"][1]))
+            for j, p in enumerate(plans) if p and p["hinge"] is not None]
 
 
 def _path_rom(sk: Skeleton, a: int, b: int) -> float:
@@ -245,7 +255,7 @@ def _torch_init(skeleton: Skeleton, target_local: torch.Tensor, weight_local: to
                 i1, i2, axis, sign = plan["hinge"]
                 n = torch.linalg.cross(target_local[..., i1, :], target_local[..., i2, :])
                 s = n.norm(dim=-1)
-                bend = (s - _HINGE_SIN_STRAIGHT) / (_HINGE_SIN_BENT - _HINGE_SIN_STRAIGHT)
+                bend = (s - HINGE_SIN_STRAIGHT) / (HINGE_SIN_BENT - HINGE_SIN_STRAIGHT)
                 ramp = bend.clamp(0, 1) * weight_local[..., i1] * weight_local[..., i2]
                 vs.append(axis.to(dt).to(dev))
                 ts.append(sign * _unit(n))
