@@ -289,7 +289,8 @@ class Skeleton(nn.Module):
         """
         pos = {n: i for i, n in enumerate(keypoint_names)}
         out = [pos.get(self.config.targets.get(n, ""), -1) for n in self.joint_names]
-        need = sorted({int(j) for j in torch.cat([self.local_pairs, self.global_pairs]).flatten()})
+        need = self.cached("loss_vector_joints", lambda: sorted(
+            {int(j) for j in torch.cat([self.local_pairs, self.global_pairs]).flatten()}))
         targets = self.config.targets
         missing = [f"{self.joint_names[j]} (keypoint {targets.get(self.joint_names[j])!r})"
                    for j in need if out[j] < 0]

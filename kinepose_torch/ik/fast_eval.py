@@ -22,7 +22,7 @@ from ..kernels.tables import fk_tables
 
 __all__ = ["fast_eval_applies", "numba_applies", "forward_nograd", "frame_losses_nograd",
            "temporal_energy_nograd", "keypoint_directions_nograd",
-           "positions_nograd"]
+           "positions_nograd", "positions_of_array"]
 
 
 def fast_eval_applies(skeleton: Skeleton, *tensors: torch.Tensor | None) -> bool:
@@ -52,6 +52,19 @@ def positions_nograd(skeleton: Skeleton, params: torch.Tensor) -> np.ndarray:
     """Joint positions ``(N, J, 3)`` float64 of ``params (..., P)`` (the FK kernel; the
     caller checks :func:`fast_eval_applies`), for :func:`frame_losses_nograd`."""
     return _fk_arrays(skeleton, params)[2]
+
+
+def positions_of_array(skeleton: Skeleton, params: np.ndarray) -> np.ndarray:
+    """:func:`positions_nograd` of float64 parameters ``(N, P)`` already in numpy (the
+    fused solver's answer, no tensor round trip): positions ``(N, J, 3)`` float64."""
+    from ..kernels.frames import fk_frames
+
+    n, j_n = params.shape[0], skeleton.num_joints
+    local, glob = np.empty((n, j_n, 3, 3)), np.empty((n, j_n, 3, 3))
+    pos = np.empty((n, j_n, 3))
+    fk_frames(np.ascontiguousarray(params, dtype=np.float64), fk_tables(skeleton), local,
+              glob, pos)
+    return pos
 
 
 def _cast(x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:

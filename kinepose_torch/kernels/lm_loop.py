@@ -82,6 +82,39 @@ def spd_inverse(a, n, row):
 
 
 @jit_fastmath
+def spd_solve(a, b, n):
+    """Solve ``a[:n, :n] x = b`` in place (``b`` becomes ``x``; ``a``'s lower triangle
+    becomes its Cholesky factor) for a symmetric positive definite ``a``: ``n^3 / 6``
+    multiply-adds, a third of the :func:`spd_inverse` a one-frame problem does not need.
+    False if a pivot is not positive (not positive definite, or NaN)."""
+    for j in range(n):
+        s = a[j, j]
+        for k in range(j):
+            s -= a[j, k] * a[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        a[j, j] = d
+        inv = 1.0 / d
+        for i in range(j + 1, n):
+            s = a[i, j]
+            for k in range(j):
+                s -= a[i, k] * a[j, k]
+            a[i, j] = s * inv
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= a[i, k] * b[k]
+        b[i] = s / a[i, i]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, n):
+            s -= a[k, i] * b[k]
+        b[i] = s / a[i, i]
+    return True
+
+
+@jit_fastmath
 def _matvec(a, x, out):
     n = x.shape[0]
     for i in range(n):
@@ -96,7 +129,8 @@ def blocktri_thomas(a, ud, ur, b, y, row):
     """Solve the SPD block-tridiagonal system ``a (M, P, P)`` (full symmetric blocks;
     overwritten by the inverses ``S_m^-1`` of the forward Schur complements), upper
     off-diagonal blocks ``U_m = blockdiag(ur[m] (3, 3), diag(ud[m, 3:]))``, right side
-    ``b (M, P)`` (overwritten by the solution). ``y, row (P,)``: workspace. Returns False
+    ``b (M, P)`` (overwritten by the solution; one block, ``M = 1``: :func:`spd_solve`,
+    ``a`` then holds its Cholesky factor). ``y, row (P,)``: workspace. Returns False
     where a Schur complement is not positive definite.
 
     Forward: ``S_m = A_m - U_{m-1}^T S_{m-1}^-1 U_{m-1}``, ``y_m = b_m - U_{m-1}^T S_{m-1}^-1
@@ -105,6 +139,8 @@ def blocktri_thomas(a, ud, ur, b, y, row):
     SPD inverse (:func:`spd_inverse`) and a few ``P^2`` passes.
     """
     m_n, p_n = b.shape
+    if m_n == 1:  # one block: a Cholesky solve (``a`` then holds its factor, not the inverse)
+        return spd_solve(a[0], b[0], p_n)
     for m in range(m_n):
         if m > 0:
             si, am, u, rr = a[m - 1], a[m], ud[m - 1], ur[m - 1]

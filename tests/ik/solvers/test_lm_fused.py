@@ -204,6 +204,28 @@ def test_thomas_solve_matches_cyclic_reduction():
     assert not blocktri_thomas(nan, ud.numpy(), ur.numpy(), rhs.numpy().copy(), ws[0], ws[1])
 
 
+def test_one_block_is_a_cholesky_solve():
+    """One block (a one-frame problem) is solved without its inverse, to the same answer."""
+    from kinepose_torch.kernels.lm_loop import blocktri_thomas, spd_solve
+
+    gen = torch.Generator().manual_seed(6)
+    p = 28
+    g = torch.randn(p, p, generator=gen, dtype=F64)
+    d = (g @ g.mT + p * torch.eye(p, dtype=F64))[None]
+    rhs = torch.randn(1, p, generator=gen, dtype=F64)
+    want = torch.linalg.solve(d[0], rhs[0])
+    a, b = d.numpy().copy(), rhs.numpy().copy()
+    ws = [torch.zeros(p, dtype=F64).numpy() for _ in range(2)]
+    empty_u, empty_r = torch.zeros(0, p, dtype=F64).numpy(), torch.zeros(0, 3, 3).double().numpy()
+    assert blocktri_thomas(a, empty_u, empty_r, b, ws[0], ws[1])
+    torch.testing.assert_close(torch.from_numpy(b[0]), want, rtol=0, atol=1e-12)
+    bad = -d[0].numpy().copy()
+    assert not spd_solve(bad, rhs[0].numpy().copy(), p)
+    nan = d[0].numpy().copy()
+    nan[3, 3] = float("nan")
+    assert not spd_solve(nan, rhs[0].numpy().copy(), p)
+
+
 def test_warm_chain_is_the_1b_loop(sk64):
     import kinepose_torch as kp
 

@@ -18,8 +18,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ....kernels.convert import from_np, to_np64
 from ....kernels.support import kernels_enabled
 from ....kernels.tables import chain_tables
+from ...fast_eval import fast_eval_applies, frame_losses_nograd, positions_of_array
 from ...objective import problem_loss
 from ...options import LMOptions
 from ...problem import IKProblem
@@ -137,6 +139,67 @@ class _KernelInputs:
                      _np(sk.lower, (p_n,)), _np(sk.upper, (p_n,)))
 
 
+_NP_FLOAT: dict[torch.dtype, type[np.floating]] = {torch.float32: np.float32,
+                                                   torch.float64: np.float64}
+
+
+def _host(t: torch.Tensor, dtype: type) -> np.ndarray:
+    """A CPU tensor as a numpy array cast to ``dtype`` (what ``.to(x0)`` does in torch)."""
+    return t.detach().numpy().astype(dtype, copy=False)
+
+
+def is_temporal(problem: IKProblem) -> bool:
+    """Whether the frames of ``problem`` are coupled (:attr:`LMSetup.temporal`): a positive
+    temporal weight and more than one frame or a previous frame."""
+    lam = problem.temporal_weight
+    if not bool((lam > 0).any()):
+        return False
+    has_prev = problem.previous is not None and (
+        problem.previous_mask is None or bool(problem.previous_mask.any()))
+    return problem.init.shape[1] > 1 or has_prev
+
+
+class _FrameInputs:
+    """:class:`_KernelInputs` of independent one-frame problems, computed with numpy in the
+    problem's dtype (the same formulas as :class:`LMSetup`, without its ~40 tensor
+    operations: the per-call cost of a short fit). Also the residual weights ``sw`` and
+    the robust rounds' chord floors ``reps`` ``(nb, 1, V)``."""
+
+    def __init__(self, problem: IKProblem, lay: LMLayout, robust_eps: float):
+        b, m, p_n = problem.init.shape
+        nb = b * m
+        dt = _NP_FLOAT[problem.init.dtype]
+        a_n = 3 * problem.skeleton.num_joints
+        tl = np.concatenate([_host(problem.target_local, dt),
+                             _host(problem.target_global, dt)], 2)
+        w = np.concatenate([_host(problem.weight_local, dt), _host(problem.weight_global, dt)],
+                           2)
+        w = np.maximum(np.nan_to_num(w, nan=0.0), dt(0))
+        loc = lay.is_local.cpu().numpy()
+        sums = np.where(loc, (w * loc).sum(-1, keepdims=True),
+                        (w * ~loc).sum(-1, keepdims=True))
+        tiny = dt(torch.finfo(problem.init.dtype).tiny)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sw = np.sqrt(np.where(sums > 0, w / np.maximum(sums, tiny), dt(0)))
+        v_n = sw.shape[-1]
+        self.num_residuals = 3 * v_n
+        self.tl = np.ascontiguousarray(np.nan_to_num(tl, nan=0.0).reshape(nb, 1, v_n, 3),
+                                       dtype=np.float64)
+        self.sw = np.ascontiguousarray(sw.reshape(nb, 1, v_n), dtype=np.float64)
+        self.temporal, self.rel = False, False
+        self.c2, self.c2p, self.prev = np.zeros(nb), np.zeros(nb), np.zeros((nb, a_n))
+        self.hasp = np.zeros(nb, dtype=np.bool_)
+        self.tw0 = np.ones((nb, 1, a_n))
+        sk = problem.skeleton
+        self.soft = (float(problem.soft_rom) if problem.soft_rom > 0 else 0.0,
+                     _np(sk.lower, (p_n,)), _np(sk.upper, (p_n,)))
+        if problem.robust_eps is None:
+            self.reps = np.full((nb, 1, v_n), float(dt(robust_eps)))
+        else:
+            base = torch.empty((nb, v_n), dtype=problem.init.dtype)
+            self.reps = _np(robust_floor(problem, robust_eps, base), (nb, 1, v_n))
+
+
 def fused_cost(problem: IKProblem, params: torch.Tensor) -> torch.Tensor:
     """The least-squares cost ``(nb,)`` the fused kernels minimise, at ``params (B, M, P)``
     (one evaluation by :func:`kinepose_torch.kernels.lm_loop.evaluate` per problem, float64;
@@ -202,21 +265,30 @@ def solve_lm_fused(problem: IKProblem, options: LMOptions | None = None, *,
 
     max_iter = opt.max_iter
     with torch.no_grad():
-        setup = LMSetup(problem, cached_lm_layout(problem))
+        problem.check_init()
+        lay = cached_lm_layout(problem)
         fl = FusedLayout.of(problem)
         b, m, p_n = problem.init.shape
-        nb, mp = setup.num_problems, setup.frames_per_problem
         dt = problem.init.dtype
         eps, tiny = torch.finfo(dt).eps, torch.finfo(dt).tiny
-        v_n = setup.targets.shape[1]
+        k: _KernelInputs | _FrameInputs
+        if is_temporal(problem) or dt not in _NP_FLOAT:
+            setup = LMSetup(problem, lay)
+            nb, mp = setup.num_problems, setup.frames_per_problem
+            v_n = setup.targets.shape[1]
+            k = _KernelInputs(problem, setup)
+            floor = robust_floor(problem, float(opt.robust_eps), setup.residual_weights)
+            reps = _np(floor.expand(setup.residual_weights.shape), (nb, mp, v_n))
+            residuals = setup.num_residuals
+        else:  # independent frames: the set-up in numpy
+            nb, mp = b * m, 1
+            k = _FrameInputs(problem, lay, float(opt.robust_eps))
+            reps, residuals = k.reps, k.num_residuals
         x = _np(problem.skeleton.clamp_params(problem.init), (nb, mp, p_n)).copy()
-        lower, upper = _np(setup.lower, (p_n,)), _np(setup.upper, (p_n,))
-        k = _KernelInputs(problem, setup)
+        lower, upper = _np(problem.lower, (p_n,)), _np(problem.upper, (p_n,))
         tl, sw, temporal, c2, c2p, prev, hasp, tw0 = (k.tl, k.sw, k.temporal, k.c2, k.c2p,
                                                      k.prev, k.hasp, k.tw0)
-        floor = robust_floor(problem, float(opt.robust_eps), setup.residual_weights)
-        reps = _np(floor.expand(setup.residual_weights.shape), (nb, mp, v_n))
-        atol = opt.atol if opt.atol is not None else 3 * setup.num_residuals * eps * eps
+        atol = opt.atol if opt.atol is not None else 3 * residuals * eps * eps
         cap = int(opt.robust_iter or max_iter)
         o = (int(max_iter), float(opt.tol), float(opt.damping), float(atol),
              float(opt.diag_floor), float(opt.max_damping), float(opt.min_accept), float(eps),
@@ -227,11 +299,17 @@ def solve_lm_fused(problem: IKProblem, options: LMOptions | None = None, *,
         solve_all(x, tl, sw, temporal, c2, c2p, prev, hasp, tw0, fl.apar, fl.tables,
                   (lower, upper), o, int(opt.robust), reps, float(opt.huber or 0.0), cap,
                   int(warm_chain) if not temporal else 0, iters, codes, rel, soft)
-        dev = problem.init.device
-        params = torch.from_numpy(x).to(device=dev, dtype=dt).reshape(b, m, p_n)
-        it = torch.from_numpy(iters).to(dev)
-        code = torch.from_numpy(codes).to(dev)
+        params = from_np(x, dt, (b, m, p_n))
         if not temporal:
-            it, code = it.reshape(b, m).amax(-1), code.reshape(b, m).amax(-1)
-        return SolverResult(params=params, loss=problem_loss(problem, params), iterations=it,
-                            converged=code == int(StopReason.CONVERGED), stop_code=code)
+            iters, codes = iters.reshape(b, m).max(-1), codes.reshape(b, m).max(-1)
+        it, code = torch.from_numpy(iters), torch.from_numpy(codes)
+        frame_loss = None
+        if fast_eval_applies(problem.skeleton, params):  # FK of the answer as it is returned
+            pos = positions_of_array(problem.skeleton, to_np64(params, (b * m, p_n)))
+            frame_loss = frame_losses_nograd(pos, problem.local_pairs, problem.global_pairs,
+                                             problem.target_local, problem.target_global,
+                                             problem.weight_local, problem.weight_global)
+        return SolverResult(params=params, loss=problem_loss(problem, params,
+                                                             frame_loss=frame_loss),
+                            iterations=it, converged=code == int(StopReason.CONVERGED),
+                            stop_code=code)
