@@ -6,6 +6,8 @@ Every figure is a separate process timed from outside (``subprocess``, wall cloc
 * ``python -c "import torch"``: the floor every torch program pays;
 * ``python -c "import kinepose_torch"`` and the same plus the first use of the fitter
   (``kinepose_torch.KinePose``, which imports torch);
+* ``import torch`` plus numba and one cached kernel (numba's own set-up on first use): the
+  floor of any process that fits on the numba path;
 * ``kinepose --version`` and ``kinepose --help``;
 * ``kinepose fit CLIP --out x.mot`` on the first ``--frames`` frames of the real VideoPose3D
   clip (read, scale, fit, write), with numba's on-disk kernel cache warm;
@@ -126,6 +128,9 @@ def main(argv: list[str] | None = None) -> int:
                  ("python -c 'import kinepose_torch'", [py, "-c", "import kinepose_torch"]),
                  ("import kinepose_torch + first use of KinePose",
                   [py, "-c", "import kinepose_torch as kp; kp.KinePose"]),
+                 ("import torch + numba, one cached kernel (a numba fit's floor)",
+                  [py, "-c", "import torch; from kinepose_torch.ik.inputs import "
+                   "normalize_points; normalize_points(torch.rand(1, 2, 17, 3), torch.float32)"]),
                  ("kinepose --version", kinepose + ["--version"]),
                  ("kinepose --help", kinepose + ["--help"]),
                  (f"kinepose fit ({args.frames} frames -> .mot)", fit)]

@@ -15,7 +15,8 @@ import yaml
 
 from .errors import ConfigError
 
-__all__ = ["JointConfig", "SkeletonConfig", "parse_skeleton_config", "config_dir", "resolve_config"]
+__all__ = ["JointConfig", "SkeletonConfig", "parse_skeleton_config", "config_dir", "resolve_config",
+           "read_yaml"]
 
 _AXES = ("x", "y", "z")
 _JOINT_KEYS = {"name", "parent", "position", "axes", "type", "euler", "rom", "dof_group"}
@@ -296,11 +297,21 @@ def parse_skeleton_config(data: Any, source: str = "<config>") -> SkeletonConfig
                           local_vectors=local_vectors, global_vectors=global_vectors)
 
 
+#: libyaml's safe loader where PyYAML was built with it (the same documents, ~8x faster: a
+#: ``kinepose fit`` process reads ~20 configuration files), else the pure-Python one
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def read_yaml(text: str) -> Any:
+    """``yaml.safe_load(text)`` through libyaml when available (raises ``yaml.YAMLError``)."""
+    return yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader
+
+
 def load_skeleton_config(name_or_path: str | Path) -> SkeletonConfig:
     """Read and validate a built-in (``"kinepose19"``) or user skeleton YAML."""
     path = resolve_config(name_or_path, "skeletons")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = read_yaml(path.read_text())
     except yaml.YAMLError as e:
         raise ConfigError(f"{path}: not valid YAML: {e}") from e
     return parse_skeleton_config(data, source=str(path))

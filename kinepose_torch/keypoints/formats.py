@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ..core.config import SkeletonConfig, config_dir, resolve_config
+from ..core.config import SkeletonConfig, config_dir, read_yaml, resolve_config
 from ..core.errors import FormatError
 from ..core.units import KEYPOINT_UNITS
 
@@ -199,7 +199,7 @@ def load_keypoint_format(name_or_path: str | Path) -> KeypointFormat:
     if key in _FORMAT_CACHE:  # parsing the YAML was ~2 ms of every fit call
         return _FORMAT_CACHE[key]
     try:
-        data = yaml.safe_load(path.read_text())
+        data = read_yaml(path.read_text())
     except yaml.YAMLError as e:
         raise FormatError(f"{path}: not valid YAML: {e}") from e
     fmt = parse_keypoint_format(data, source=str(path), default_name=path.stem)

@@ -365,3 +365,18 @@ def test_unknown_builtin_name():
     with pytest.raises(ValueError, match="kinepose19") as e:
         load_skeleton_config("no_such_skeleton")
     assert "no_such_skeleton" in str(e.value)
+
+
+def test_read_yaml_reads_every_bundled_config_as_safe_load():
+    """The libyaml loader (when built in) gives the same documents as yaml.safe_load."""
+    import yaml
+
+    from kinepose_torch.core.config import config_dir, read_yaml
+
+    files = sorted(config_dir().rglob("*.yaml"))
+    assert len(files) > 10
+    for f in files:
+        text = f.read_text()
+        assert read_yaml(text) == yaml.safe_load(text), f
+    with pytest.raises(yaml.YAMLError):
+        read_yaml("a: [1, 2")
