@@ -23,6 +23,7 @@ from torch import nn
 
 from .config import SkeletonConfig, load_skeleton_config
 from .fk import broadcast_shape, forward_kinematics, tree_levels
+from .pose import Pose
 from .rotations import euler_to_rotmat, rotvec_to_rotmat
 
 __all__ = ["Skeleton", "FKOutput", "EulerGroup", "load_skeleton", "clamp_box"]
@@ -38,19 +39,11 @@ def clamp_box(x: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> torc
     return torch.maximum(torch.minimum(x, upper.to(x)), lower.to(x))
 
 
-@dataclass
-class FKOutput:
-    """Result of :meth:`Skeleton.forward`.
-
-    Attributes:
-        local_rotations: ``(..., J, 3, 3)`` reorientations in each joint's rest frame.
-        global_rotations: ``(..., J, 3, 3)`` joint frames in the global frame.
-        positions: ``(..., J, 3)`` joint positions (skeleton units).
-    """
-
-    local_rotations: torch.Tensor
-    global_rotations: torch.Tensor
-    positions: torch.Tensor
+@dataclass(frozen=True)
+class FKOutput(Pose):
+    """Result of :meth:`Skeleton.forward`: the :class:`~kinepose_torch.core.pose.Pose`
+    (``local_rotations``, ``global_rotations`` ``(..., J, 3, 3)``, ``positions``
+    ``(..., J, 3)``) of the parameters."""
 
 
 class EulerGroup(NamedTuple):

@@ -54,7 +54,14 @@ from .inputs import normalize_points, prepare_confidence, prepare_points
 from .objective import frame_losses, motion_scale, problem_loss
 from .options import MODES, FitOptions, LMOptions, OptionsBase, fit_options, removed_keywords
 from .problem import IKProblem, build_problem
-from .result import FitResult, SolverResult, StopReason
+from .result import (
+    FitResult,
+    SolverResult,
+    StopReason,
+    build_fit_result,
+    split_frames,
+    tally_solves,
+)
 from .sequence_init import sequence_init
 from .solvers import get_solver
 from .solvers.lm import lm_backend
@@ -202,7 +209,7 @@ class KinePose(nn.Module):
             """Solve; keep the solver's result for the per-sequence tallies (``split = T``:
             a chained 1b solve of ``B * T`` frames, kept as one result per frame)."""
             out = solve(prob, solver_opts, **extra)
-            solves.extend(_split_frames(out, split) if split else [out])
+            solves.extend(split_frames(out, split) if split else [out])
             return out.params
 
         if opts.mode == "frame" and not opts.resolved_warm_start:
@@ -264,30 +271,18 @@ class KinePose(nn.Module):
                 final = dataclasses.replace(full, init=params, temporal_weight=lam if temporal
                                             else torch.zeros_like(lam))
                 loss = problem_loss(final, params, frame_loss=fl)
-        iters, conv, code = _tallies(solves, B, kp.device)
+        iters, conv, code = tally_solves(solves, B, kp.device)
         if guard is not None:
             iters = iters + guard.iterations
             stuck = guard.local_minimum & (code != int(StopReason.FAILED))
             code = torch.where(stuck, int(StopReason.LOCAL_MINIMUM), code)
             conv = conv & ~stuck
-
-        def shaped(x: torch.Tensor, tail: int) -> torch.Tensor:
-            return x.reshape(lead + tuple(x.shape[x.dim() - tail:]) if tail else lead)
-
-        return FitResult(params=shaped(params, 2), angles=shaped(sk.params_to_angles(params), 3),
-                         local_rotations=shaped(out.local_rotations, 4),
-                         global_rotations=shaped(out.global_rotations, 4),
-                         positions=shaped(out.positions, 3), frame_loss=shaped(fl, 1),
-                         loss=shaped(loss, 0), iterations=shaped(iters, 0),
-                         converged=shaped(conv, 0), stop_code=shaped(code, 0),
-                         time_s=time.perf_counter() - t0, method=opts.method, mode=opts.mode,
-                         joint_names=list(sk.joint_names), skeleton=sk, options=opts,
-                         solver_options=solver_opts, solves=tuple(solves),
-                         observed=shaped(observed, 2), keypoints=shaped(kp, 3),
-                         keypoint_names=tuple(names),
-                         outliers=None if outliers is None else shaped(outliers, 2),
-                         local_minimum=None if guard is None else shaped(guard.local_minimum, 0),
-                         frame_fit_excess=None if guard is None else shaped(guard.excess, 1))
+        return build_fit_result(
+            sk, params, out, fl, loss, (iters, conv, code), lead=lead, started=t0,
+            method=opts.method, mode=opts.mode, options=opts, solver_options=solver_opts,
+            solves=solves, observed=observed, keypoints=kp, keypoint_names=names,
+            outliers=outliers, local_minimum=None if guard is None else guard.local_minimum,
+            frame_fit_excess=None if guard is None else guard.excess)
 
     # ------------------------------------------------------------------ algorithms
     @staticmethod
@@ -399,30 +394,3 @@ class KinePose(nn.Module):
                              "its keypoints coincide)")
         return kp
 
-
-def _tallies(solves: list[SolverResult], B: int, dev: torch.device
-             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Per-sequence iterations (summed), converged (all) and worst stop code over the solves.
-
-    A solve over ``B * T`` one-frame problems is first reduced per sequence."""
-    iters = torch.zeros(B, dtype=torch.long, device=dev)
-    conv = torch.ones(B, dtype=torch.bool, device=dev)
-    code = torch.zeros(B, dtype=torch.long, device=dev)
-    for out in solves:
-        it, ok, c = out.iterations, out.converged, out.stop_code
-        if it.shape[0] != B:  # frame problems of all sequences
-            it, ok, c = (it.reshape(B, -1).sum(1), ok.reshape(B, -1).all(1),
-                         c.reshape(B, -1).amax(1))
-        iters, conv, code = iters + it, conv & ok, torch.maximum(code, c)
-    return iters, conv, code
-
-
-def _split_frames(out: SolverResult, t_n: int) -> list[SolverResult]:
-    """A solve of ``B * T`` one-frame problems (frame-major per sequence) as ``T`` results of
-    ``B`` problems, one per frame (what the 1b loop returns)."""
-    def part(x: torch.Tensor, t: int) -> torch.Tensor:
-        return x.reshape((-1, t_n) + tuple(x.shape[1:]))[:, t]
-
-    return [SolverResult(params=part(out.params, t), loss=part(out.loss, t),
-                         iterations=part(out.iterations, t), converged=part(out.converged, t),
-                         stop_code=part(out.stop_code, t)) for t in range(t_n)]

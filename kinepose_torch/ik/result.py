@@ -1,6 +1,9 @@
-"""What a solve and a fit return: :class:`SolverResult`, :class:`FitResult`, :class:`StopReason`.
+"""What a solve, a fit and a stream step return: :class:`SolverResult`, :class:`FitResult`,
+:class:`StreamResult` (both a :class:`FittedPose`, a :class:`~kinepose_torch.core.pose.Pose`
+with parameters, angles and frame losses), :class:`StopReason`; and :func:`build_fit_result`,
+the one place a :class:`FitResult` is assembled (by the fitter and by the stream's ``run``).
 
-Both results are frozen dataclasses (build a changed copy with :func:`dataclasses.replace`).
+The results are frozen dataclasses (build a changed copy with :func:`dataclasses.replace`).
 A solver reports, per problem, its iterations, whether it converged and why it stopped (an
 integer code of :class:`StopReason`, readable as strings through ``stop_reason``), and on
 request (``track_cost_history=True`` in its options) the cost after every iteration —
@@ -12,14 +15,18 @@ from __future__ import annotations
 import dataclasses
 import enum
 import functools
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import torch
 
+from ..core.pose import Pose
 from ..core.skeleton import Skeleton
 
-__all__ = ["StopReason", "SolverResult", "FitResult", "stop_reasons"]
+__all__ = ["StopReason", "SolverResult", "FittedPose", "FitResult", "StreamResult",
+           "stop_reasons", "tally_solves", "split_frames", "build_fit_result"]
 
 
 class StopReason(enum.IntEnum):
@@ -101,8 +108,41 @@ class SolverResult:
 
 
 @dataclass(frozen=True)
-class FitResult:
-    """The fitted motion of :meth:`~kinepose_torch.ik.fitter.KinePose.fit`.
+class FittedPose(Pose):
+    """A :class:`~kinepose_torch.core.pose.Pose` found by a solver: with its parameters,
+    angles and per-frame loss. Leading dims ``...`` as the result's.
+
+    Attributes:
+        params: ``(..., P)`` solver parameters (radians; root = rotation vector).
+        angles: ``(..., J, 3)`` per-joint angles (root row = rotation vector; others Cardan
+            angles about local x, y, z), radians.
+        frame_loss: ``(...)`` ``L_frame`` (Eq. 9) per frame, radians.
+    """
+
+    params: torch.Tensor
+    angles: torch.Tensor
+    frame_loss: torch.Tensor
+
+
+@dataclass(frozen=True)
+class StreamResult(FittedPose):
+    """One frame's answer of :meth:`~kinepose_torch.ik.stream.KinePoseStream.step`: a
+    :class:`FittedPose` with leading dims ``()`` for one stream, ``(B,)`` for a batch
+    (``params (..., P)``, rotations ``(..., J, 3, 3)``, ``positions (..., J, 3)`` in
+    skeleton units with the root at its rest position, ``frame_loss (...)``).
+
+    Attributes:
+        frame: index of the frame (0-based, counted since the last reset).
+    """
+
+    frame: int
+
+
+@dataclass(frozen=True)
+class FitResult(FittedPose):
+    """The fitted motion of :meth:`~kinepose_torch.ik.fitter.KinePose.fit` (and of
+    :meth:`~kinepose_torch.ik.stream.KinePoseStream.run`, ``mode="online"``): a
+    :class:`FittedPose` of every frame. Built by :func:`build_fit_result`.
 
     ``...`` are the input's leading dims: ``()`` for ``points (T, K, 3)``, ``(B,)`` for
     ``(B, T, K, 3)``, any ``(B1, B2, ...)`` for ``(B1, B2, ..., T, K, 3)``.
@@ -115,8 +155,10 @@ class FitResult:
         global_rotations: ``(..., T, J, 3, 3)`` joint frames in the global frame.
         positions: ``(..., T, J, 3)`` joint positions, skeleton units, root at rest position.
         frame_loss: ``(..., T)`` ``L_frame`` (Eq. 9) per frame, radians.
-        loss: ``(...)`` mean ``L_frame`` plus the temporal term where one was used.
-        iterations: ``(...)`` long, solver iterations summed over the solves of a sequence.
+        loss: ``(...)`` mean ``L_frame`` plus the temporal term where one was used (the
+            stream: mean ``L_frame``).
+        iterations: ``(...)`` long, solver iterations summed over the solves of a sequence
+            (the stream: over the window solves of all its steps).
         converged: ``(...)`` bool, whether every solve of the sequence met its stopping test.
         stop_code: ``(...)`` long, the worst :class:`StopReason` over the solves of a
             sequence (``stop_reason`` gives the labels).
@@ -143,12 +185,6 @@ class FitResult:
             radians (None as ``local_minimum``).
     """
 
-    params: torch.Tensor
-    angles: torch.Tensor
-    local_rotations: torch.Tensor
-    global_rotations: torch.Tensor
-    positions: torch.Tensor
-    frame_loss: torch.Tensor
     loss: torch.Tensor
     iterations: torch.Tensor
     converged: torch.Tensor
@@ -221,3 +257,91 @@ class FitResult:
         """Labels of :attr:`stop_code`: a ``str`` for one sequence, else nested lists
         shaped like ``...``."""
         return stop_reasons(self.stop_code)
+
+
+def tally_solves(solves: Sequence[SolverResult], batch: int, device: torch.device | str,
+                 start: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per-sequence ``(iterations, converged, stop_code)``, each ``(batch,)``: iterations
+    summed, converged only where every solve converged, the worst :class:`StopReason`.
+
+    Args:
+        solves: Solver results of ``batch`` problems, or of ``batch * T`` one-frame problems
+            (sequence-major; reduced per sequence first).
+        batch: Sequences ``B``.
+        device: Where the tallies live.
+        start: Tallies to continue (e.g. a stream's, step after step); default none.
+    """
+    if start is None:
+        iters = torch.zeros(batch, dtype=torch.long, device=device)
+        conv = torch.ones(batch, dtype=torch.bool, device=device)
+        code = torch.zeros(batch, dtype=torch.long, device=device)
+    else:
+        iters, conv, code = start
+    for out in solves:
+        it, ok, c = out.iterations, out.converged, out.stop_code
+        if it.shape[0] != batch:  # frame problems of all sequences
+            it, ok, c = (it.reshape(batch, -1).sum(1), ok.reshape(batch, -1).all(1),
+                         c.reshape(batch, -1).amax(1))
+        iters, conv, code = iters + it, conv & ok, torch.maximum(code, c)
+    return iters, conv, code
+
+
+def split_frames(out: SolverResult, t_n: int) -> list[SolverResult]:
+    """A solve of ``B * T`` one-frame problems (frame-major per sequence) as ``T`` results of
+    ``B`` problems, one per frame (what the paper's 1b loop returns)."""
+    def part(x: torch.Tensor, t: int) -> torch.Tensor:
+        return x.reshape((-1, t_n) + tuple(x.shape[1:]))[:, t]
+
+    return [SolverResult(params=part(out.params, t), loss=part(out.loss, t),
+                         iterations=part(out.iterations, t), converged=part(out.converged, t),
+                         stop_code=part(out.stop_code, t)) for t in range(t_n)]
+
+
+def build_fit_result(skeleton: Skeleton, params: torch.Tensor, pose: Pose,
+                     frame_loss: torch.Tensor, loss: torch.Tensor,
+                     tally: tuple[torch.Tensor, torch.Tensor, torch.Tensor], *,
+                     lead: tuple[int, ...], started: float, method: str, mode: str,
+                     options: Any = None, solver_options: Any = None,
+                     solves: Sequence[SolverResult] = (),
+                     observed: torch.Tensor | None = None,
+                     keypoints: torch.Tensor | None = None,
+                     keypoint_names: Sequence[str] | None = None,
+                     outliers: torch.Tensor | None = None,
+                     local_minimum: torch.Tensor | None = None,
+                     frame_fit_excess: torch.Tensor | None = None) -> FitResult:
+    """The :class:`FitResult` of a fit: the one place it is assembled.
+
+    Every tensor comes batch-first over the flattened batch ``B = prod(lead)`` and is given
+    the leading dims ``lead`` here; the angles come from ``params``.
+
+    Args:
+        skeleton: The skeleton fitted (on the result's device and dtype).
+        params: ``(B, T, P)`` parameters.
+        pose: Their :class:`~kinepose_torch.core.pose.Pose`, ``(B, T, J, ...)``.
+        frame_loss: ``(B, T)``; loss: ``(B,)``.
+        tally: ``(iterations, converged, stop_code)``, each ``(B,)``
+            (:func:`tally_solves`).
+        lead: The input's leading dims (``()`` for one sequence: ``B = 1``).
+        started: :func:`time.perf_counter` at the start of the fit (``time_s`` ends here).
+        method, mode, options, solver_options, solves: What ran.
+        observed, keypoints, keypoint_names, outliers, local_minimum, frame_fit_excess:
+            The optional fields of :class:`FitResult` (batch-first; ``None``: absent).
+    """
+    def shaped(x: torch.Tensor | None) -> Any:
+        return None if x is None else x.reshape(lead + tuple(x.shape[1:]))
+
+    iters, conv, code = tally
+    return FitResult(params=shaped(params), angles=shaped(skeleton.params_to_angles(params)),
+                     local_rotations=shaped(pose.local_rotations),
+                     global_rotations=shaped(pose.global_rotations),
+                     positions=shaped(pose.positions), frame_loss=shaped(frame_loss),
+                     loss=shaped(loss), iterations=shaped(iters), converged=shaped(conv),
+                     stop_code=shaped(code), time_s=time.perf_counter() - started,
+                     method=method, mode=mode, joint_names=list(skeleton.joint_names),
+                     skeleton=skeleton, options=options, solver_options=solver_options,
+                     solves=tuple(solves), observed=shaped(observed),
+                     keypoints=shaped(keypoints),
+                     keypoint_names=None if keypoint_names is None else tuple(keypoint_names),
+                     outliers=shaped(outliers), local_minimum=shaped(local_minimum),
+                     frame_fit_excess=shaped(frame_fit_excess))

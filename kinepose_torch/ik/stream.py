@@ -31,11 +31,11 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from ..core.pose import Pose
 from ..core.rotations import angle_between
 from ..core.skeleton import Skeleton
 from ..keypoints.formats import KeypointFormat
@@ -45,33 +45,11 @@ from .initialization import analytic_init
 from .objective import frame_losses, keypoint_directions
 from .options import LMOptions, StreamOptions
 from .problem import IKProblem
-from .result import FitResult, StopReason
+from .result import FitResult, StreamResult, build_fit_result, tally_solves
 from .solvers.lm import solve_lm
 from .threads import torch_threads
 
 __all__ = ["KinePoseStream", "StreamResult"]
-
-
-@dataclass
-class StreamResult:
-    """One frame's answer. Leading dims ``...``: ``()`` for one stream, ``(B,)`` for a batch.
-
-    Attributes:
-        frame: index of the frame (0-based, counted since the last reset).
-        params: ``(..., P)`` solver parameters (radians).
-        angles: ``(..., J, 3)`` per-joint angles (radians).
-        local_rotations, global_rotations: ``(..., J, 3, 3)``.
-        positions: ``(..., J, 3)`` joint positions (skeleton units, root at rest position).
-        frame_loss: ``(...)`` ``L_frame`` (Eq. 9) of the frame, radians.
-    """
-
-    frame: int
-    params: torch.Tensor
-    angles: torch.Tensor
-    local_rotations: torch.Tensor
-    global_rotations: torch.Tensor
-    positions: torch.Tensor
-    frame_loss: torch.Tensor
 
 
 class KinePoseStream:
@@ -126,6 +104,8 @@ class KinePoseStream:
         self._steps: torch.Tensor | None = None  # (B, history - 1) per-frame steps, rad
         self._n_steps = 0
         self._fl_prev: torch.Tensor | float = 0.0  # (B,) L_frame of the last newest frame
+        # (B,) iterations, converged, worst stop code over every window solve (run's result)
+        self._tally: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     @property
     def frames_seen(self) -> int:
@@ -177,23 +157,19 @@ class KinePoseStream:
             if r is not None:
                 outs.append(r)
         outs += self.flush()
-        dim = kp.dim() - 3  # time axis of the stacked outputs
+        single = kp.dim() == 3
 
-        def cat(name: str) -> torch.Tensor:
-            return torch.stack([getattr(o, name) for o in outs], dim)
+        def cat(name: str) -> torch.Tensor:  # (B, T, ...), B = 1 for one stream
+            x = torch.stack([getattr(o, name) for o in outs], 0 if single else 1)
+            return x[None] if single else x
 
         fl = cat("frame_loss")
-        sk = self.skeleton
-        lead = fl.shape[:-1]
-        return FitResult(params=cat("params"), angles=cat("angles"),
-                         local_rotations=cat("local_rotations"),
-                         global_rotations=cat("global_rotations"), positions=cat("positions"),
-                         frame_loss=fl, loss=fl.mean(-1),
-                         iterations=torch.zeros(lead, dtype=torch.long),
-                         converged=torch.ones(lead, dtype=torch.bool),
-                         stop_code=torch.full(lead, int(StopReason.CONVERGED), dtype=torch.long),
-                         time_s=time.perf_counter() - t0, method="lm", mode="online",
-                         joint_names=list(sk.joint_names), skeleton=sk)
+        pose = Pose(local_rotations=cat("local_rotations"),
+                    global_rotations=cat("global_rotations"), positions=cat("positions"))
+        tally = self._tally or tally_solves((), fl.shape[0], fl.device)
+        return build_fit_result(self.skeleton, cat("params"), pose, fl, fl.mean(-1), tally,
+                                lead=() if single else (fl.shape[0],), started=t0,
+                                method="lm", mode="online", solver_options=self.solver_options)
 
     # ------------------------------------------------------------------ internals
     def _step(self, points, confidence) -> StreamResult | None:  # noqa: C901
@@ -292,7 +268,9 @@ class KinePoseStream:
                          init=x, temporal_weight=lam, previous=self._anchor,
                          previous_mask=self._anchor_link, temporal_weights=tw,
                          root_temporal=self.root_temporal)
-        return solve_lm(prob, self.solver_options).params
+        out = solve_lm(prob, self.solver_options)
+        self._tally = tally_solves((out,), b, out.params.device, start=self._tally)
+        return out.params
 
     def _add_motion(self, directions: torch.Tensor) -> None:
         """Record the newest frame's target directions ``(B, L, 3)`` for the motion scale."""
@@ -323,15 +301,14 @@ class KinePoseStream:
                          target_local=tl[:, 0], target_global=tg[:, 0], weight_local=wl[:, 0],
                          weight_global=wg[:, 0], init=x, temporal_weight=x.new_zeros(x.shape[0]))
         fl = frame_losses(prob, x, positions=out.positions)
-        res = StreamResult(frame=frame, params=x, angles=sk.params_to_angles(x),
-                           local_rotations=out.local_rotations,
-                           global_rotations=out.global_rotations, positions=out.positions,
-                           frame_loss=fl)
-        if self._single:
-            for k in ("params", "angles", "local_rotations", "global_rotations", "positions",
-                      "frame_loss"):
-                setattr(res, k, getattr(res, k)[0])
-        return res
+
+        def one(t: torch.Tensor) -> torch.Tensor:  # a single stream: no batch dim
+            return t[0] if self._single else t
+
+        return StreamResult(frame=frame, params=one(x), angles=one(sk.params_to_angles(x)),
+                            local_rotations=one(out.local_rotations),
+                            global_rotations=one(out.global_rotations),
+                            positions=one(out.positions), frame_loss=one(fl))
 
 
 def _expand(p: IKProblem, n: int) -> IKProblem:

@@ -9,10 +9,18 @@ import torch
 from solver_cases import make_problem
 
 import kinepose_torch as kp
+from kinepose_torch.core.pose import Pose
 from kinepose_torch.eval.synthetic import paper_sequences
 from kinepose_torch.ik.objective import problem_loss
 from kinepose_torch.ik.options import FitOptions, LMOptions
-from kinepose_torch.ik.result import SolverResult, StopReason, stop_reasons
+from kinepose_torch.ik.result import (
+    FittedPose,
+    SolverResult,
+    StopReason,
+    build_fit_result,
+    stop_reasons,
+    tally_solves,
+)
 from kinepose_torch.ik.solvers import get_solver
 
 
@@ -155,3 +163,62 @@ def test_fit_stop_code_is_worst_over_solves(data):
     torch.testing.assert_close(res.stop_code, codes)
     torch.testing.assert_close(res.iterations, torch.stack([s.iterations for s in res.solves],
                                                            1).sum(1))
+
+
+def test_results_share_one_pose_base(data):
+    """FK, a fit and a stream step are all a Pose; the fitted ones a FittedPose."""
+    sk, pts = data
+    fk = sk(torch.zeros(2, sk.num_params, dtype=torch.float64))
+    res = kp.KinePose(sk).fit(pts[0, :3], mode="frame", solver_options=LMOptions(max_iter=2))
+    step = kp.KinePoseStream(sk).step(pts[0, 0])
+    assert isinstance(fk, Pose) and not isinstance(fk, FittedPose)
+    assert isinstance(res, FittedPose) and isinstance(step, FittedPose)
+    assert fk.num_joints == res.num_joints == step.num_joints == sk.num_joints
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        step.frame = 3  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("batch", [False, True])
+def test_stream_run_reports_its_solves(data, batch, monkeypatch):
+    """The stream's FitResult sums the iterations of every window solve, converges only
+    where each did and keeps the worst stop code (it had reported 0 iterations and
+    converged=True whatever ran)."""
+    import kinepose_torch.ik.stream as stream_module
+
+    sk, pts = data
+    x = pts[:2, :5] if batch else pts[0, :5]
+    seen = []
+    solve = stream_module.solve_lm
+
+    def spy(problem, options):
+        seen.append(solve(problem, options))
+        return seen[-1]
+
+    monkeypatch.setattr(stream_module, "solve_lm", spy)
+    st = kp.KinePoseStream(sk, kp.ik.options.StreamOptions(max_iter=1), lag=1)
+    res = st.run(x)
+    lead = (2,) if batch else ()
+    assert res.iterations.shape == lead == res.converged.shape == res.stop_code.shape
+    assert len(seen) >= 5  # at least one window solve per step
+    iters = torch.stack([s.iterations for s in seen]).sum(0).reshape(lead)
+    conv = torch.stack([s.converged for s in seen]).all(0).reshape(lead)
+    code = torch.stack([s.stop_code for s in seen]).amax(0).reshape(lead)
+    assert torch.equal(res.iterations, iters) and torch.equal(res.converged, conv)
+    assert torch.equal(res.stop_code, code) and not bool(res.converged.any())
+    assert res.solver_options == st.solver_options and res.mode == "online"
+
+
+def test_build_fit_result_shapes_every_field(data):
+    sk, _ = data
+    b, t = 6, 3
+    params = torch.zeros(b, t, sk.num_params, dtype=torch.float64)
+    pose = sk(params)
+    tally = tally_solves((), b, "cpu")
+    res = build_fit_result(sk, params, pose, torch.zeros(b, t), torch.zeros(b), tally,
+                           lead=(2, 3), started=0.0, method="lm", mode="frame",
+                           observed=torch.ones(b, t, sk.num_joints, dtype=torch.bool),
+                           local_minimum=torch.zeros(b, dtype=torch.bool))
+    assert res.batch_shape == (2, 3) and res.angles.shape == (2, 3, t, sk.num_joints, 3)
+    assert res.iterations.shape == (2, 3) and bool(res.converged.all())
+    assert res.observed.shape == (2, 3, t, sk.num_joints) and res.outliers is None
+    assert res.local_minimum.shape == (2, 3) and res.time_s > 0
