@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 HEAVY = ("scipy", "matplotlib", "lightning", "pytorch_lightning", "pytorch_kinematics", "optuna",
          "jsonargparse", "roma", "numba", "opensim", "viser", "bpy", "pygltflib")
 
@@ -54,6 +56,25 @@ def test_public_names_exist():
     missing = [n for n in kinepose_torch.__all__ if not hasattr(kinepose_torch, n)]
     assert not missing
     assert len(set(kinepose_torch.__all__)) == len(kinepose_torch.__all__)
+    assert len(kinepose_torch.__all__) <= 26  # what a user needs; the rest in subpackages
+
+
+def test_subpackages_hold_the_rest_and_moved_names_say_where():
+    import kinepose_torch as kp
+
+    for sub in ("core", "ik", "io", "eval", "keypoints"):
+        pkg = getattr(kp, sub)
+        missing = [n for n in pkg.__all__ if not hasattr(pkg, n)]
+        assert not missing, (sub, missing)
+        assert set(pkg.__all__) <= set(dir(pkg))
+    for name, sub in kp._MOVED.items():
+        assert name in getattr(kp, sub).__all__, (name, sub)
+        assert name not in kp.__all__
+    assert kp.ik.KinePose is kp.KinePose and kp.eval.mpjas.__module__.endswith("metrics")
+    with pytest.raises(AttributeError, match=r"it moved to kinepose_torch\.eval\.mpjas"):
+        kp.mpjas  # noqa: B018
+    with pytest.raises(AttributeError, match="has no attribute 'nope'$"):
+        kp.nope  # noqa: B018
 
 
 def test_version_and_help_import_no_torch():
@@ -82,7 +103,8 @@ def test_every_public_name_loads_without_heavy_modules():
         "import sys, kinepose_torch as kp\n"
         "for name in kp.__all__:\n"
         "    getattr(kp, name)\n"
-        "kp.io.read_bvh, kp.ik, kp.pipeline.fit_file\n"
+        "kp.io.read_bvh, kp.ik.get_solver, kp.eval.mpjas, kp.core.SkeletonConfig\n"
+        "kp.keypoints.scale_skeleton, kp.pipeline.fit_file\n"
         f"heavy = {HEAVY!r}\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in heavy)\n"
         "assert not bad, bad\n"

@@ -37,8 +37,8 @@ def plot_command(args: argparse.Namespace) -> int:
     import numpy as np
     import torch
 
-    from .. import load_skeleton, parse_skeleton_config
-    from ..core.skeleton import Skeleton
+    from ..core.config import parse_skeleton_config
+    from ..core.skeleton import Skeleton, load_skeleton
     from ..eval.metrics import fit_quality, quality_line
     from ..io.tables import read_npz
     from ..viz.plot import plot_all

@@ -17,7 +17,7 @@ __all__ = ["lazy_exports"]
 
 
 def lazy_exports(package: str, exports: Mapping[str, str], public: Iterable[str] = (),
-                 subpackages: Iterable[str] = ()
+                 subpackages: Iterable[str] = (), moved: Mapping[str, str] | None = None
                  ) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
     """The ``__getattr__`` and ``__dir__`` of ``package``.
 
@@ -26,6 +26,8 @@ def lazy_exports(package: str, exports: Mapping[str, str], public: Iterable[str]
         exports: public name -> module defining it (relative to ``package``, e.g. ``".bvh"``).
         public: The package's ``__all__`` (each must be in ``exports``).
         subpackages: Submodules reachable as attributes (``kinepose_torch.io``).
+        moved: Former names -> the subpackage that holds them now: their ``AttributeError``
+            names the new place (``kinepose_torch.eval.mpjas``).
     Raises:
         ValueError: a public name without a module.
     """
@@ -40,6 +42,9 @@ def lazy_exports(package: str, exports: Mapping[str, str], public: Iterable[str]
             value = getattr(importlib.import_module(exports[name], package), name)
         elif name in subs:
             value = importlib.import_module(f".{name}", package)
+        elif moved and name in moved:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}: it moved to "
+                                 f"{package}.{moved[name]}.{name}")
         else:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
         setattr(sys.modules[package], name, value)  # later accesses skip this function

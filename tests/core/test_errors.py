@@ -53,7 +53,7 @@ def test_bad_files_raise_format_error(tmp_path):
 
 def test_bad_skeleton_config_raises_config_error():
     with pytest.raises(ConfigError, match="unknown key"):
-        kp.parse_skeleton_config({"name": "x", "joints": [], "colour": 1})
+        kp.core.parse_skeleton_config({"name": "x", "joints": [], "colour": 1})
 
 
 def test_a_caller_catching_value_error_keeps_working():

@@ -169,7 +169,7 @@ def test_constrained_root_chain(data):
     cfg = load_skeleton_config("kinepose19").to_dict()
     cfg["joints"][0].update(type="euler", rom={"x": [-3.1, 3.1], "y": [-1.5, 1.5],
                                                "z": [-3.1, 3.1]})
-    euler_root = kp.Skeleton(kp.parse_skeleton_config(cfg), dtype=torch.float64)
+    euler_root = kp.Skeleton(kp.core.parse_skeleton_config(cfg), dtype=torch.float64)
     model = kp.KinePose(euler_root)
     with pytest.raises(ValueError, match="type 'root'"):
         model.fit(ds.keypoints[0, :2], mode="frame")

@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from kinepose_torch import KinePoseLayer, Skeleton, load_skeleton, parse_skeleton_config
+from kinepose_torch import KinePoseLayer, Skeleton, load_skeleton
+from kinepose_torch.core.config import parse_skeleton_config
 from kinepose_torch.eval.synthetic import generate_sequences
 from kinepose_torch.ik.implicit import free_mask
 from kinepose_torch.ik.options import LayerOptions

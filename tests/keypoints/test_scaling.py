@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import torch
 
-from kinepose_torch import Skeleton, load_skeleton, load_skeleton_config
+from kinepose_torch import Skeleton, load_skeleton
+from kinepose_torch.core.config import load_skeleton_config
 from kinepose_torch.keypoints.formats import CANONICAL_NAMES
 from kinepose_torch.keypoints.scaling import robust_length, scale_skeleton, write_skeleton_yaml
 

@@ -98,7 +98,7 @@ def test_plausibility_zero_for_reachable_and_grows_outside(sk, bent):
     for amount in (0.3, 0.6):
         bad = params.clone()
         bad[:, knee] = -amount * torch.sign(sk.upper[knee])
-        outs.append(float(kp.plausibility_loss(_keypoints(sk, bad), layer).mean()))
+        outs.append(float(kp.ik.plausibility_loss(_keypoints(sk, bad), layer).mean()))
     assert 1e-3 < outs[0] < outs[1]
 
 
@@ -130,7 +130,7 @@ def test_rom_violation_loss(sk):
     for angles in (rest, sk.params_to_angles(sk.lower.clamp(-1, 1).expand(2, -1)),
                    sk.params_to_angles(sk.upper.clamp(-1, 1).expand(2, -1))):
         a = angles.clone().requires_grad_()
-        loss = kp.rom_violation_loss(a, sk)
+        loss = kp.ik.rom_violation_loss(a, sk)
         assert loss.shape == (2,) and float(loss.abs().max()) == 0.0
         loss.sum().backward()
         assert bool(torch.isfinite(a.grad).all())
@@ -140,29 +140,29 @@ def test_rom_violation_loss(sk):
     a[:, knee, 0] = 0.1  # a fixed axis (not a DOF): held at 0
     a[:, 0] = 5.0  # the root's rotation vector is unbounded
     a.requires_grad_()
-    loss = kp.rom_violation_loss(a, sk)
+    loss = kp.ik.rom_violation_loss(a, sk)
     torch.testing.assert_close(loss, torch.full((2,), 0.04 + 0.01, dtype=F64))
     loss.sum().backward()
     assert float(a.grad[0, knee, 0]) == pytest.approx(0.2)
     assert float(a.grad[:, 0].abs().max()) == 0.0
-    lin = kp.rom_violation_loss(a.detach(), sk, squared=False)
+    lin = kp.ik.rom_violation_loss(a.detach(), sk, squared=False)
     torch.testing.assert_close(lin, torch.full((2,), 0.3, dtype=F64))
     p = sk.rest_params((4,)).requires_grad_()
-    assert kp.rom_violation_loss(p, sk).shape == (4,)
+    assert kp.ik.rom_violation_loss(p, sk).shape == (4,)
     with pytest.raises(ValueError, match="angles"):
-        kp.rom_violation_loss(torch.zeros(5, 7), sk)
+        kp.ik.rom_violation_loss(torch.zeros(5, 7), sk)
 
 
 def test_bone_length_loss(sk, bent):
     params, pts = bent
     pairs = kp.KinePoseLoss.from_skeleton(sk, "h36m17").local_kp
-    assert float(kp.bone_length_loss(pts, pairs)) < 1e-10  # FK: (nearly) rigid links
-    torch.testing.assert_close(kp.bone_length_loss(3.0 * pts, pairs),
-                               kp.bone_length_loss(pts, pairs))  # scale-free
+    assert float(kp.ik.bone_length_loss(pts, pairs)) < 1e-10  # FK: (nearly) rigid links
+    torch.testing.assert_close(kp.ik.bone_length_loss(3.0 * pts, pairs),
+                               kp.ik.bone_length_loss(pts, pairs))  # scale-free
     g = torch.Generator().manual_seed(3)
     stretched = pts * (1 + 0.1 * torch.rand(6, 17, 1, generator=g, dtype=F64))
     x = stretched.clone().requires_grad_()
-    loss = kp.bone_length_loss(x, pairs)
+    loss = kp.ik.bone_length_loss(x, pairs)
     assert loss.shape == () and float(loss) > 1e-4
     loss.backward()
     assert bool(torch.isfinite(x.grad).all())
@@ -171,8 +171,8 @@ def test_bone_length_loss(sk, bent):
     z[:, 2] = z[:, 1]
     z[0, 5] = float("nan")
     z.requires_grad_()
-    loss = kp.bone_length_loss(z, pairs, confidence=torch.ones(6, 17, dtype=F64))
+    loss = kp.ik.bone_length_loss(z, pairs, confidence=torch.ones(6, 17, dtype=F64))
     loss.backward()
     assert bool(torch.isfinite(loss)) and bool(torch.isfinite(z.grad).all())
     with pytest.raises(ValueError, match="pairs"):
-        kp.bone_length_loss(pts, torch.tensor([[0, 40]]))
+        kp.ik.bone_length_loss(pts, torch.tensor([[0, 40]]))

@@ -5,7 +5,8 @@ import dataclasses
 import pytest
 import torch
 
-from kinepose_torch import Skeleton, load_skeleton, parse_skeleton_config
+from kinepose_torch import Skeleton, load_skeleton
+from kinepose_torch.core.config import parse_skeleton_config
 from kinepose_torch.ik.objective import (
     frame_losses,
     least_squares_cost,

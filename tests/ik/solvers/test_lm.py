@@ -8,7 +8,8 @@ import math
 import pytest
 import torch
 
-from kinepose_torch import load_skeleton, parse_skeleton_config
+from kinepose_torch import load_skeleton
+from kinepose_torch.core.config import parse_skeleton_config
 from kinepose_torch.core.rotations import geodesic_angle
 from kinepose_torch.core.skeleton import Skeleton
 from kinepose_torch.ik.objective import problem_loss

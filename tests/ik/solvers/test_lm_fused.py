@@ -10,7 +10,8 @@ import math
 import pytest
 import torch
 
-from kinepose_torch import load_skeleton, parse_skeleton_config
+from kinepose_torch import load_skeleton
+from kinepose_torch.core.config import parse_skeleton_config
 from kinepose_torch.core.skeleton import Skeleton
 from kinepose_torch.ik.options import FitOptions, LMOptions
 from kinepose_torch.ik.problem import build_problem
