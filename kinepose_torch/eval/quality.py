@@ -60,7 +60,9 @@ class FitQuality:
         worst_links: Up to ``top_k`` ``(link, mean degrees, worst frame, its degrees)``.
         rom_bound_fraction: Joint name -> fraction of frames with a DOF on a ROM bound
             (joints with DOFs).
-        frames_on_bound_fraction: Fraction of frames with any DOF on a bound.
+        frames_on_bound: Frames with any DOF on a bound.
+        frames_on_bound_fraction: Their fraction of the frames.
+        frames_on_bound_per_dof: Parameter name -> its frames on a bound (those ever on one).
         untargeted_joints: Joints with DOFs but no keypoint of their own (kinepose19: the
             lower spine and the clavicles), set only through their children's links: a
             bound is their usual answer, so they do not warn.
@@ -92,7 +94,9 @@ class FitQuality:
     worst_frames: tuple[tuple[int, float], ...]
     worst_links: tuple[tuple[str, float, int, float], ...]
     rom_bound_fraction: dict[str, float]
+    frames_on_bound: int
     frames_on_bound_fraction: float
+    frames_on_bound_per_dof: dict[str, int]
     untargeted_joints: tuple[str, ...]
     bone_length_cv: dict[str, float]
     input_jitter_mm: float
@@ -144,14 +148,17 @@ def _joint_names(sk, pairs: torch.Tensor) -> list[str]:
     return [f"{sk.joint_names[a]}->{sk.joint_names[b]}" for a, b in pairs.tolist()]
 
 
-def _bound_fractions(params: torch.Tensor, sk) -> tuple[dict[str, float], float]:
+def _bound_use(params: torch.Tensor, sk) -> tuple[dict[str, float], int, dict[str, int]]:
+    """Per joint the fraction of frames with a DOF on a ROM bound; the frames with any DOF
+    on one; per DOF (those ever on one) its frames on a bound."""
     at = on_bound(params, sk, ON_BOUND_TOL)  # (T, P)
     owner = [own[0][0] for own in sk.param_owners]
     per_joint: dict[str, float] = {}
     for j in sorted(set(owner)):
         cols = [p for p, o in enumerate(owner) if o == j]
         per_joint[sk.joint_names[j]] = float(at[:, cols].any(-1).to(torch.float64).mean())
-    return per_joint, float(at.any(-1).to(torch.float64).mean())
+    per_dof = {n: int(c) for n, c in zip(sk.param_names, at.sum(0).tolist(), strict=True) if c}
+    return per_joint, int(at.any(-1).sum()), per_dof
 
 
 def _size_factor(pos_links: torch.Tensor, kp_links: torch.Tensor) -> float:
@@ -223,7 +230,7 @@ def evaluate_fit(result: Any, keypoints: torch.Tensor | None = None,
             continue
         t = int(torch.argmax(torch.nan_to_num(err[:, i], nan=-1.0)))
         worst_links.append((link_names[i], float(link_mean[i]), t, float(err[t, i])))
-    rom, any_bound = _bound_fractions(result.params.detach(), sk)
+    rom, on_bound_frames, dof_frames = _bound_use(result.params.detach(), sk)
     lengths = torch.linalg.vector_norm(kl, dim=-1)  # (T, L)
     cv = {}
     for i, n in enumerate(link_names):
@@ -262,7 +269,9 @@ def evaluate_fit(result: Any, keypoints: torch.Tensor | None = None,
     q = dict(frames=t_n, num_keypoints=int(kp.shape[1]), fps=fps, link_names=link_names,
              link_error_deg=err, frame_error_deg=frame_err, mean_link_error_deg=_nanmean(frame_err),
              worst_frames=worst_frames, worst_links=tuple(worst_links),
-             rom_bound_fraction=rom, frames_on_bound_fraction=any_bound,
+             rom_bound_fraction=rom, frames_on_bound=on_bound_frames,
+             frames_on_bound_fraction=on_bound_frames / max(t_n, 1),
+             frames_on_bound_per_dof=dof_frames,
              untargeted_joints=tuple(n for n in rom if n not in sk.config.targets),
              bone_length_cv=cv,
              input_jitter_mm=mean_jitter(kp_rel), output_jitter_mm=mean_jitter(pos_rel),

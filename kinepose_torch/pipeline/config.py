@@ -24,11 +24,9 @@ from ..io.placement import UP_CHOICES
 from ..io.readers import READERS
 from ..keypoints.formats import AXES
 
-__all__ = ["FileFitConfig", "DEFAULT_FPS", "IN_TYPES", "OUT_TYPES", "ON_BOUND_TOL",
-           "check_device"]
+__all__ = ["FileFitConfig", "DEFAULT_FPS", "IN_TYPES", "OUT_TYPES", "check_device"]
 
 DEFAULT_FPS = 50.0  # when neither the config nor the file gives a frame rate
-ON_BOUND_TOL = 1e-4  # rad: a parameter this close to a ROM bound counts as on it
 OUT_TYPES = (".bvh", ".mot", ".npz", ".csv", ".trc", ".glb", ".gltf", ".fbx")  # what
 # :func:`pipeline.export` writes (.glb/.gltf need pygltflib, .fbx also Blender's bpy)
 IN_TYPES = tuple(READERS)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .config import DEFAULT_FPS, ON_BOUND_TOL, FileFitConfig, check_device
+from .config import DEFAULT_FPS, FileFitConfig, check_device
 
 MIRRORED_ERROR = -0.5
 """Handedness agreement (:func:`~kinepose_torch.keypoints.reference_frames.check_handedness`)
@@ -32,10 +32,11 @@ class FittedClip:
         canonical: ``(T, K, 3)`` the keypoints in the canonical H36M-17 layout (K = 17, or 23
             with the foot points for a chain with feet), metres.
         time: ``(T,)`` the input's time stamps (s) when it has a time column, else None.
-        quality: ``(T,)`` link-direction error per frame, degrees
-            (:func:`~kinepose_torch.eval.metrics.fit_quality`).
+        quality: ``(T,)`` link-direction error per frame, degrees: the quality report's
+            ``frame_error_deg`` (NaN where no link is observed).
         fps: Frame rate.
-        summary: Quality figures (``frames``, ``fit_s``, ``link_error_deg``, ...).
+        summary: Quality figures (``frames``, ``fit_s``, ``link_error_deg``, ...), taken from
+            ``report``.
         config: The subject-scaled ``SkeletonConfig`` (``None`` when not scaled).
         report: The quality report (:class:`~kinepose_torch.eval.quality.FitQuality`).
         units: How one data unit became metres, in words (e.g. ``"mm (--units)"``).
@@ -175,9 +176,8 @@ def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = 
     import torch
 
     from ..core.skeleton import load_skeleton
-    from ..eval.metrics import fit_quality, on_bound, quality_line
+    from ..eval.metrics import quality_line
     from ..ik.fitter import KinePose
-    from ..ik.gaps import bridged_frames
     from ..io.placement import root_trajectory
     from ..keypoints.formats import canonical_names_for, joint_points, to_canonical
 
@@ -232,17 +232,15 @@ def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = 
     if contact is not None and config.ground and not world:
         root = contact[0]
     canon = to_canonical(kpt, fmt, canonical_names_for(sk))
-    quality = fit_quality(res.positions, canon, sk)
-    at = on_bound(res.params, sk, ON_BOUND_TOL)
-    q = quality[torch.isfinite(quality)]
+    report = _quality(res, canon, canonical_names_for(sk), fps,
+                      units_said if config.scale else None, config)
+    # the fit's figures are the quality report's (one definition of each)
     summary = {"frames": res.num_frames, "fit_s": res.time_s,
-               "link_error_deg": float(q.mean()) if q.numel() else math.nan,
-               "quality": quality_line(quality),
-               "frames_on_bound": int(at.any(-1).sum()),
-               "frames_bridged": bridged_frames(res.observed),
-               "frames_on_bound_per_dof": {n: int(c) for n, c in
-                                           zip(sk.param_names, at.sum(0).tolist(), strict=True)
-                                           if c},
+               "link_error_deg": report.mean_link_error_deg,
+               "quality": quality_line(report.frame_error_deg),
+               "frames_on_bound": report.frames_on_bound,
+               "frames_bridged": report.frames_bridged,
+               "frames_on_bound_per_dof": dict(report.frames_on_bound_per_dof),
                "mode": mode, "method": opts.method, "fps": fps, "fps_from": fps_from}
     if scale_report is not None:
         summary["scale"] = scale_report
@@ -252,12 +250,10 @@ def fit_file(path: str | Path, config: FileFitConfig, notes: list[str] | None = 
     stamps = meta.get("time")
     if stamps is not None and len(stamps) != res.num_frames:
         stamps = None
-    report = _quality(res, canon, canonical_names_for(sk), fps,
-                      units_said if config.scale else None, config)
     summary.update(units=units_said, quality_report=report)
     notes.extend(w.message for w in report.warnings)
-    return FittedClip(sk, res, root, canon, quality, fps, summary, cfg, stamps, report,
-                      units_said)
+    return FittedClip(sk, res, root, canon, report.frame_error_deg, fps, summary, cfg, stamps,
+                      report, units_said)
 
 
 def _ground(positions: Any, sk: Any, fps: float, root: Any, world: bool,

@@ -107,3 +107,31 @@ def test_fit_and_export_checks_every_output_first(mm_clip, tmp_path):
     s = fit_and_export(src, tmp_path / "a.csv", config, on_warning=notes.append)
     assert (tmp_path / "a.csv").is_file() and s["warnings"] == notes
     assert s["line"].startswith("clip.npy: 6 frames -> ")
+
+
+@pytest.mark.parametrize("online", [False, True])
+def test_summary_figures_are_the_quality_reports(mm_clip, tmp_path, online):
+    """The summary's link error and ROM counts are the quality report's, which agrees with
+    the fit's own FitResult.quality and with the metric functions they replace."""
+    from kinepose_torch.eval.metrics import fit_quality, on_bound
+
+    src = tmp_path / "clip.npy"
+    x = mm_clip.copy()
+    x[2, 5] = np.nan  # a missing keypoint: its link is left out of the frame's mean
+    np.save(src, x)
+    fitted = fit_file(src, FileFitConfig(fps=30, units="mm", online=online))
+    s, q, res = fitted.summary, fitted.report, fitted.result
+    assert s["link_error_deg"] == q.mean_link_error_deg
+    assert s["frames_on_bound"] == q.frames_on_bound
+    assert s["frames_on_bound_per_dof"] == q.frames_on_bound_per_dof
+    assert s["frames_bridged"] == q.frames_bridged
+    assert fitted.quality is q.frame_error_deg
+    if not online:  # the stream's result holds no keypoints of its own
+        assert res.quality.mean_link_error_deg == pytest.approx(q.mean_link_error_deg)
+        assert res.quality.frames_on_bound_per_dof == q.frames_on_bound_per_dof
+    sk = fitted.skeleton
+    old = fit_quality(res.positions, fitted.canonical, sk)
+    torch.testing.assert_close(q.frame_error_deg, old.double(), rtol=1e-5, atol=1e-5)
+    at = on_bound(res.params, sk, 1e-4)
+    assert q.frames_on_bound == int(at.any(-1).sum())
+    assert q.frames_on_bound_fraction == q.frames_on_bound / len(x)
