@@ -36,11 +36,13 @@ from kinepose_torch import KinePose, load_skeleton  # noqa: E402
 from kinepose_torch.eval.holdout_motion import holdout_clips  # noqa: E402
 from kinepose_torch.eval.metrics import mpjas  # noqa: E402
 from kinepose_torch.eval.noise import keypoint_noise  # noqa: E402
+from kinepose_torch.ik import fidelity, fitter, segments  # noqa: E402
+from kinepose_torch.ik.initialization import analytic_init  # noqa: E402
 from kinepose_torch.ik.options import FitOptions  # noqa: E402
 
 
 def run_rows(clips: int, frames: list[int], noise_mm: list[float], temporal: list[str],
-             seed: int, chunk: int, log) -> list[dict]:
+             seed: int, chunk: int, log, init: str = "analytic") -> list[dict]:
     sk64 = load_skeleton("kinepose19", dtype=torch.float64)
     model = KinePose(load_skeleton("kinepose19", dtype=torch.float32))
     rows = []
@@ -52,27 +54,30 @@ def run_rows(clips: int, frames: list[int], noise_mm: list[float], temporal: lis
                                    if mm > 0 else 0.0)
             for tw in temporal:
                 t0 = time.perf_counter()
-                errs, flagged, resolved = [], 0, 0
+                errs, flags = [], []
                 for s in range(0, clips, chunk):
                     res = model.fit(kp[s:s + chunk].to(torch.float32),
                                     options=FitOptions(temporal=tw))
                     e = mpjas(res.global_rotations.to(torch.float64),
                               data.global_rotations[s:s + chunk], skeleton=sk64, keep_dims=1)
                     errs.append(torch.rad2deg(e))
-                    if res.local_minimum is not None:
-                        flagged += int(res.local_minimum.sum())
-                    resolved += sum(1 for r in res.stop_reason if r == "local_minimum")
-                e = torch.cat(errs)
+                    flags.append(res.local_minimum if res.local_minimum is not None
+                                 else torch.zeros(len(e), dtype=torch.bool))
+                e, flag = torch.cat(errs), torch.cat(flags)
+                flagged = int(flag.sum())
                 row = {"frames": t_n, "noise_mm": mm, "temporal": tw, "clips": clips,
                        "E_mean": float(e.mean()), "E_max": float(e.max()),
                        "over_2": int((e > 2).sum()), "over_5": int((e > 5).sum()),
                        "worst_clips": [int(i) for i in e.argsort(descending=True)[:3]],
-                       "local_minimum": flagged, "stop_local_minimum": resolved,
+                       "local_minimum": flagged,
+                       "silent_over_2": int(((e > 2) & ~flag).sum()),
+                       "silent_over_5": int(((e > 5) & ~flag).sum()),
                        "time_s": time.perf_counter() - t0}
                 rows.append(row)
                 log(f"T={t_n:4d} {mm:4.1f} mm {tw:8s} mean {row['E_mean']:.3f} max "
                     f"{row['E_max']:.2f} >2: {row['over_2']} >5: {row['over_5']} "
-                    f"flagged {flagged} ({row['time_s']:.1f} s)")
+                    f"flagged {flagged} silent >2: {row['silent_over_2']} >5: "
+                    f"{row['silent_over_5']} ({row['time_s']:.1f} s)")
     return rows
 
 
@@ -84,19 +89,36 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--temporal", default="adaptive,paper")
     ap.add_argument("--chunk", type=int, default=50, help="clips per fit call")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--init", default="analytic", help="FitOptions.init (rest: a poor start, "
+                    "to exercise the fidelity guard)")
+    ap.add_argument("--guard-margin", type=int, default=None,
+                    help="frames around deviating stretches re-solved (default "
+                    "segments.MARGIN; a large value re-solves whole clips)")
+    ap.add_argument("--plain-start", action="store_true",
+                    help="start clips from the frame-wise analytic init (no carried twist of "
+                    "straight limbs: the start that got stuck), to exercise the guard")
+    ap.add_argument("--plain-reference", action="store_true",
+                    help="the guard's reference without its stuck frames solved again")
     ap.add_argument("--out", default="experiments/results/")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
+    if args.guard_margin is not None:
+        segments.MARGIN = args.guard_margin
+    fidelity.ROBUST_REFERENCE = not args.plain_reference
+    if args.plain_start:
+        fitter.sequence_init = analytic_init
     info = machine_info()
     print(machine_line(info), flush=True)
     rows = run_rows(args.clips, [int(x) for x in args.frames.split(",")],
                     [float(x) for x in args.noise.split(",")], args.temporal.split(","),
-                    args.seed, args.chunk, lambda m: print(m, flush=True))
+                    args.seed, args.chunk, lambda m: print(m, flush=True), args.init)
     table = md_table(["T", "noise (mm)", "temporal", "clips", "E mean (deg)", "E max (deg)",
-                      "> 2 deg", "> 5 deg", "local minimum", "time (s)"],
+                      "> 2 deg", "> 5 deg", "local minimum", "silent > 2", "silent > 5",
+                      "time (s)"],
                      [[r["frames"], r["noise_mm"], r["temporal"], r["clips"],
                        f"{r['E_mean']:.3f}", f"{r['E_max']:.2f}", r["over_2"], r["over_5"],
-                       r["local_minimum"], f"{r['time_s']:.0f}"] for r in rows])
+                       r["local_minimum"], r["silent_over_2"], r["silent_over_5"],
+                       f"{r['time_s']:.0f}"] for r in rows])
     print(table)
     out = Path(args.out)
     result = {"machine": info, "rows": rows, "args": vars(args),

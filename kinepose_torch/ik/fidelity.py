@@ -14,10 +14,14 @@ over the frame fit's and decides which sequences deviate:
   times the clip's median direction noise (:func:`.temporal_weights.direction_noise`), so
   the smoothing of noisy keypoints is not mistaken for a wrong branch.
 
-:meth:`~kinepose_torch.ik.fitter.KinePose.fit` re-solves the deviating sequences (the
-paper's uniform temporal term from the frame fit, then the default term from there) and
-keeps, per sequence, the answer with the smallest mean excess; a sequence that still
-deviates is reported: ``FitResult.local_minimum`` and the stop reason ``"local_minimum"``.
+:meth:`~kinepose_torch.ik.fitter.KinePose.fit` re-solves the deviating stretches (the
+paper's uniform temporal term from the frame fit, then the default term from there) in
+windows around them, spliced into the clip (:mod:`.segments`; a clip mostly deviating is
+solved whole), and keeps, per sequence, the answer with the smallest mean excess; a sequence
+that still deviates is reported: ``FitResult.local_minimum`` and the stop reason
+``"local_minimum"``. The reference itself can be stuck (a frame LM stops in a local minimum
+too): its frames that stand out from their neighbours are solved again from other starts
+first (:func:`robust_reference`).
 """
 
 from __future__ import annotations
@@ -29,13 +33,18 @@ from dataclasses import dataclass
 
 import torch
 
+from . import segments
 from .objective import frame_losses
 from .problem import IKProblem
 from .result import SolverResult
+from .segments import solve_windows, stretch_windows
+from .sequence_init import nearest_frames
 from .temporal_weights import direction_noise
 
-__all__ = ["MEAN_FLOOR", "RUN_FLOOR", "RUN_FRAMES", "NOISE_K", "frame_loss_excess",
-           "deviating", "longest_run", "clip_noise", "GuardOutcome", "guard_sequence_fit"]
+__all__ = ["MEAN_FLOOR", "RUN_FLOOR", "RUN_FRAMES", "NOISE_K", "REFERENCE_HALF_WINDOW",
+           "ROBUST_REFERENCE", "frame_loss_excess", "deviating", "deviating_frames",
+           "longest_run", "clip_noise", "local_floor", "robust_reference", "GuardOutcome",
+           "guard_sequence_fit"]
 
 #: Mean excess (rad) above which a sequence deviates (1 deg; clean fits measure < 0.1 deg)
 MEAN_FLOOR = math.radians(1.0)
@@ -45,6 +54,10 @@ RUN_FLOOR = math.radians(3.0)
 RUN_FRAMES = 5
 #: Floors raised to this multiple of the median direction noise of the clip
 NOISE_K = 3.0
+#: Half width (frames) of the neighbourhood a frame fit's stuck frame stands out from
+REFERENCE_HALF_WINDOW = 15
+#: Solve the frame fit's stuck frames again (:func:`robust_reference`); read at each call
+ROBUST_REFERENCE = True
 
 
 def frame_loss_excess(fit_loss: torch.Tensor, frame_fit_loss: torch.Tensor) -> torch.Tensor:
@@ -62,6 +75,25 @@ def longest_run(mask: torch.Tensor) -> torch.Tensor:
     return best
 
 
+def _floors(excess: torch.Tensor, noise: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(B,)`` mean and run floors (radians), raised by the clip's direction noise."""
+    mean_floor = torch.full_like(excess[:, 0], MEAN_FLOOR)
+    run_floor = torch.full_like(excess[:, 0], RUN_FLOOR)
+    if noise is not None:
+        n = torch.nan_to_num(noise.to(excess), nan=0.0)
+        mean_floor = torch.maximum(mean_floor, NOISE_K * n)
+        run_floor = torch.maximum(run_floor, 2 * NOISE_K * n)
+    return mean_floor, run_floor
+
+
+def deviating_frames(excess: torch.Tensor, noise: torch.Tensor | None = None) -> torch.Tensor:
+    """``(B, T)`` bool: the frames that make a sequence deviate (:func:`deviating`): those
+    above the run floor, and, where the mean excess is above its floor, those above it."""
+    mean_floor, run_floor = _floors(excess, noise)
+    by_mean = (excess.mean(-1) > mean_floor)[:, None] & (excess > mean_floor[:, None])
+    return (excess > run_floor[:, None]) | by_mean
+
+
 def deviating(excess: torch.Tensor, noise: torch.Tensor | None = None) -> torch.Tensor:
     """``(B,)`` bool: sequences whose temporal fit deviates from the frame fit.
 
@@ -69,12 +101,7 @@ def deviating(excess: torch.Tensor, noise: torch.Tensor | None = None) -> torch.
         excess: ``(B, T)`` :func:`frame_loss_excess` (radians).
         noise: optional ``(B,)`` direction noise of the keypoints (radians).
     """
-    mean_floor = torch.full_like(excess[:, 0], MEAN_FLOOR)
-    run_floor = torch.full_like(excess[:, 0], RUN_FLOOR)
-    if noise is not None:
-        n = torch.nan_to_num(noise.to(excess), nan=0.0)
-        mean_floor = torch.maximum(mean_floor, NOISE_K * n)
-        run_floor = torch.maximum(run_floor, 2 * NOISE_K * n)
+    mean_floor, run_floor = _floors(excess, noise)
     runs = longest_run(excess > run_floor[:, None])
     return (excess.mean(-1) > mean_floor) | (runs >= min(RUN_FRAMES, excess.shape[1]))
 
@@ -84,6 +111,64 @@ def clip_noise(problem: IKProblem) -> torch.Tensor:
     u = torch.cat([problem.target_local, problem.target_global], 2)
     w = torch.cat([problem.weight_local, problem.weight_global], 2)
     return direction_noise(u, w).median(-1).values
+
+
+def local_floor(loss: torch.Tensor, half: int = REFERENCE_HALF_WINDOW) -> torch.Tensor:
+    """``(B, T)`` lower quartile of ``loss (B, T)`` over the ``2 half + 1`` frames around each
+    frame (edges repeated): the level a frame's loss stands out from."""
+    t_n = loss.shape[-1]
+    idx = (torch.arange(t_n, device=loss.device)[:, None]
+           + torch.arange(-half, half + 1, device=loss.device)).clamp(0, t_n - 1)
+    return loss[:, idx].quantile(0.25, dim=-1)
+
+
+def robust_reference(problem: IKProblem, frame_fit: torch.Tensor, params: torch.Tensor,
+                     noise: torch.Tensor, solve: Callable[[IKProblem], SolverResult]
+                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The frame fit as the guard's reference, with its stuck frames solved again.
+
+    A frame-by-frame LM can stop in a local minimum too (on clean keypoints, frame losses of
+    several degrees where an exact fit exists); compared with it, a sequence fit stuck on
+    the same frames would look fine. Frames whose frame-fit loss stands out from the frames
+    around them (:func:`local_floor`) by more than the run floor (:func:`deviating`'s,
+    noise-raised) are solved again, as frames, from three other
+    starts: the sequence fit's frame and the frame fit's nearest frames before and after that do not
+    stand out. Per frame the
+    lowest loss is kept.
+
+    Args:
+        problem: ``k`` sequences of ``T`` frames (only its frame terms are used).
+        frame_fit: ``(k, T, P)`` the frame-by-frame fit.
+        params: ``(k, T, P)`` the sequence fit.
+        noise: ``(k,)`` :func:`clip_noise`.
+        solve: The solver (problem -> result).
+    Returns:
+        ``(k, T, P)`` the reference, its ``(k, T)`` frame losses (radians) and ``(k,)`` long
+        solver iterations spent.
+    """
+    ref = frame_losses(problem, frame_fit)
+    iters = torch.zeros(ref.shape[0], dtype=torch.long, device=ref.device)
+    _, run_floor = _floors(ref, noise)
+    stuck = ref > local_floor(ref) + run_floor[:, None]
+    b, t = stuck.nonzero().unbind(1)
+    n, t_n = b.numel(), ref.shape[1]
+    if n == 0:
+        return frame_fit, ref, iters
+    before, after = nearest_frames(~stuck)
+    starts = torch.cat([params[b, t], frame_fit[b, before[b, t].clamp_min(0)],
+                        frame_fit[b, after[b, t].clamp_max(t_n - 1)]])
+    frames = problem.as_frames().select((b * t_n + t).repeat(3))
+    out = solve(dataclasses.replace(frames, init=starts[:, None]))
+    loss = frame_losses(frames, out.params)[:, 0].reshape(3, n)
+    best = loss.argmin(0)
+    rows = torch.arange(n, device=ref.device)
+    cand = out.params[:, 0].reshape(3, n, -1)[best, rows]
+    better = loss[best, rows] < ref[b, t]
+    frame_fit, ref = frame_fit.clone(), ref.clone()
+    frame_fit[b[better], t[better]] = cand[better]
+    ref[b[better], t[better]] = loss[best, rows][better]
+    iters.index_add_(0, b.repeat(3), out.iterations.to(torch.long))
+    return frame_fit, ref, iters
 
 
 @dataclass(frozen=True)
@@ -108,12 +193,17 @@ class GuardOutcome:
 def guard_sequence_fit(problem: IKProblem, params: torch.Tensor,
                        frame_fit: torch.Tensor | Callable[[torch.Tensor], torch.Tensor],
                        restarts: list[tuple[IKProblem, str | None]],
-                       solve: Callable[[IKProblem], SolverResult]) -> GuardOutcome:
-    """Compare a sequence fit with the frame fit; re-solve the sequences that deviate.
+                       solve: Callable[[IKProblem], SolverResult],
+                       margin: int | None = None) -> GuardOutcome:
+    """Compare a sequence fit with the frame fit; re-solve where the sequences deviate.
 
     A sequence whose own frame losses pass :func:`deviating` cannot deviate from any frame
     fit (the excess is at most the frame loss), so a frame fit is only needed, and only run
-    where ``frame_fit`` is a callable, for the others.
+    where ``frame_fit`` is a callable, for the others. The frame fit's own stuck frames are
+    solved again first (:func:`robust_reference`). Only windows around the deviating frames
+    (:func:`deviating_frames`, ``margin`` frames each side) are re-solved and spliced into
+    the clip (:func:`~kinepose_torch.ik.segments.solve_windows`); windows covering more than
+    half a clip make it a whole-clip re-solve.
 
     Args:
         problem: ``B`` sequences, the fit's final problem (its temporal weight set).
@@ -124,6 +214,8 @@ def guard_sequence_fit(problem: IKProblem, params: torch.Tensor,
             deviating ones: ``problem'`` (with its temporal weight) solved from ``start``:
             ``"frame"`` the frame fit, ``None`` the answer of the previous restart.
         solve: The solver (problem -> result).
+        margin: Frames of each window around the deviating frames (``None``:
+            :data:`.segments.MARGIN`, read at the call).
     Returns:
         :class:`GuardOutcome`; per deviating sequence the last of the restarts' answers
         that no longer deviates, else the one with the smallest mean excess (the original
@@ -141,7 +233,11 @@ def guard_sequence_fit(problem: IKProblem, params: torch.Tensor,
         idx = maybe.nonzero().squeeze(1)
         ff = frame_fit(idx) if callable(frame_fit) else frame_fit[idx]
         sub = problem.select(idx)
-        ref = frame_losses(sub, ff)
+        if ROBUST_REFERENCE:
+            ff, ref, it = robust_reference(sub, ff, params[idx], noise[idx], solve)
+            iters[idx] += it
+        else:
+            ref = frame_losses(sub, ff)
         excess[idx] = frame_loss_excess(own[idx], ref)
         bad = torch.zeros_like(maybe)
         bad[idx] = deviating(excess[idx], noise[idx])
@@ -150,13 +246,15 @@ def guard_sequence_fit(problem: IKProblem, params: torch.Tensor,
         keep = bad[idx]
         idx, ff, ref = idx[keep], ff[keep], ref[keep]
         sub = problem.select(idx)
-        cands, prev = [params[idx]], ff
+        windows = stretch_windows(deviating_frames(excess[idx], noise[idx]),
+                                  segments.MARGIN if margin is None else margin)
+        base = params[idx]
+        cands, prev = [base], ff
         for prob, begin in restarts:
-            out = solve(dataclasses.replace(prob.select(idx), init=ff if begin == "frame"
-                                            else prev))
-            iters[idx] += out.iterations
-            prev = out.params
-            cands.append(out.params)
+            prev, it = solve_windows(prob.select(idx), base, ff if begin == "frame" else prev,
+                                     windows, solve)
+            iters[idx] += it
+            cands.append(prev)
         ex = torch.stack([frame_loss_excess(frame_losses(sub, c), ref) for c in cands])
         dev = torch.stack([deviating(e, noise[idx]) for e in ex])  # (C, k)
         pick = ex.mean(-1).argmin(0)

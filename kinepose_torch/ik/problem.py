@@ -138,6 +138,22 @@ class IKProblem:
             fields.update(previous=None, previous_mask=None)
         return dataclasses.replace(self, **fields)
 
+    def windows(self, seq: torch.Tensor, start: torch.Tensor, width: int) -> IKProblem:
+        """``k`` problems of ``width`` frames: frames ``start[i]:start[i] + width`` of
+        problem ``seq[i]`` (``(k,)`` long each; windows inside the frames). Per-problem fields
+        follow ``seq``, ``temporal_weights`` are sliced to the window's steps, ``previous`` /
+        ``previous_mask`` are dropped (set them with :func:`dataclasses.replace`)."""
+        if width < 1 or bool((start < 0).any()) or bool((start + width > self.frames).any()):
+            raise ValueError(f"windows: {width} frames from {start.tolist()} do not fit in "
+                             f"{self.frames}")
+        sub = self.select(seq)
+        idx = start.to(self.init.device)[:, None] + torch.arange(width, device=self.init.device)
+        rows = torch.arange(seq.numel(), device=self.init.device)[:, None]
+        fields: dict = {name: getattr(sub, name)[rows, idx] for name in _FRAME_FIELDS}
+        if sub.temporal_weights is not None:
+            fields["temporal_weights"] = sub.temporal_weights[rows, idx[:, :-1]]
+        return dataclasses.replace(sub, previous=None, previous_mask=None, **fields)
+
     def as_frames(self) -> IKProblem:
         """All ``B * M`` frames as independent one-frame problems (no temporal term;
         ``robust_eps`` repeated per frame)."""

@@ -35,7 +35,7 @@ from ..core.skeleton import Skeleton
 from .fast_eval import forward_nograd
 from .initialization import HINGE_SIN_BENT, HINGE_SIN_STRAIGHT, analytic_init, hinge_links
 
-__all__ = ["sequence_init", "carried_bend_targets"]
+__all__ = ["sequence_init", "carried_bend_targets", "nearest_frames"]
 
 _MIN_BLEND = 0.1  # |interpolated normal| below this (opposite neighbours): take the nearer
 
@@ -44,7 +44,7 @@ def _unit(x: torch.Tensor) -> torch.Tensor:
     return x / x.norm(dim=-1, keepdim=True).clamp_min(1e-12)
 
 
-def _nearest(ok: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def nearest_frames(ok: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """``(B, T)`` indices of the nearest True frame at or before / at or after each frame
     (``-1`` / ``T`` where there is none), for ``ok (B, T)``."""
     t_n = ok.shape[-1]
@@ -87,7 +87,7 @@ def carried_bend_targets(skeleton: Skeleton, params: torch.Tensor, target_local:
             continue
         frame = glob[..., parent, :, :]  # (B, T, 3, 3)
         n_par = (frame.transpose(-1, -2) @ _unit(n)[..., None])[..., 0]  # in the parent frame
-        before, after = _nearest(ok)
+        before, after = nearest_frames(ok)
         has_b, has_a = before >= 0, after < t_n
         nb = n_par.gather(-2, before.clamp_min(0)[..., None].expand(n_par.shape))
         na = n_par.gather(-2, after.clamp_max(t_n - 1)[..., None].expand(n_par.shape))
