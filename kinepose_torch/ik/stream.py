@@ -1,14 +1,29 @@
 """Online (streaming) IK: :class:`KinePoseStream`, one frame in, one frame out.
 
 Each :meth:`KinePoseStream.step` appends the newest frame to a sliding window of the last
-``window`` frames and solves that window as one temporal LM problem (the offline
-``mode="sequence"`` objective restricted to the window), stitched to the frozen answer of
-the frame just before it (the paper's patch stitching, Fig. 5). The temporal term is
-causal: only past frames and the newest one enter, so the twist of a straight limb is
-carried from the past. With ``lag = L > 0`` the frame returned is ``t - L``, refined by the
-``L`` frames after it (a fixed-lag smoother). New frames start from the previous frame's
-answer (warm start; the analytic initialisation for the first frame and after a reset), the
-window's other frames from their last estimates, so few iterations suffice.
+``window`` frames (default ``lag + 2``) and solves that window as one temporal LM problem
+(the offline ``mode="sequence"`` objective restricted to the window), stitched to the frozen
+answer of the frame just before it (the paper's patch stitching, Fig. 5). The temporal term
+is causal: only past frames and the newest one enter. With ``lag = L > 0`` the frame
+returned is ``t - L``, refined by the ``L`` frames after it (a fixed-lag smoother). New
+frames start from the previous frame's answer (warm start; the analytic initialisation for
+the first frame and after a reset), the window's other frames from their last estimates, so
+few iterations suffice.
+
+The past carries what the keypoints do not determine, a straight limb's twist:
+
+* the frozen frame's prior is extrapolated: the last frozen frame moved on by
+  ``extrapolate`` times its last step, so a twist keeps turning through a straight phase as
+  it did before it;
+* lambda adapts to the keypoints' noise, estimated online as the lower quartile of the
+  newest frames' fit error over the last ``history`` steps: ``clean_temporal_weight`` (small:
+  at lag 0 a temporal term only lags an observed joint, while any lambda > 0 holds an
+  unobserved twist) on keypoints that the chain fits exactly, towards ``temporal_weight`` on
+  noisy ones; the extrapolation fades with the noise in the same way;
+* a newest frame that fits worse than the recent floor of the fit error (a limb bending
+  out of a straight phase with the twist of another basin) is compared with the analytic
+  start, both polished as frame fits (on clean-fitting keypoints), and restarted from there
+  without its temporal link where that basin fits clearly better.
 
 ``temporal_weight`` is scaled as in :meth:`~kinepose_torch.ik.fitter.KinePose.fit`, by the
 motion scale of the recent past (:func:`~kinepose_torch.ik.objective.motion_scale` over the
@@ -86,6 +101,7 @@ class KinePoseStream:
                                         robust_iter=opts.robust_iter)
         self.num_threads = opts.num_threads
         self.switch = 0.02  # rad of L_frame: analytic start instead of the warm one
+        self.floor_rise = 5e-4  # rad per frame: how fast the error floor rises
         self._targets: tuple[torch.Tensor, torch.Tensor] | None = None  # keypoint pairs
         self.reset()
 
@@ -97,13 +113,16 @@ class KinePoseStream:
         self._x: torch.Tensor | None = None  # (B, n, P) estimates of the window frames
         self._anchor: torch.Tensor | None = None  # (B, P) frozen frame before the window
         self._anchor_link: torch.Tensor | None = None  # (B,) temporal link anchor -> window
+        self._anchor_step: torch.Tensor | None = None  # (B, P) the anchor's last step
+        self._fl_floor: torch.Tensor | float = 0.0  # (B,) floor of the newest frames' L_frame
+        self._fit_err: torch.Tensor | None = None  # (B, history) ring of newest-frame L_frame
+        self._n_err = 0
         self._link = torch.zeros(0, 0, dtype=torch.bool)  # (B, n-1) links inside the window
         # motion scale (losses.motion_scale over the last `history` frames), kept as a ring
         # of the last history - 1 per-frame steps (the median does not depend on their order)
         self._last_dir: torch.Tensor | None = None  # (B, L, 3) newest target directions
         self._steps: torch.Tensor | None = None  # (B, history - 1) per-frame steps, rad
         self._n_steps = 0
-        self._fl_prev: torch.Tensor | float = 0.0  # (B,) L_frame of the last newest frame
         # (B,) iterations, converged, worst stop code over every window solve (run's result)
         self._tally: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
@@ -220,7 +239,10 @@ class KinePoseStream:
             self._x = torch.cat([self._x, self._x[:, -1:]], 1)
             self._link = torch.cat([self._link, torch.ones(b, 1, dtype=torch.bool, device=dev)], 1)
         if self._x.shape[1] > self.window:  # the oldest frame leaves: it becomes the anchor
+            old, old_link = self._anchor, self._anchor_link
             self._anchor = self._x[:, 0]
+            if old is not None and old_link is not None:  # (no step across a cut link)
+                self._anchor_step = (self._anchor - old) * old_link[:, None].to(old.dtype)
             self._anchor_link = self._link[:, 0]
             self._x, self._link = self._x[:, 1:], self._link[:, 1:]
             self._data.popleft()
@@ -228,23 +250,36 @@ class KinePoseStream:
         if self._x.shape[1] > 1:
             # the past in another basin (a straight limb's twist, now bent: the warm-started
             # answer fits clearly worse than the analytic start): restart the newest frame
-            # from the analytic start without its temporal link
+            # from the (polished) analytic start without its temporal link
             prob = dataclasses.replace(prob, init=x[:, -1:])
             fl_new = frame_losses(prob, prob.init)[:, 0]
-            # a jump of the fit error (real data: its noise level, not 0) is suspect
-            suspect = (fl_new > self._fl_prev + 0.5 * self.switch) & has_data
-            self._fl_prev = fl_new
-            switch = suspect
+            # a fit error above its recent floor (real data: the noise level, not 0) is
+            # suspect; the floor follows a lower error at once, a higher one slowly, so a
+            # frame stuck in another basin stays suspect for a while
+            if isinstance(self._fl_floor, float) or self._fl_floor.shape != fl_new.shape:
+                self._fl_floor = fl_new
+            floor = torch.minimum(fl_new, self._fl_floor + self.floor_rise)
+            suspect = (fl_new > floor + 0.5 * self.switch) & has_data
+            self._fl_floor = torch.where(has_data, floor, self._fl_floor)
+            switch, fit_err = suspect, fl_new
             if bool(suspect.any()):  # only then the (costlier) analytic start
                 new = analytic()
                 prob = dataclasses.replace(prob, init=torch.stack([x[:, -1], new], 1))
+                if bool((self._noisiness() < 0.5).all()):
+                    # both as frame fits: compare basins, not the temporal term's pull
+                    # (which a noisy frame always fits worse); on clean-fitting keypoints
+                    prob = dataclasses.replace(prob, init=solve_lm(
+                        _expand(prob, 2), self.solver_options).params)
+                    new = prob.init[:, 1]
                 fl = frame_losses(_expand(prob, 2), prob.init)
                 switch = (fl[:, 0] > fl[:, 1] + self.switch) & has_data
+                fit_err = torch.minimum(fl[:, 0], fl[:, 1])
             if bool(switch.any()):
                 self._x = x.clone()
                 self._x[:, -1] = torch.where(switch[:, None], new, x[:, -1])
                 self._link[:, -1] &= ~switch
                 x = self._solve(self._x)
+            self._add_fit_error(fit_err, has_data)
         self._x = x
         t = self._t
         self._t += 1
@@ -257,7 +292,7 @@ class KinePoseStream:
         sk = self.skeleton
         tl, tg, wl, wg = [torch.cat(list(parts), 1) for parts in zip(*self._data, strict=True)]
         b, n = x.shape[:2]
-        lam = self.temporal_weight * REFERENCE_SPEED / self._motion_scale(x)
+        lam = self._weight() * REFERENCE_SPEED / self._motion_scale(x)
         if n == 1 and self._anchor is None:
             lam = torch.zeros_like(lam)
         tw = None
@@ -265,12 +300,59 @@ class KinePoseStream:
             tw = self._link.to(tl.dtype)[..., None].expand(b, n - 1, sk.num_joints)
         prob = IKProblem(skeleton=sk, local_pairs=sk.local_pairs, global_pairs=sk.global_pairs,
                          target_local=tl, target_global=tg, weight_local=wl, weight_global=wg,
-                         init=x, temporal_weight=lam, previous=self._anchor,
+                         init=x, temporal_weight=lam, previous=self._prior(),
                          previous_mask=self._anchor_link, temporal_weights=tw,
                          root_temporal=self.root_temporal)
         out = solve_lm(prob, self.solver_options)
         self._tally = tally_solves((out,), b, out.params.device, start=self._tally)
         return out.params
+
+    def _prior(self) -> torch.Tensor | None:
+        """The frozen past's prior for the window's first frame ``(B, P)``: the anchor, moved
+        on by ``extrapolate`` x its last step (a straight limb's twist keeps turning)."""
+        a = self._anchor
+        if a is None or self._anchor_step is None or self.options.extrapolate == 0:
+            return a
+        k = self.options.extrapolate * (1.0 - self._noisiness())
+        return self.skeleton.clamp_params(a + k[:, None] * self._anchor_step)
+
+    def _noisiness(self) -> torch.Tensor:
+        """``(B,)`` in [0, 1): ``e / (e + noise_level)`` of the recent fit error ``e`` (the
+        median ``L_frame`` of the newest frames over the last ``history`` steps): 0 where the
+        keypoints fit the chain exactly, towards 1 on noisy keypoints."""
+        lvl = self.options.noise_level
+        if lvl is None:
+            return torch.ones_like(self._recent_error())
+        e = self._recent_error()
+        return e / (e + lvl)
+
+    def _recent_error(self) -> torch.Tensor:
+        """``(B,)`` lower quartile of ``L_frame`` of the newest frames over the last
+        ``history`` steps (rad; 0 before any): the keypoints' noise level, not raised by a
+        run of frames in another basin."""
+        n = min(self._n_err, self.history)
+        if self._fit_err is None or n == 0:
+            b = 1 if self._batch is None else self._batch
+            return torch.zeros(b, dtype=self.skeleton.lower.dtype,
+                               device=self.skeleton.lower.device)
+        return self._fit_err[:, :n].kthvalue(max(1, n // 4), dim=-1).values
+
+    def _weight(self) -> torch.Tensor:
+        """``(B,)`` lambda before the motion scale: ``clean_temporal_weight`` on exact
+        keypoints, towards ``temporal_weight`` on noisy ones (:meth:`_noisiness`)."""
+        lo, hi = self.options.clean_temporal_weight, self.temporal_weight
+        if lo is None:
+            lo = hi
+        return lo + (hi - lo) * self._noisiness()
+
+    def _add_fit_error(self, err: torch.Tensor, has_data: torch.Tensor) -> None:
+        """Record the newest frame's fit error ``(B,)`` (rows without data keep theirs)."""
+        if self._fit_err is None:
+            self._fit_err = err.new_zeros(err.shape[0], self.history)
+        i = self._n_err % self.history
+        prev = self._fit_err[:, (i - 1) % self.history] if self._n_err else err
+        self._fit_err[:, i] = torch.where(has_data, err, prev)
+        self._n_err += 1
 
     def _add_motion(self, directions: torch.Tensor) -> None:
         """Record the newest frame's target directions ``(B, L, 3)`` for the motion scale."""

@@ -85,9 +85,25 @@ class StreamOptions(OptionsBase):
 
     Attributes:
         lag: Frames of delay ``L >= 0``: a step at frame ``t`` returns frame ``t - L``.
-        window: Frames solved jointly at each step; ``None``: ``max(4, lag + 2)``; at least
-            ``lag + 1``.
-        temporal_weight: lambda of Eq. 10, motion-scaled as offline.
+        window: Frames solved jointly at each step; ``None``: ``lag + 2`` (the frames not yet
+            returned and one returned frame before them, the older past frozen); at least
+            ``lag + 1`` (``lag + 1`` skips the re-start of a newest frame stuck in another
+            basin, which compares it with the window's previous frame).
+        temporal_weight: lambda of Eq. 10, motion-scaled as offline, on noisy keypoints.
+        clean_temporal_weight: lambda on keypoints that the chain fits exactly; between the
+            two by the recent fit error ``e`` (the lower quartile of the newest frames'
+            ``L_frame``, rad): ``clean + (temporal_weight - clean) * e / (e + noise_level)``.
+            A small lambda does not hold an observed joint back (at lag 0 the temporal term
+            only lags), while any lambda > 0 keeps a straight limb's unobserved twist.
+            ``None``: ``temporal_weight`` at any noise.
+        noise_level: The fit error ``e`` (rad of ``L_frame``, ~0.005 per mm of keypoint
+            noise on an adult) at which lambda and ``extrapolate`` are half-way between
+            clean and noisy; ``None``: treat all input as noisy (``temporal_weight``, no
+            extrapolation, no polished re-start).
+        extrapolate: The frozen past's prior for the window's first frame is the last frozen
+            frame moved on by ``extrapolate`` times its last step (a straight limb's twist
+            keeps turning as it did; 0: hold it), scaled by ``1 - e / (e + noise_level)``
+            (noisy steps are not extrapolated).
         max_iter: LM iterations of the least-squares pass of each step.
         robust: IRLS rounds of each step; ``robust_iter`` their iteration cap.
         history: Past frames of the motion-scale estimate (>= 2).
@@ -106,6 +122,9 @@ class StreamOptions(OptionsBase):
     history: int = 120
     num_threads: int | None = 1
     root_temporal: str = "relative"
+    clean_temporal_weight: float | None = 0.02
+    noise_level: float | None = 0.002
+    extrapolate: float = 0.9
 
     _spec: ClassVar[dict[str, tuple]] = {
         "lag": numeric_spec("int", 0),
@@ -117,6 +136,9 @@ class StreamOptions(OptionsBase):
         "history": numeric_spec("int", 2),
         "num_threads": numeric_spec("int", 1, optional=True),
         "root_temporal": ("choice", ("relative", "vector")),
+        "extrapolate": numeric_spec("float", 0),
+        "clean_temporal_weight": numeric_spec("float", 0, optional=True),
+        "noise_level": numeric_spec("float", 0, strict=True, optional=True),
     }
 
     def __post_init__(self) -> None:
@@ -127,5 +149,5 @@ class StreamOptions(OptionsBase):
 
     @property
     def resolved_window(self) -> int:
-        """``window``, or ``max(4, lag + 2)``."""
-        return max(4, self.lag + 2) if self.window is None else self.window
+        """``window``, or ``lag + 2``."""
+        return self.lag + 2 if self.window is None else self.window
