@@ -9,7 +9,11 @@ thread. Rows:
 * ``frame``: every frame alone (``mode="frame"``);
 * ``1b``: the paper's warm-started frame loop (``mode="frame", warm_start=True``);
 * ``stream lag L``: :class:`~kinepose_torch.KinePoseStream` stepped frame by frame (and its
-  ``flush`` at the end), for each lag.
+  ``flush`` at the end), for each lag, default options;
+* ``stream held lag L``: the same with the frozen past held instead of extrapolated, one
+  lambda at any noise level and the former window ``max(4, lag + 2)`` (:func:`held`: the
+  stream's settings before the twist carrying), interleaved clip by clip with the default
+  so that their latencies compare under the same load.
 
 Per row: E = MPJAS over the reoriented joints (global orientations), degrees, mean over the
 clips, the worst clip, and E over the frames in which some elbow or knee is straight
@@ -18,7 +22,7 @@ the per-step latency (median, p95, max over all steps of all clips, ms) and the 
 to the offline default's. Goals: lag 0 within 3x the offline fit, lag 5 within 1.5x, p95
 <= 5 ms per frame.
 
-    python experiments/stream_benchmark.py [--clips 6] [--frames 120] [--lags 0,2,5]
+    python experiments/stream_benchmark.py [--clips 6] [--frames 300] [--lags 0,2,5]
 """
 
 from __future__ import annotations
@@ -143,10 +147,17 @@ def run_rows(clips: int, frames: int, lags: list[int], seed: int, streams: dict,
     return rows
 
 
+def held(lag: int) -> StreamOptions:
+    """The stream as before the twist carrying: one lambda at any noise, the frozen past held
+    (no extrapolation, no polished re-start), a window of ``max(4, lag + 2)``."""
+    return StreamOptions(lag=lag, window=max(4, lag + 2), clean_temporal_weight=None,
+                         noise_level=None, extrapolate=0.0)
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--clips", type=int, default=6)
-    ap.add_argument("--frames", type=int, default=120)
+    ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--lags", default="0,2,5")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--noise", type=float, default=0.0, help="i.i.d. keypoint noise, mm RMS")
@@ -157,7 +168,7 @@ def main(argv: list[str] | None = None) -> dict:
     info = machine_info()
     print(machine_line(info))
     lags = [int(x) for x in args.lags.split(",")]
-    streams = {"stream": lambda lag: StreamOptions(lag=lag)}
+    streams = {"stream": lambda lag: StreamOptions(lag=lag), "stream held": held}
     rows = run_rows(args.clips, args.frames, lags, args.seed, streams, print,
                     noise_mm=args.noise)
     cols = ["row", "E_mean", "E_max", "E_straight", "E_warm", "ratio", "ratio_warm",

@@ -1,14 +1,14 @@
 """Online (streaming) IK: :class:`KinePoseStream`, one frame in, one frame out.
 
 Each :meth:`KinePoseStream.step` appends the newest frame to a sliding window of the last
-``window`` frames (default ``lag + 2``) and solves that window as one temporal LM problem
-(the offline ``mode="sequence"`` objective restricted to the window), stitched to the frozen
-answer of the frame just before it (the paper's patch stitching, Fig. 5). The temporal term
-is causal: only past frames and the newest one enter. With ``lag = L > 0`` the frame
-returned is ``t - L``, refined by the ``L`` frames after it (a fixed-lag smoother). New
-frames start from the previous frame's answer (warm start; the analytic initialisation for
-the first frame and after a reset), the window's other frames from their last estimates, so
-few iterations suffice.
+``window`` frames (default ``lag + 1``: the frames not yet returned) and solves that window
+as one temporal LM problem (the offline ``mode="sequence"`` objective restricted to the
+window), stitched to the frozen answer of the frame just before it (the paper's patch
+stitching, Fig. 5). The temporal term is causal: only past frames and the newest one enter.
+With ``lag = L > 0`` the frame returned is ``t - L``, refined by the ``L`` frames after it
+(a fixed-lag smoother). New frames start from the previous frame's answer (warm start; the
+analytic initialisation for the first frame and after a reset), the window's other frames
+from their last estimates, so few iterations suffice.
 
 The past carries what the keypoints do not determine, a straight limb's twist:
 
@@ -51,7 +51,6 @@ import numpy as np
 import torch
 
 from ..core.pose import Pose
-from ..core.rotations import angle_between
 from ..core.skeleton import Skeleton
 from ..keypoints.formats import KeypointFormat
 from .fast_eval import forward_nograd
@@ -62,6 +61,7 @@ from .options import LMOptions, StreamOptions
 from .problem import IKProblem
 from .result import FitResult, StreamResult, build_fit_result, tally_solves
 from .solvers.lm import solve_lm
+from .stream_stats import RecentPast
 from .threads import torch_threads
 
 __all__ = ["KinePoseStream", "StreamResult"]
@@ -78,8 +78,11 @@ class KinePoseStream:
         lag: Frames of delay ``L >= 0``: :meth:`step` at frame ``t`` returns frame ``t - L``
             (overrides ``options.lag``).
         keypoint_format: Layout of the points (default: the skeleton's, ``"h36m17"``).
-        temporal_weight: lambda of Eq. 10, motion-scaled as offline (overrides
-            ``options.temporal_weight``, default 0.5, the sequence mode's).
+        temporal_weight: lambda of Eq. 10 on noisy keypoints, motion-scaled as offline
+            (overrides ``options.temporal_weight``, default 0.5, the sequence mode's); on
+            keypoints that the chain fits exactly the stream moves towards
+            ``options.clean_temporal_weight`` (``StreamOptions(noise_level=None)``: this
+            lambda at any noise).
     Raises:
         OptionsError: ``lag < 0``, ``window < lag + 1`` or a bad option (a ``ValueError``
             naming it).
@@ -101,7 +104,6 @@ class KinePoseStream:
                                         robust_iter=opts.robust_iter)
         self.num_threads = opts.num_threads
         self.switch = 0.02  # rad of L_frame: analytic start instead of the warm one
-        self.floor_rise = 5e-4  # rad per frame: how fast the error floor rises
         self._targets: tuple[torch.Tensor, torch.Tensor] | None = None  # keypoint pairs
         self.reset()
 
@@ -114,22 +116,32 @@ class KinePoseStream:
         self._anchor: torch.Tensor | None = None  # (B, P) frozen frame before the window
         self._anchor_link: torch.Tensor | None = None  # (B,) temporal link anchor -> window
         self._anchor_step: torch.Tensor | None = None  # (B, P) the anchor's last step
-        self._fl_floor: torch.Tensor | float = 0.0  # (B,) floor of the newest frames' L_frame
-        self._fit_err: torch.Tensor | None = None  # (B, history) ring of newest-frame L_frame
-        self._n_err = 0
         self._link = torch.zeros(0, 0, dtype=torch.bool)  # (B, n-1) links inside the window
-        # motion scale (losses.motion_scale over the last `history` frames), kept as a ring
-        # of the last history - 1 per-frame steps (the median does not depend on their order)
-        self._last_dir: torch.Tensor | None = None  # (B, L, 3) newest target directions
-        self._steps: torch.Tensor | None = None  # (B, history - 1) per-frame steps, rad
-        self._n_steps = 0
-        # (B,) iterations, converged, worst stop code over every window solve (run's result)
+        # motion scale, fit error and its floor over the last `history` steps
+        self._past = RecentPast(self.history)
+        # (B,) iterations, converged, worst stop code over every solve (run's result)
         self._tally: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     @property
     def frames_seen(self) -> int:
         """Frames stepped since the last reset."""
         return self._t
+
+    @property
+    def fit_error(self) -> torch.Tensor:
+        """The keypoints' recent fit error, rad of ``L_frame``: the lower quartile over the
+        newest frames of the last ``history`` steps (``()``, or ``(B,)`` for a batch; 0
+        before the second frame). About 0 on keypoints that the chain fits exactly, ~0.005
+        per mm of noise on an adult; it sets lambda (``clean_temporal_weight`` to
+        ``temporal_weight``)."""
+        e = self._recent_error()
+        return e[0] if getattr(self, "_single", True) else e
+
+    @property
+    def temporal_weight_now(self) -> torch.Tensor:
+        """lambda of the next step before the motion scale (``()`` or ``(B,)``)."""
+        w = self._weight()
+        return w[0] if getattr(self, "_single", True) else w
 
     def step(self, points, confidence=None) -> StreamResult | None:
         """Add one frame; return frame ``t - lag`` (``None`` while ``t < lag``).
@@ -224,7 +236,7 @@ class KinePoseStream:
                          init=sk.rest_params((b, 1), dt, dev),
                          temporal_weight=kp.new_zeros(b))
         self._data.append((tl, tg, wl, wg))
-        self._add_motion(tl[:, 0])
+        self._past.add_directions(tl[:, 0])
         has_data = (prob.weight_local.sum((1, 2)) + prob.weight_global.sum((1, 2))) > 0
 
         def analytic() -> torch.Tensor:
@@ -247,20 +259,15 @@ class KinePoseStream:
             self._x, self._link = self._x[:, 1:], self._link[:, 1:]
             self._data.popleft()
         x = self._solve(self._x)
-        if self._x.shape[1] > 1:
+        if self._x.shape[1] > 1 or self._anchor is not None:
             # the past in another basin (a straight limb's twist, now bent: the warm-started
             # answer fits clearly worse than the analytic start): restart the newest frame
             # from the (polished) analytic start without its temporal link
             prob = dataclasses.replace(prob, init=x[:, -1:])
             fl_new = frame_losses(prob, prob.init)[:, 0]
             # a fit error above its recent floor (real data: the noise level, not 0) is
-            # suspect; the floor follows a lower error at once, a higher one slowly, so a
-            # frame stuck in another basin stays suspect for a while
-            if isinstance(self._fl_floor, float) or self._fl_floor.shape != fl_new.shape:
-                self._fl_floor = fl_new
-            floor = torch.minimum(fl_new, self._fl_floor + self.floor_rise)
-            suspect = (fl_new > floor + 0.5 * self.switch) & has_data
-            self._fl_floor = torch.where(has_data, floor, self._fl_floor)
+            # suspect; the floor rises slowly, so a frame stuck in another basin stays so
+            suspect = self._past.above_floor(fl_new, has_data, 0.5 * self.switch)
             switch, fit_err = suspect, fl_new
             if bool(suspect.any()):  # only then the (costlier) analytic start
                 new = analytic()
@@ -268,8 +275,10 @@ class KinePoseStream:
                 if bool((self._noisiness() < 0.5).all()):
                     # both as frame fits: compare basins, not the temporal term's pull
                     # (which a noisy frame always fits worse); on clean-fitting keypoints
-                    prob = dataclasses.replace(prob, init=solve_lm(
-                        _expand(prob, 2), self.solver_options).params)
+                    polished = solve_lm(_expand(prob, 2), self.solver_options)
+                    self._tally = tally_solves((polished,), b, polished.params.device,
+                                               start=self._tally)
+                    prob = dataclasses.replace(prob, init=polished.params)
                     new = prob.init[:, 1]
                 fl = frame_losses(_expand(prob, 2), prob.init)
                 switch = (fl[:, 0] > fl[:, 1] + self.switch) & has_data
@@ -277,9 +286,12 @@ class KinePoseStream:
             if bool(switch.any()):
                 self._x = x.clone()
                 self._x[:, -1] = torch.where(switch[:, None], new, x[:, -1])
-                self._link[:, -1] &= ~switch
+                if self._x.shape[1] > 1:
+                    self._link[:, -1] &= ~switch
+                elif self._anchor_link is not None:
+                    self._anchor_link = self._anchor_link & ~switch
                 x = self._solve(self._x)
-            self._add_fit_error(fit_err, has_data)
+            self._past.add_fit_error(fit_err, has_data)
         self._x = x
         t = self._t
         self._t += 1
@@ -292,7 +304,7 @@ class KinePoseStream:
         sk = self.skeleton
         tl, tg, wl, wg = [torch.cat(list(parts), 1) for parts in zip(*self._data, strict=True)]
         b, n = x.shape[:2]
-        lam = self._weight() * REFERENCE_SPEED / self._motion_scale(x)
+        lam = self._weight() * REFERENCE_SPEED / self._past.motion_scale(x)
         if n == 1 and self._anchor is None:
             lam = torch.zeros_like(lam)
         tw = None
@@ -327,15 +339,9 @@ class KinePoseStream:
         return e / (e + lvl)
 
     def _recent_error(self) -> torch.Tensor:
-        """``(B,)`` lower quartile of ``L_frame`` of the newest frames over the last
-        ``history`` steps (rad; 0 before any): the keypoints' noise level, not raised by a
-        run of frames in another basin."""
-        n = min(self._n_err, self.history)
-        if self._fit_err is None or n == 0:
-            b = 1 if self._batch is None else self._batch
-            return torch.zeros(b, dtype=self.skeleton.lower.dtype,
-                               device=self.skeleton.lower.device)
-        return self._fit_err[:, :n].kthvalue(max(1, n // 4), dim=-1).values
+        """``(B,)`` :meth:`RecentPast.fit_error` (rad)."""
+        return self._past.fit_error(1 if self._batch is None else self._batch,
+                                    self.skeleton.lower)
 
     def _weight(self) -> torch.Tensor:
         """``(B,)`` lambda before the motion scale: ``clean_temporal_weight`` on exact
@@ -344,33 +350,6 @@ class KinePoseStream:
         if lo is None:
             lo = hi
         return lo + (hi - lo) * self._noisiness()
-
-    def _add_fit_error(self, err: torch.Tensor, has_data: torch.Tensor) -> None:
-        """Record the newest frame's fit error ``(B,)`` (rows without data keep theirs)."""
-        if self._fit_err is None:
-            self._fit_err = err.new_zeros(err.shape[0], self.history)
-        i = self._n_err % self.history
-        prev = self._fit_err[:, (i - 1) % self.history] if self._n_err else err
-        self._fit_err[:, i] = torch.where(has_data, err, prev)
-        self._n_err += 1
-
-    def _add_motion(self, directions: torch.Tensor) -> None:
-        """Record the newest frame's target directions ``(B, L, 3)`` for the motion scale."""
-        if self._last_dir is not None and self.history > 1:
-            if self._steps is None:
-                self._steps = directions.new_zeros(directions.shape[0], self.history - 1)
-            step = torch.nan_to_num(angle_between(directions, self._last_dir), nan=0.0)
-            self._steps[:, self._n_steps % (self.history - 1)] = step.mean(-1)
-            self._n_steps += 1
-        self._last_dir = directions
-
-    def _motion_scale(self, like: torch.Tensor, floor: float = 2e-3) -> torch.Tensor:
-        """:func:`~kinepose_torch.ik.objective.motion_scale` of the last ``history`` frames,
-        ``(B,)``: the median of their per-frame steps, floored."""
-        n = min(self._n_steps, self.history - 1)
-        if n == 0 or self._steps is None:
-            return like.new_full(like.shape[:1], floor)
-        return self._steps[:, :n].median(dim=-1).values.clamp_min(floor)
 
     def _result(self, frame: int, pos: int) -> StreamResult:
         sk = self.skeleton

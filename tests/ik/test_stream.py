@@ -24,7 +24,7 @@ def test_lag_shapes_flush_and_accuracy(clip):
     sk, data = clip
     pts, gt = data.keypoints[0], data.gt_global_rotations[0]
     st = kp.KinePoseStream(sk, lag=2)
-    assert st.window == 4
+    assert st.window == 3
     outs = [st.step(pts[t]) for t in range(pts.shape[0])]
     assert outs[0] is None and outs[1] is None
     got = [o for o in outs if o is not None] + st.flush()

@@ -85,10 +85,9 @@ class StreamOptions(OptionsBase):
 
     Attributes:
         lag: Frames of delay ``L >= 0``: a step at frame ``t`` returns frame ``t - L``.
-        window: Frames solved jointly at each step; ``None``: ``lag + 2`` (the frames not yet
-            returned and one returned frame before them, the older past frozen); at least
-            ``lag + 1`` (``lag + 1`` skips the re-start of a newest frame stuck in another
-            basin, which compares it with the window's previous frame).
+        window: Frames solved jointly at each step; ``None``: ``lag + 1`` (the frames not yet
+            returned; the returned past is frozen and enters as the prior of the window's
+            first frame); at least ``lag + 1``.
         temporal_weight: lambda of Eq. 10, motion-scaled as offline, on noisy keypoints.
         clean_temporal_weight: lambda on keypoints that the chain fits exactly; between the
             two by the recent fit error ``e`` (the lower quartile of the newest frames'
@@ -124,7 +123,7 @@ class StreamOptions(OptionsBase):
     root_temporal: str = "relative"
     clean_temporal_weight: float | None = 0.02
     noise_level: float | None = 0.002
-    extrapolate: float = 0.9
+    extrapolate: float = 0.95
 
     _spec: ClassVar[dict[str, tuple]] = {
         "lag": numeric_spec("int", 0),
@@ -149,5 +148,5 @@ class StreamOptions(OptionsBase):
 
     @property
     def resolved_window(self) -> int:
-        """``window``, or ``lag + 2``."""
-        return self.lag + 2 if self.window is None else self.window
+        """``window``, or ``lag + 1``."""
+        return self.lag + 1 if self.window is None else self.window
