@@ -102,6 +102,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--out", default="experiments/results/")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
+    saved = (segments.MARGIN, fidelity.ROBUST_REFERENCE, fitter.sequence_init)
     if args.guard_margin is not None:
         segments.MARGIN = args.guard_margin
     fidelity.ROBUST_REFERENCE = not args.plain_reference
@@ -109,9 +110,12 @@ def main(argv: list[str] | None = None) -> dict:
         fitter.sequence_init = analytic_init
     info = machine_info()
     print(machine_line(info), flush=True)
-    rows = run_rows(args.clips, [int(x) for x in args.frames.split(",")],
-                    [float(x) for x in args.noise.split(",")], args.temporal.split(","),
-                    args.seed, args.chunk, lambda m: print(m, flush=True), args.init)
+    try:
+        rows = run_rows(args.clips, [int(x) for x in args.frames.split(",")],
+                        [float(x) for x in args.noise.split(",")], args.temporal.split(","),
+                        args.seed, args.chunk, lambda m: print(m, flush=True), args.init)
+    finally:  # the knobs are module attributes: restore them for the caller
+        segments.MARGIN, fidelity.ROBUST_REFERENCE, fitter.sequence_init = saved
     table = md_table(["T", "noise (mm)", "temporal", "clips", "E mean (deg)", "E max (deg)",
                       "> 2 deg", "> 5 deg", "local minimum", "silent > 2", "silent > 5",
                       "time (s)"],
