@@ -45,6 +45,7 @@ from ..keypoints.formats import (
     missing_for,
     to_canonical,
 )
+from .bent_limbs import release_bent_limbs
 from .continuity import REPAIR_LM_SCHEDULE, REPAIR_ROUNDS, repair_far_jumps
 from .fast_eval import forward_nograd
 from .fidelity import GuardOutcome, guard_sequence_fit
@@ -248,6 +249,8 @@ class KinePose(nn.Module):
                 params = run(dataclasses.replace(full, init=pre, temporal_weight=lam))
                 if full.temporal_weights is not None:  # adaptive: no isolated far jumps
                     short = REPAIR_LM_SCHEDULE if opts.method == "lm" else {}
+                    full, params = release_bent_limbs(full, params, lambda p: run(
+                        dataclasses.replace(p, temporal_weight=lam), **short))
                     full, params = repair_far_jumps(full, params, lambda p: run(
                         dataclasses.replace(p, temporal_weight=lam), **short), REPAIR_ROUNDS)
                 if T >= 3:
