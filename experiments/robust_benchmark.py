@@ -7,8 +7,14 @@ per temporal weighting (``adaptive``: the default; ``paper``: the uniform term) 
 length and keypoint noise (i.i.d., RMS per coordinate).
 
 Per row: E = MPJAS over the reoriented joints (global orientations) per clip, degrees —
-mean, worst, clips above 2 and 5 deg; clips the fidelity guard re-solved / still reports
-(``FitResult.local_minimum``, stop reason ``local_minimum``); time.
+mean, worst, clips above 2 and 5 deg; clips the fidelity guard reports
+(``FitResult.local_minimum``, stop reason ``local_minimum``) and the clips above 2 / 5 deg it
+does not report ("silent"); time.
+
+To exercise the guard: ``--plain-start`` (the frame-wise analytic start, which got stuck in
+straight limbs' twist), ``--plain-reference`` (the frame fit as the guard's reference, its
+stuck frames not solved again), ``--guard-margin N`` (frames around the deviating stretches;
+a value above the clip length re-solves whole clips, as before the windows).
 Goals: 0 clips above 2 deg and above 5 deg, the default's clean mean <= the uniform term's.
 
 Full run (>= 1,000 clips per length; hours on a loaded 2-core machine):
