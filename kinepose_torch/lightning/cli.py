@@ -10,6 +10,13 @@ as LightningCLI gives them)::
     kinepose-lightning validate --config configs/experiments/refiner.yaml --ckpt_path best.ckpt
     kinepose-lightning fit --print_config          # every option and its default
 
+A config whose ``model`` (and ``data``) name a ``class_path`` runs any LightningModule /
+LightningDataModule (LightningCLI's subclass mode), e.g. the 2D-to-3D lifter::
+
+    kinepose-lightning fit --config configs/experiments/lifter_mpjpe.yaml
+    kinepose-lightning fit --config configs/experiments/lifter_kinepose.yaml \\
+        --model.init_args.layer_every 2 --trainer.max_epochs 3
+
 Every key of a config can be overridden on the command line. An unknown key, a wrong type
 or a missing file stops with an error naming it before any work starts. By default the
 trainer logs to CSV (``<save_dir>/<name>/version_<n>/metrics.csv``) and checkpoints the
@@ -19,6 +26,7 @@ best ``val_mpjas`` (TensorBoard: ``--trainer.logger TensorBoardLogger``).
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningCLI
@@ -27,7 +35,7 @@ from lightning.pytorch.loggers import CSVLogger
 from .data import KeypointDataModule
 from .refiner import RefinerModule
 
-__all__ = ["main", "RefinerCLI"]
+__all__ = ["main", "RefinerCLI", "ModuleCLI", "names_class_path"]
 
 
 class RefinerCLI(LightningCLI):
@@ -40,9 +48,47 @@ class RefinerCLI(LightningCLI):
                              "checkpoint.filename": "refiner-{epoch:02d}-{val_mpjas:.4f}"})
 
 
+class ModuleCLI(LightningCLI):
+    """LightningCLI for any module / data module named by ``class_path`` (checkpoints of the
+    config's ``checkpoint.monitor``, and the last one)."""
+
+    def add_arguments_to_parser(self, parser) -> None:
+        parser.add_lightning_class_args(ModelCheckpoint, "checkpoint")
+        parser.set_defaults({"checkpoint.save_last": True})
+
+
+def names_class_path(args: list[str]) -> bool:
+    """Whether a ``--config`` file among ``args`` gives ``model`` as ``class_path`` (the
+    subclass mode of :class:`ModuleCLI`) rather than the refiner's own keys."""
+    import yaml
+
+    files = [a.split("=", 1)[1] for a in args if a.startswith("--config=")]
+    files += [b for a, b in zip(args, args[1:], strict=False) if a == "--config"]
+    for f in files:
+        p = Path(f)
+        if not p.is_file():
+            continue
+        try:
+            cfg = yaml.safe_load(p.read_text())
+        except yaml.YAMLError:
+            return False  # LightningCLI reports it, naming the file
+        if isinstance(cfg, dict) and isinstance(cfg.get("model"), dict) and \
+                "class_path" in cfg["model"]:
+            return True
+    return False
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of the ``kinepose-lightning`` console script."""
+    argv = list(sys.argv[1:] if args is None else args)
     try:
+        if names_class_path(argv):
+            ModuleCLI(None, None, subclass_mode_model=True, subclass_mode_data=True,
+                      trainer_defaults={"logger": {
+                          "class_path": f"{CSVLogger.__module__}.CSVLogger",
+                          "init_args": {"save_dir": "lightning_logs", "name": "lifter"}}},
+                      save_config_kwargs={"overwrite": True}, args=args)
+            return 0
         RefinerCLI(RefinerModule, KeypointDataModule,
                    trainer_defaults={"logger": {"class_path": f"{CSVLogger.__module__}.CSVLogger",
                                                 "init_args": {"save_dir": "lightning_logs",
