@@ -58,9 +58,9 @@ REAL_CLIP = next((p / "shared" / "data" / "videopose3d_h36m17.npy"
                  Path(__file__).resolve().parents[2] / "shared" / "data" / "videopose3d_h36m17.npy")
 
 #: stage -> (file suffix, function name) of the fit pipeline (cumulative time per call)
-STAGES = {"checks + format mapping": [("ik/fitter.py", "_checked"),
-                                      ("ik/fitter.py", "canonical_keypoints"),
-                                      ("ik/fitter.py", "_finish_points")],
+STAGES = {"checks + format mapping": [("ik/inputs.py", "checked_input"),
+                                      ("ik/inputs.py", "canonical_keypoints"),
+                                      ("ik/inputs.py", "finish_points")],
           "problem build": [("ik/problem.py", "build_problem")],
           "analytic init": [("ik/initialization.py", "analytic_init")],
           "adaptive temporal weights": [("ik/temporal_weights.py", "temporal_angle_weights")],

@@ -29,29 +29,22 @@ import copy
 import dataclasses
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any, NoReturn
 
-import numpy as np
 import torch
 from torch import nn
 
 from ..core.skeleton import Skeleton
-from ..keypoints.formats import (
-    KeypointFormat,
-    as_format,
-    canonical_confidence,
-    canonical_names_for,
-    missing_for,
-    to_canonical,
-)
+from ..keypoints.formats import KeypointFormat
+from .algorithms import guarded_sequence_fit, stitched_patches, warm_started_frames
 from .bent_limbs import release_bent_limbs
 from .continuity import REPAIR_LM_SCHEDULE, REPAIR_ROUNDS, repair_far_jumps
 from .fast_eval import forward_nograd
-from .fidelity import GuardOutcome, guard_sequence_fit
+from .fidelity import GuardOutcome
 from .gaps import fill_gaps, observed_joints, observed_params
 from .initialization import analytic_init
-from .inputs import normalize_points, prepare_confidence, prepare_points
+from .inputs import canonical_keypoints, checked_input, finish_points, reject_outliers
 from .objective import frame_losses, motion_scale, problem_loss
 from .options import MODES, FitOptions, LMOptions, OptionsBase, fit_options, removed_keywords
 from .problem import IKProblem, build_problem
@@ -105,33 +98,16 @@ class KinePose(nn.Module):
         return self._cast[key]
 
     def canonical_keypoints(self, kp: torch.Tensor, conf: torch.Tensor | None, fmt) -> tuple:
-        """Keypoints in a layout whose names the skeleton's targets use.
+        """Keypoints in a layout whose names the skeleton's targets use
+        (:func:`~kinepose_torch.ik.inputs.canonical_keypoints`; ``fmt`` None: the model's
+        ``keypoint_format``)."""
+        return canonical_keypoints(self.skeleton, kp, conf, fmt or self.keypoint_format)
 
-        A format other than the skeleton's own is mapped onto the canonical H36M-17 layout
-        (derived points included) with :func:`~kinepose_torch.keypoints.formats.to_canonical`.
-        """
-        fmt = fmt or self.keypoint_format
-        if isinstance(fmt, (list, tuple)):
-            names = [str(n) for n in fmt]
-        else:
-            fmt = as_format(fmt)
-            names = list(fmt.keypoints)
-        if kp.shape[-2] != len(names):
-            from ..keypoints.layout import formats_with
-
-            like = formats_with(int(kp.shape[-2]))
-            hint = (f"; {kp.shape[-2]} keypoints look like {like[0]!r}: pass "
-                    f"keypoint_format={like[0]!r}" if like else "")
-            raise ValueError(f"points: {kp.shape[-2]} keypoints per frame but the keypoint "
-                             f"format has {len(names)} ({', '.join(names[:4])}, ...){hint}")
-        needed = set(self.skeleton.config.targets.values())
-        if isinstance(fmt, KeypointFormat) and not needed <= set(names):
-            missing_for(self.skeleton, fmt)  # raises, naming what the format lacks
-            layout = canonical_names_for(self.skeleton)  # with the foot points if targeted
-            kp = to_canonical(kp, fmt, layout)
-            conf = None if conf is None else canonical_confidence(conf, fmt, layout)
-            names = list(layout)
-        return kp, conf, names
+    def check_points(self, points, confidence):
+        """Checked keypoints ``(B, T, K, 3)`` and confidence ``(B, T, K)`` in the working
+        dtype (not centred or scaled; differentiable), and the input's leading dims."""
+        kp, dtype, conf, lead = checked_input(points, confidence, self.skeleton.lower.dtype)
+        return kp.to(dtype), None if conf is None else conf.to(dtype), lead
 
     def fit(self, points, *, keypoint_format: str | KeypointFormat | list[str] | None = None,
             confidence=None, options: FitOptions | None = None,
@@ -179,13 +155,13 @@ class KinePose(nn.Module):
     def _fit(self, points, keypoint_format, confidence, opts: FitOptions,
              solver_opts: OptionsBase) -> FitResult:
         t0 = time.perf_counter()
-        kp, dtype, conf, lead = self._checked(points, confidence)
+        kp, dtype, conf, lead = checked_input(points, confidence, self.skeleton.lower.dtype)
         if opts.min_confidence > 0 and conf is not None:
             low = conf < opts.min_confidence
             kp = torch.where(low[..., None], torch.full_like(kp, float("nan")), kp)
         kp, conf, names = self.canonical_keypoints(kp, conf, keypoint_format)
-        kp, outliers = self._reject_outliers(kp, names, opts.outlier_threshold)
-        kp = self._finish_points(kp, dtype, lead)
+        kp, outliers = reject_outliers(self.skeleton, kp, names, opts.outlier_threshold)
+        kp = finish_points(kp, dtype, lead)
         conf = None if conf is None else conf.to(kp.dtype)
         sk = self.skeleton_for(kp.dtype, kp.device)
         targets = sk.target_indices(names)
@@ -220,7 +196,7 @@ class KinePose(nn.Module):
         elif opts.mode == "frame":
             chain = (isinstance(solver_opts, LMOptions) and opts.soft_rom == 0
                      and lm_backend(full, solver_opts) == "numba")
-            params = fill_gaps(sk, self._warm_frames(full, start, run, T, chain), obs_p)
+            params = fill_gaps(sk, warm_started_frames(full, start, run, chain), obs_p)
         else:
             frame_prob = full.as_frames()
             first = (sequence_init(sk, full.target_local, full.weight_local, full.target_global,
@@ -254,12 +230,12 @@ class KinePose(nn.Module):
                     full, params = repair_far_jumps(full, params, lambda p: run(
                         dataclasses.replace(p, temporal_weight=lam), **short), REPAIR_ROUNDS)
                 if T >= 3:
-                    guard = self._guard(full, plain, lam, lam_plain, params, pre if
-                                        opts.resolved_preoptimize else frame_fit,
-                                        lambda p: solve(p, solver_opts))
+                    guard = guarded_sequence_fit(full, plain, lam, lam_plain, params, pre if
+                                                 opts.resolved_preoptimize else frame_fit,
+                                                 lambda p: solve(p, solver_opts))
                     params = guard.params
             else:
-                params = self._patches(full, pre, lam, opts.patch_size, run, T)
+                params = stitched_patches(full, pre, lam, opts.patch_size, run)
 
         with torch.no_grad():
             out = forward_nograd(sk, params)
@@ -286,114 +262,3 @@ class KinePose(nn.Module):
             solves=solves, observed=observed, keypoints=kp, keypoint_names=names,
             outliers=outliers, local_minimum=None if guard is None else guard.local_minimum,
             frame_fit_excess=None if guard is None else guard.excess)
-
-    # ------------------------------------------------------------------ algorithms
-    @staticmethod
-    def _guard(full: IKProblem, plain: IKProblem, lam: torch.Tensor, lam_plain: torch.Tensor,
-               params: torch.Tensor, frame_fit: Any, solve: Callable) -> GuardOutcome:
-        """The fidelity guard (:mod:`.fidelity`) of a sequence fit: deviating sequences are
-        solved again from the frame fit with the paper's uniform term, then with the fit's
-        own term from there (adaptive); with the uniform term, from the frame fit."""
-        own = dataclasses.replace(full, temporal_weight=lam)
-        restarts: list[tuple[IKProblem, str | None]] = [(own, "frame")]
-        if full.temporal_weights is not None:
-            restarts = [(dataclasses.replace(plain, temporal_weight=lam_plain), "frame"),
-                        (own, None)]
-        return guard_sequence_fit(own, params, frame_fit, restarts, solve)
-
-    def _warm_frames(self, full: IKProblem, start: Callable, run: Callable, T: int,
-                     chain: bool = False) -> torch.Tensor:
-        """Paper 1b: frames in order, each from its predecessor's solution (batched over B);
-        ``chain``: in one call of the fused LM (``warm_chain``), the same answer."""
-        no_temporal = torch.zeros_like(full.temporal_weight)
-        if chain:
-            prob = full.as_frames()
-            init = prob.init.reshape(full.batch, T, -1).clone()
-            first = dataclasses.replace(full.window(0, 1), temporal_weight=no_temporal)
-            init[:, 0] = start(first)[:, 0]
-            prob = dataclasses.replace(prob, init=init.reshape(prob.init.shape))
-            return run(prob, split=T, warm_chain=T).reshape(full.batch, T, -1)
-        sols: list[torch.Tensor] = []
-        for t in range(T):
-            prob = dataclasses.replace(full.window(t, t + 1), temporal_weight=no_temporal)
-            init = start(prob) if t == 0 else sols[-1].unsqueeze(1)
-            sols.append(run(dataclasses.replace(prob, init=init))[:, 0])
-        return torch.stack(sols, dim=1)
-
-    def _patches(self, full: IKProblem, pre: torch.Tensor, lam: torch.Tensor, m: int,
-                 run: Callable, T: int) -> torch.Tensor:
-        """Paper 2: patches of ``m`` frames, each stitched to the previous patch's last frame."""
-        sols: list[torch.Tensor] = []
-        stitched = torch.ones(full.batch, dtype=torch.bool, device=pre.device)
-        for s in range(0, T, m):
-            prob = dataclasses.replace(full.window(s, min(s + m, T)), init=pre[:, s:s + m],
-                                       temporal_weight=lam)
-            if sols:
-                prob = dataclasses.replace(prob, previous=sols[-1][:, -1],
-                                           previous_mask=stitched)
-            sols.append(run(prob))
-        return torch.cat(sols, dim=1)
-
-    # ------------------------------------------------------------------ input checks
-    def _reject_outliers(self, kp: torch.Tensor, names: list[str], threshold: float
-                         ) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """Keypoints ``(B, T, K, 3)`` with the outliers of
-        :func:`~kinepose_torch.keypoints.outliers.detect_outliers` set missing, and their
-        ``(B, T, K)`` mask (``None`` when ``threshold`` is 0)."""
-        if threshold <= 0:
-            return kp, None
-        from ..keypoints.outliers import OutlierOptions, detect_outliers
-
-        opts = OutlierOptions(threshold=threshold)
-        if kp.shape[1] < opts.min_frames:  # no window can judge: nothing to test
-            return kp, torch.zeros(kp.shape[:-1], dtype=torch.bool, device=kp.device)
-
-        sk = self.skeleton
-        try:
-            pairs = sk.target_indices(names).to(kp.device)[sk.local_pairs.to(kp.device)]
-        except ValueError:
-            pairs = None  # canonical_keypoints checked the layout; a loss vector without a
-            # target is reported by the fit itself
-        with torch.no_grad():
-            mask = detect_outliers(kp, pairs, opts)
-        if bool(mask.any()):
-            kp = torch.where(mask[..., None], torch.full_like(kp, float("nan")), kp)
-        return kp, mask
-
-    def _checked(self, points, confidence):
-        """Keypoints ``(B, T, K, 3)`` float64 (checked:
-        :func:`~kinepose_torch.ik.inputs.prepare_points`), the working dtype, confidence
-        ``(B, T, K)`` or None, and the leading dims of the input (``()`` for ``(T, K, 3)``)."""
-        shape: tuple[int, ...] = tuple(getattr(points, "shape", ()))
-        if len(shape) >= 3 and shape[-1] == 4:  # (..., T, K, 4): the 4th column is confidence
-            if confidence is not None:
-                raise ValueError("confidence: given twice (points has a 4th column and "
-                                 "confidence= was passed); pass one of them")
-            col = points[..., 3]
-            confidence = (np.nan_to_num(col, nan=0.0) if isinstance(col, np.ndarray)
-                          else torch.nan_to_num(col, nan=0.0))
-            points = points[..., :3]
-        kp, dtype, lead = prepare_points(points, self.skeleton.lower.dtype)
-        conf = None if confidence is None else prepare_confidence(confidence, kp, lead)
-        return kp, dtype, conf, lead
-
-    def check_points(self, points, confidence):
-        """Checked keypoints ``(B, T, K, 3)`` and confidence ``(B, T, K)`` in the working
-        dtype (not centred or scaled; differentiable), and the input's leading dims."""
-        kp, dtype, conf, lead = self._checked(points, confidence)
-        return kp.to(dtype), None if conf is None else conf.to(dtype), lead
-
-    @staticmethod
-    def _finish_points(kp: torch.Tensor, dtype: torch.dtype, lead: tuple) -> torch.Tensor:
-        """Centred, scaled, cast (:func:`~kinepose_torch.ik.inputs.normalize_points`);
-        ``ValueError`` naming a frame with nothing to fit."""
-        kp = normalize_points(kp, dtype)
-        empty = ~torch.isfinite(kp).all(-1).flatten(1).any(-1)  # empty frames are bridged
-        if bool(empty.any()):
-            b = int(empty.nonzero()[0, 0])
-            where = "the sequence" if not lead else "sequence " + ", ".join(
-                str(int(i)) for i in np.unravel_index(b, lead))
-            raise ValueError(f"points: {where} has no finite keypoint in any frame (or all "
-                             "its keypoints coincide)")
-        return kp
-

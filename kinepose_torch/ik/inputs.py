@@ -25,9 +25,19 @@ import numpy as np
 import torch
 
 from ..core.errors import InputError
+from ..core.skeleton import Skeleton
+from ..keypoints.formats import (
+    KeypointFormat,
+    as_format,
+    canonical_confidence,
+    canonical_names_for,
+    missing_for,
+    to_canonical,
+)
 from .fast_eval import numba_applies
 
-__all__ = ["prepare_points", "normalize_points", "prepare_confidence"]
+__all__ = ["prepare_points", "normalize_points", "prepare_confidence", "checked_input",
+           "canonical_keypoints", "reject_outliers", "finish_points"]
 
 _COINCIDENT = 1e-12  # relative spread below which a frame's keypoints count as one point
 _FAR = 16.0  # a centre this many spreads from the origin is subtracted
@@ -169,3 +179,98 @@ def prepare_confidence(confidence, points: torch.Tensor, lead: tuple[int, ...]
     if not bool(((c > 0) & observed).any()):
         raise InputError("confidence: zero (or NaN) for every observed keypoint; nothing to fit")
     return c.to(points.dtype)
+
+
+def checked_input(points, confidence, default_dtype: torch.dtype
+                  ) -> tuple[torch.Tensor, torch.dtype, torch.Tensor | None, tuple[int, ...]]:
+    """What :meth:`KinePose.fit` was given, checked: keypoints ``(B, T, K, 3)`` float64
+    (:func:`prepare_points`), the working dtype, confidence ``(B, T, K)`` or None, and the
+    input's leading dims (``()`` for ``(T, K, 3)``). ``points (..., T, K, 4)``: the 4th
+    column is the confidence (NaN: 0)."""
+    shape: tuple[int, ...] = tuple(getattr(points, "shape", ()))
+    if len(shape) >= 3 and shape[-1] == 4:  # (..., T, K, 4): the 4th column is confidence
+        if confidence is not None:
+            raise InputError("confidence: given twice (points has a 4th column and "
+                             "confidence= was passed); pass one of them")
+        col = points[..., 3]
+        confidence = (np.nan_to_num(col, nan=0.0) if isinstance(col, np.ndarray)
+                      else torch.nan_to_num(col, nan=0.0))
+        points = points[..., :3]
+    kp, dtype, lead = prepare_points(points, default_dtype)
+    conf = None if confidence is None else prepare_confidence(confidence, kp, lead)
+    return kp, dtype, conf, lead
+
+
+def canonical_keypoints(skeleton: Skeleton, kp: torch.Tensor, conf: torch.Tensor | None,
+                        fmt: str | KeypointFormat | list[str] | tuple[str, ...]
+                        ) -> tuple[torch.Tensor, torch.Tensor | None, list[str]]:
+    """Keypoints ``(..., K, 3)`` (and confidence) in a layout whose names the skeleton's
+    targets use, with those names.
+
+    A format other than the skeleton's own is mapped onto the canonical H36M-17 layout
+    (derived points included) with :func:`~kinepose_torch.keypoints.formats.to_canonical`;
+    a list of names is taken as it is.
+
+    Raises:
+        InputError: ``K`` not the format's count (naming a format that has ``K``).
+        FormatError: a format that lacks what the skeleton's targets need.
+    """
+    if isinstance(fmt, (list, tuple)):
+        names = [str(n) for n in fmt]
+    else:
+        fmt = as_format(fmt)
+        names = list(fmt.keypoints)
+    if kp.shape[-2] != len(names):
+        from ..keypoints.layout import formats_with
+
+        like = formats_with(int(kp.shape[-2]))
+        hint = (f"; {kp.shape[-2]} keypoints look like {like[0]!r}: pass "
+                f"keypoint_format={like[0]!r}" if like else "")
+        raise InputError(f"points: {kp.shape[-2]} keypoints per frame but the keypoint "
+                         f"format has {len(names)} ({', '.join(names[:4])}, ...){hint}")
+    needed = set(skeleton.config.targets.values())
+    if isinstance(fmt, KeypointFormat) and not needed <= set(names):
+        missing_for(skeleton, fmt)  # raises, naming what the format lacks
+        layout = canonical_names_for(skeleton)  # with the foot points if targeted
+        kp = to_canonical(kp, fmt, layout)
+        conf = None if conf is None else canonical_confidence(conf, fmt, layout)
+        names = list(layout)
+    return kp, conf, names
+
+
+def reject_outliers(skeleton: Skeleton, kp: torch.Tensor, names: list[str], threshold: float
+                    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Keypoints ``(B, T, K, 3)`` with the outliers of
+    :func:`~kinepose_torch.keypoints.outliers.detect_outliers` set missing, and their
+    ``(B, T, K)`` mask (``None`` when ``threshold`` is 0)."""
+    if threshold <= 0:
+        return kp, None
+    from ..keypoints.outliers import OutlierOptions, detect_outliers
+
+    opts = OutlierOptions(threshold=threshold)
+    if kp.shape[1] < opts.min_frames:  # no window can judge: nothing to test
+        return kp, torch.zeros(kp.shape[:-1], dtype=torch.bool, device=kp.device)
+    try:
+        pairs = skeleton.target_indices(names).to(kp.device)[skeleton.local_pairs.to(kp.device)]
+    except ValueError:
+        pairs = None  # canonical_keypoints checked the layout; a loss vector without a
+        # target is reported by the fit itself
+    with torch.no_grad():
+        mask = detect_outliers(kp, pairs, opts)
+    if bool(mask.any()):
+        kp = torch.where(mask[..., None], torch.full_like(kp, float("nan")), kp)
+    return kp, mask
+
+
+def finish_points(kp: torch.Tensor, dtype: torch.dtype, lead: tuple[int, ...]) -> torch.Tensor:
+    """Centred, scaled, cast (:func:`normalize_points`); ``InputError`` naming a sequence
+    with nothing to fit (single empty frames are bridged)."""
+    kp = normalize_points(kp, dtype)
+    empty = ~torch.isfinite(kp).all(-1).flatten(1).any(-1)
+    if bool(empty.any()):
+        b = int(empty.nonzero()[0, 0])
+        where = "the sequence" if not lead else "sequence " + ", ".join(
+            str(int(i)) for i in np.unravel_index(b, lead))
+        raise InputError(f"points: {where} has no finite keypoint in any frame (or all "
+                         "its keypoints coincide)")
+    return kp
