@@ -22,8 +22,9 @@ The past carries what the keypoints do not determine, a straight limb's twist:
   noisy ones; the extrapolation fades with the noise in the same way;
 * a newest frame that fits worse than the recent floor of the fit error (a limb bending
   out of a straight phase with the twist of another basin) is compared with the analytic
-  start, both polished as frame fits (on clean-fitting keypoints), and restarted from there
-  without its temporal link where that basin fits clearly better.
+  start, both polished as frame fits (on clean-fitting keypoints); where that basin fits
+  clearly better, the window (the frames not yet returned) restarts from it, cut from the
+  frozen past.
 
 ``temporal_weight`` is scaled as in :meth:`~kinepose_torch.ik.fitter.KinePose.fit`, by the
 motion scale of the recent past (:func:`~kinepose_torch.ik.objective.motion_scale` over the
@@ -261,8 +262,8 @@ class KinePoseStream:
         x = self._solve(self._x)
         if self._x.shape[1] > 1 or self._anchor is not None:
             # the past in another basin (a straight limb's twist, now bent: the warm-started
-            # answer fits clearly worse than the analytic start): restart the newest frame
-            # from the (polished) analytic start without its temporal link
+            # answer fits clearly worse than the analytic start): restart the window from
+            # the (polished) analytic start of the newest frame
             prob = dataclasses.replace(prob, init=x[:, -1:])
             fl_new = frame_losses(prob, prob.init)[:, 0]
             # a fit error above its recent floor (real data: the noise level, not 0) is
@@ -284,11 +285,10 @@ class KinePoseStream:
                 switch = (fl[:, 0] > fl[:, 1] + self.switch) & has_data
                 fit_err = torch.minimum(fl[:, 0], fl[:, 1])
             if bool(switch.any()):
-                self._x = x.clone()
-                self._x[:, -1] = torch.where(switch[:, None], new, x[:, -1])
-                if self._x.shape[1] > 1:
-                    self._link[:, -1] &= ~switch
-                elif self._anchor_link is not None:
+                # the whole window (the frames not yet returned) restarts in the new basin,
+                # still linked inside, cut from the frozen past in the other one
+                self._x = torch.where(switch[:, None, None], new[:, None], x)
+                if self._anchor_link is not None:
                     self._anchor_link = self._anchor_link & ~switch
                 x = self._solve(self._x)
             self._past.add_fit_error(fit_err, has_data)
