@@ -273,24 +273,27 @@ class KinePoseStream:
             if bool(suspect.any()):  # only then the (costlier) analytic start
                 new = analytic()
                 prob = dataclasses.replace(prob, init=torch.stack([x[:, -1], new], 1))
-                if bool((self._noisiness() < 0.5).all()):
-                    # both as frame fits: compare basins, not the temporal term's pull
-                    # (which a noisy frame always fits worse); on clean-fitting keypoints
-                    polished = solve_lm(_expand(prob, 2), self.solver_options)
-                    self._tally = tally_solves((polished,), b, polished.params.device,
-                                               start=self._tally)
-                    prob = dataclasses.replace(prob, init=polished.params)
-                    new = prob.init[:, 1]
+                rows = torch.nonzero(suspect & (self._noisiness() < 0.5)).flatten()
+                if rows.numel():
+                    # those rows' two starts as frame fits, on clean-fitting keypoints:
+                    # compare basins, not the temporal term's pull (which a noisy frame
+                    # always fits worse)
+                    polished = solve_lm(_expand(prob, 2, rows), self.solver_options)
+                    self._count(polished, rows, b)
+                    init = prob.init.clone()
+                    init[rows] = polished.params
+                    prob = dataclasses.replace(prob, init=init)
+                    new = init[:, 1]
                 fl = frame_losses(_expand(prob, 2), prob.init)
-                switch = (fl[:, 0] > fl[:, 1] + self.switch) & has_data
-                fit_err = torch.minimum(fl[:, 0], fl[:, 1])
+                switch = (fl[:, 0] > fl[:, 1] + self.switch) & suspect
+                fit_err = torch.where(suspect, torch.minimum(fl[:, 0], fl[:, 1]), fl_new)
             if bool(switch.any()):
                 # the whole window (the frames not yet returned) restarts in the new basin,
                 # still linked inside, cut from the frozen past in the other one
                 self._x = torch.where(switch[:, None, None], new[:, None], x)
                 if self._anchor_link is not None:
                     self._anchor_link = self._anchor_link & ~switch
-                x = self._solve(self._x)
+                x = self._solve(self._x, torch.nonzero(switch).flatten())
             self._past.add_fit_error(fit_err, has_data)
         self._x = x
         t = self._t
@@ -299,8 +302,9 @@ class KinePoseStream:
             return None
         return self._result(t - self.lag, self._x.shape[1] - 1 - self.lag)
 
-    def _solve(self, x: torch.Tensor) -> torch.Tensor:
-        """Solve the window from ``x (B, n, P)``; the window's answer ``(B, n, P)``."""
+    def _solve(self, x: torch.Tensor, rows: torch.Tensor | None = None) -> torch.Tensor:
+        """Solve the window from ``x (B, n, P)``; the window's answer ``(B, n, P)`` (only the
+        batch rows ``rows`` solved, if given; the others keep ``x``)."""
         sk = self.skeleton
         tl, tg, wl, wg = [torch.cat(list(parts), 1) for parts in zip(*self._data, strict=True)]
         b, n = x.shape[:2]
@@ -310,14 +314,36 @@ class KinePoseStream:
         tw = None
         if n > 1 and not bool(self._link.all()):
             tw = self._link.to(tl.dtype)[..., None].expand(b, n - 1, sk.num_joints)
+        prior, mask = self._prior(), self._anchor_link
+
+        def sub(t):
+            return t if rows is None or t is None else t[rows]
+
         prob = IKProblem(skeleton=sk, local_pairs=sk.local_pairs, global_pairs=sk.global_pairs,
-                         target_local=tl, target_global=tg, weight_local=wl, weight_global=wg,
-                         init=x, temporal_weight=lam, previous=self._prior(),
-                         previous_mask=self._anchor_link, temporal_weights=tw,
-                         root_temporal=self.root_temporal)
+                         target_local=sub(tl), target_global=sub(tg), weight_local=sub(wl),
+                         weight_global=sub(wg), init=sub(x), temporal_weight=sub(lam),
+                         previous=sub(prior), previous_mask=sub(mask),
+                         temporal_weights=sub(tw), root_temporal=self.root_temporal)
         out = solve_lm(prob, self.solver_options)
-        self._tally = tally_solves((out,), b, out.params.device, start=self._tally)
-        return out.params
+        if rows is None:
+            self._tally = tally_solves((out,), b, out.params.device, start=self._tally)
+            return out.params
+        self._count(out, rows, b)
+        res = x.clone()
+        res[rows] = out.params
+        return res
+
+    def _count(self, solved, rows: torch.Tensor, batch: int) -> None:
+        """Add a solve of the batch rows ``rows`` to the run's tally (the other rows' is
+        untouched: a stream's answer and tally do not depend on its batch-mates)."""
+        dev = solved.params.device
+        it, conv, code = self._tally or tally_solves((), batch, dev)
+        sub = tally_solves((solved,), rows.numel(), dev)
+        it, conv, code = it.clone(), conv.clone(), code.clone()
+        it[rows] += sub[0]
+        conv[rows] &= sub[1]
+        code[rows] = torch.maximum(code[rows], sub[2])
+        self._tally = (it, conv, code)
 
     def _prior(self) -> torch.Tensor | None:
         """The frozen past's prior for the window's first frame ``(B, P)``: the anchor, moved
@@ -372,12 +398,15 @@ class KinePoseStream:
                             positions=one(out.positions), frame_loss=one(fl))
 
 
-def _expand(p: IKProblem, n: int) -> IKProblem:
-    """A one-frame problem's targets repeated over ``n`` candidate frames."""
+def _expand(p: IKProblem, n: int, rows: torch.Tensor | None = None) -> IKProblem:
+    """A one-frame problem's targets repeated over ``n`` candidate frames (of the batch rows
+    ``rows`` only, if given)."""
     def r(x: torch.Tensor) -> torch.Tensor:
+        x = x if rows is None else x[rows]
         return x.expand((x.shape[0], n) + x.shape[2:])
 
+    init = p.init if rows is None else p.init[rows]
     return IKProblem(skeleton=p.skeleton, local_pairs=p.local_pairs, global_pairs=p.global_pairs,
                      target_local=r(p.target_local), target_global=r(p.target_global),
                      weight_local=r(p.weight_local), weight_global=r(p.weight_global),
-                     init=r(p.init), temporal_weight=p.temporal_weight)
+                     init=init, temporal_weight=init.new_zeros(init.shape[0]))

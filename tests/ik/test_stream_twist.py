@@ -29,10 +29,11 @@ def _smoothstep(x: torch.Tensor) -> torch.Tensor:
     return x * x * (3.0 - 2.0 * x)
 
 
-def arm_clip(sk, twist_rate_deg: float, straight_first: bool):
+def arm_clip(sk, twist_rate_deg: float, straight_first: bool, twist0: float = -0.9):
     """A pose with bent legs and left arm; the right elbow bent 1.2 rad, then straightened
     over frames 10-14 (or the reverse), the right shoulder's twist (``ShoulderR.y``, the
-    axis of the straight arm) turning at ``twist_rate_deg`` per frame. Keypoints (17, 3),
+    axis of the straight arm) from ``twist0`` (rad) turning at ``twist_rate_deg`` per frame.
+    Keypoints (17, 3),
     ground-truth global rotations and the straight-elbow mask ``(T,)``."""
     t = torch.arange(FRAMES, dtype=torch.float64)
     p = sk.rest_params((FRAMES,), torch.float64).clone()
@@ -41,7 +42,7 @@ def arm_clip(sk, twist_rate_deg: float, straight_first: bool):
     for name, value in (("KneeR.y", 0.6), ("KneeL.y", 0.4), ("ElbowL.z", -1.0),
                         ("ShoulderL.x", -0.4), ("ShoulderR.x", -0.5), ("ShoulderR.z", 0.2)):
         p[:, names.index(name)] = value
-    p[:, names.index("ShoulderR.y")] = -0.9 + math.radians(twist_rate_deg) * t
+    p[:, names.index("ShoulderR.y")] = twist0 + math.radians(twist_rate_deg) * t
     ramp = _smoothstep((t - 10) / 4)
     p[:, names.index("ElbowR.z")] = 1.2 * (ramp if straight_first else 1 - ramp)
     out = sk(p)
@@ -70,14 +71,30 @@ def test_lag0_carries_a_straight_arms_twist(sk, rate, mean_tol, max_tol):
     assert float(e[straight].max()) < max_tol
 
 
-def test_lag0_finds_the_twist_when_a_straight_arm_bends(sk):
-    # straight at first: the twist is not in the data and the stream keeps its start; once
-    # the elbow has bent the polished analytic re-start takes the right basin
-    pts, gt, straight = arm_clip(sk, 0.0, straight_first=True)
+@pytest.mark.parametrize("twist0, restarted", [(-0.9, False), (-1.8, True)])
+def test_lag0_finds_the_twist_when_a_straight_arm_bends(sk, twist0, restarted, monkeypatch):
+    # straight at first: the twist is not in the data and the stream keeps its start (53 or
+    # 103 deg off here); once the elbow bends, the window solve finds the right basin
+    # itself (53 deg) or the polished analytic re-start takes it (103 deg)
+    import kinepose_torch.ik.stream as stream_module
+
+    shapes = []
+    solve = stream_module.solve_lm
+
+    def spy(problem, options):
+        shapes.append(tuple(problem.init.shape))
+        return solve(problem, options)
+
+    monkeypatch.setattr(stream_module, "solve_lm", spy)
+    pts, gt, straight = arm_clip(sk, 0.0, straight_first=True, twist0=twist0)
     res = kp.KinePoseStream(sk).run(pts)
     e = shoulder_error_deg(sk, res, gt)
-    # measured: 0.04 deg from frame 13 on (the former settings: 0.78 at frame 13)
-    assert float(e[13:].max()) < 0.1
+    assert float(e[:10].min()) > 45.0
+    # measured: 0.04 deg from frame 13 on (the former settings: 0.78 at frame 13); after a
+    # re-start 0.000 from frame 11 on
+    assert float(e[11 if restarted else 13:].max()) < (0.01 if restarted else 0.1)
+    polished = [s for s in shapes if s[1] == 2]  # the two starts of the newest frame
+    assert len(polished) == (1 if restarted else 0)
     assert torch.isfinite(res.frame_loss).all()
 
 
@@ -104,3 +121,15 @@ def test_bad_options():
         StreamOptions(noise_level=0.0)
     with pytest.raises(ValueError, match="clean_temporal_weight"):
         StreamOptions(clean_temporal_weight=-1.0)
+
+
+def test_batch_mates_do_not_change_a_stream(sk):
+    # a clean stream (its straight arm bending: a polished re-start) beside a noisy one
+    # (lambda near temporal_weight, no polish): each as if alone
+    clean, _, _ = arm_clip(sk, 0.0, straight_first=True, twist0=-1.8)
+    noisy = clean + keypoint_noise(clean, 0.02, "iid", torch.Generator().manual_seed(1))
+    both = kp.KinePoseStream(sk).run(torch.stack([clean, noisy]))
+    for b, pts in enumerate((clean, noisy)):
+        one = kp.KinePoseStream(sk).run(pts)
+        torch.testing.assert_close(both.params[b], one.params, rtol=0, atol=1e-7)
+        assert int(both.iterations[b]) == int(one.iterations)
