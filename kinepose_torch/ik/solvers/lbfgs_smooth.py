@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import torch
-from torch.func import jvp
+from torch.func import jvp, vmap
 
 from ..objective.least_squares import Residuals
 
@@ -46,20 +46,19 @@ class BlockPreconditioner:
 
         blocks = u.new_zeros(k, frames, params, params)
         frame_ix = torch.arange(frames, device=u.device)
+        def columns(v: torch.Tensor) -> tuple[torch.Tensor, ...]:
+            return jvp(tensors, (u,), (v,))[1]
+
         for c in range(min(3, frames)):
             colour = frame_ix % 3 == c
-            cols_f, cols_t = [], []
-            for p in range(params):
-                v = u.new_zeros(k, frames, params)
-                v[:, colour, p] = 1.0
-                cols = jvp(tensors, (u,), (v.reshape(k, -1),))[1]
-                cols_f.append(cols[0])
-                if temporal is not None:
-                    cols_t.append(cols[1])
-            jac = torch.stack(cols_f, -1)[:, colour]  # (k, Mc, R, P)
+            tangents = u.new_zeros(params, k, frames, params)
+            tangents[torch.arange(params), :, colour.nonzero()[:, None], torch.arange(params)] = 1.0
+            # the P tangents of this colour in one vectorised forward pass (vmap of jvp)
+            cols = vmap(columns)(tangents.reshape(params, k, -1))
+            jac = cols[0].movedim(0, -1)[:, colour]  # (k, Mc, R, P)
             blocks[:, colour] += jac.mT @ jac
-            if cols_t:
-                jac = torch.stack(cols_t, -1)  # (k, M', Rt, P)
+            if temporal is not None:
+                jac = cols[1].movedim(0, -1)  # (k, M', Rt, P)
                 centre = torch.arange(jac.shape[1], device=u.device) + offset
                 step = (c - centre) % 3
                 owner = centre + torch.where(step == 2, -1, step)  # the colour-c frame

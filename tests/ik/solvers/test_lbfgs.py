@@ -198,7 +198,8 @@ def test_preconditioner_blocks_are_gauss_newton_blocks(sk):
             f, t, _ = one.residuals(x[None])
             return torch.cat([f.flatten(), t.flatten()])
 
-        jac = torch.autograd.functional.jacobian(flat, u[b])  # (R, n)
+        jac = torch.autograd.functional.jacobian(flat, u[b], strategy="forward-mode",
+                                                 vectorize=True)  # (R, n): n JVPs, R > n
         gn = 2 * jac.T @ jac
         blocks = pre.chol[b] @ pre.chol[b].mT
         for f in range(5):
