@@ -18,9 +18,10 @@ thread. Rows:
 Per row: E = MPJAS over the reoriented joints (global orientations), degrees, mean over the
 clips, the worst clip, and E over the frames in which some elbow or knee is straight
 (``E straight``: where a limb's twist is not given by the keypoints); for the stream rows
-the per-step latency (median, p95, max over all steps of all clips, ms) and the ratio of E
-to the offline default's. Goals: lag 0 within 3x the offline fit, lag 5 within 1.5x, p95
-<= 5 ms per frame.
+the per-step latency (median, p95, max over all steps of all clips, ms; wall clock, and
+the CPU time of the stepping thread, which a loaded machine inflates less: one torch
+thread, single-threaded kernels) and the ratio of E to the offline default's. Goals: lag 0
+within 3x the offline fit, lag 5 within 1.5x, p95 <= 5 ms per frame.
 
     python experiments/stream_benchmark.py [--clips 6] [--frames 300] [--lags 0,2,5]
 """
@@ -71,15 +72,16 @@ def warmed_up(straight: torch.Tensor) -> torch.Tensor:
 
 
 def stream_clip(sk, pts: torch.Tensor, options: StreamOptions) -> tuple[torch.Tensor, list]:
-    """Step one clip ``(T, 17, 3)`` through a fresh stream; its rotations and step times."""
+    """Step one clip ``(T, 17, 3)`` through a fresh stream; its rotations and the (wall, CPU
+    of this thread) seconds of each step."""
     st = KinePoseStream(sk, options)
     st.step(pts[0])  # warm-up (first-call costs), then a fresh start
     st.reset()
     outs, times = [], []
     for t in range(pts.shape[0]):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         o = st.step(pts[t])
-        times.append(time.perf_counter() - t0)
+        times.append((time.perf_counter() - t0, time.thread_time() - c0))
         if o is not None:
             outs.append(o)
     outs += st.flush()
@@ -97,7 +99,8 @@ def _line(r: dict) -> str:
     s = (f"{r['row']:18s} E {r['E_mean']:.3f} deg (max {r['E_max']:.2f}, straight "
          f"{r['E_straight']:.3f}, after warm-up {r['E_warm']:.3f})")
     if "median_ms" in r:
-        s += f" median {r['median_ms']:.2f} ms p95 {r['p95_ms']:.2f} ms"
+        s += (f" median {r['median_ms']:.2f} ms p95 {r['p95_ms']:.2f} ms (CPU "
+              f"{r['cpu_median_ms']:.2f} / {r['cpu_p95_ms']:.2f})")
     if "ratio" in r:
         s += f" ratio {r['ratio']:.2f} ({r['ratio_warm']:.2f} after warm-up)"
     return s
@@ -135,10 +138,11 @@ def run_rows(clips: int, frames: int, lags: list[int], seed: int, streams: dict,
             glob[name].append(g)
             times[name] += ts
     for name, lag, opts in runs:
-        ms = 1e3 * np.asarray(times[name])
+        ms, cpu = (1e3 * np.asarray(times[name])).T
         row = {"row": name, "lag": lag, **_summary(_errors(torch.stack(glob[name]), data, sk64)),
                "median_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)),
-               "max_ms": float(ms.max()), "options": repr(opts)}
+               "max_ms": float(ms.max()), "cpu_median_ms": float(np.median(cpu)),
+               "cpu_p95_ms": float(np.percentile(cpu, 95)), "options": repr(opts)}
         if ref is not None:
             row["ratio"] = row["E_mean"] / ref["E_mean"]
             row["ratio_warm"] = row["E_warm"] / ref["E_warm"]
@@ -172,9 +176,9 @@ def main(argv: list[str] | None = None) -> dict:
     rows = run_rows(args.clips, args.frames, lags, args.seed, streams, print,
                     noise_mm=args.noise)
     cols = ["row", "E_mean", "E_max", "E_straight", "E_warm", "ratio", "ratio_warm",
-            "median_ms", "p95_ms"]
+            "median_ms", "p95_ms", "cpu_median_ms", "cpu_p95_ms"]
     fmt = {"E_mean": 3, "E_max": 2, "E_straight": 3, "E_warm": 3, "ratio": 2, "ratio_warm": 2,
-           "median_ms": 2, "p95_ms": 2}
+           "median_ms": 2, "p95_ms": 2, "cpu_median_ms": 2, "cpu_p95_ms": 2}
     print(md_table(cols, [[r["row"]] + [f"{r[k]:.{fmt[k]}f}" if k in r else "" for k in cols[1:]]
                           for r in rows]))
     out = {"machine": info, "args": vars(args), "rows": rows}
