@@ -15,14 +15,23 @@ after in one run)::
 
     python experiments/rom_bounds.py [--chains kinepose19_adult old_adult.yaml] \
         [--cmu-frames 600] [--data ../shared/data] [--out experiments/results]
+        [--shoulders-at-data]
+
+``--shoulders-at-data`` (a diagnosis, not a fitting option): after scaling, each shoulder's
+rest position is moved to the data's median shoulder keypoint in the upper trunk's frame
+(origin the ``Spine`` keypoint, up towards ``Thorax``, lateral along the shoulder line; its
+forward offset dropped), the clavicle base raised to the same height and the arm moved
+with it: how much of the binding is the chain's shoulder geometry rather than the ROMs.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
+import numpy as np
 import torch
 
 import kinepose_torch as kp
@@ -40,6 +49,35 @@ def shared_data() -> Path:
         if (up / "shared" / "data").is_dir():
             return up / "shared" / "data"
     return real_data.DATA
+
+
+def shoulders_at_data(sk: kp.Skeleton, pts: np.ndarray, fmt) -> kp.Skeleton:
+    """The chain with its shoulders' rest positions at the data's (module doc)."""
+    from kinepose_torch.keypoints.formats import CANONICAL_NAMES, to_canonical
+
+    c = np.asarray(to_canonical(pts, fmt), dtype=float)
+    n = {k: i for i, k in enumerate(CANONICAL_NAMES)}
+    sp, th, ls, rs = (c[:, n[k]] for k in ("Spine", "Thorax", "LShoulder", "RShoulder"))
+    up = th - sp
+    up /= np.linalg.norm(up, axis=-1, keepdims=True)
+    lat = ls - rs
+    lat -= (lat * up).sum(-1, keepdims=True) * up
+    lat /= np.linalg.norm(lat, axis=-1, keepdims=True)
+    want = {s: np.array([0.0, np.nanmedian(((q - sp) * lat).sum(-1)),
+                         np.nanmedian(((q - sp) * up).sum(-1))]) for s, q in (("L", ls),
+                                                                              ("R", rs))}
+    pos = {j.name: np.array(j.position) for j in sk.config.joints}
+    joints = []
+    for j in sk.config.joints:
+        side = j.name[-1]
+        new = pos[j.name]
+        if j.name in (f"Clavicle{side}",) and side in want:
+            new = new.copy()
+            new[2] = pos["SpineUp"][2] + want[side][2]
+        elif side in want and j.name[:-1] in ("Shoulder", "Elbow", "Wrist"):
+            new = new + (pos["SpineUp"] + want[side] - pos[f"Shoulder{side}"])
+        joints.append(dataclasses.replace(j, position=tuple(float(x) for x in new)))
+    return kp.Skeleton(dataclasses.replace(sk.config, joints=tuple(joints)), dtype=sk.lower.dtype)
 
 
 def bound_shares(params: torch.Tensor, sk: kp.Skeleton) -> list[dict]:
@@ -63,6 +101,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--cmu-frames", type=int, default=600)
     ap.add_argument("--out", default="experiments/results/")
     ap.add_argument("--data", type=Path, default=None, help="the shared data folder")
+    ap.add_argument("--shoulders-at-data", action="store_true",
+                    help="move the shoulders' rest positions to the data's (a diagnosis)")
     args = ap.parse_args(argv)
     real_data.DATA = args.data or shared_data()
     torch.set_num_threads(1)
@@ -75,6 +115,8 @@ def main(argv: list[str] | None = None) -> dict:
         results["clips"][clip] = {}
         for chain in args.chains:
             sk = subject(chain, pts, fmt)
+            if args.shoulders_at_data:
+                sk = shoulders_at_data(sk, pts, fmt)
             res = kp.KinePose(sk).fit(kpt, keypoint_format=fmt)
             q = res.quality
             dofs = bound_shares(res.params, sk)
