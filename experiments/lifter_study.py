@@ -31,13 +31,13 @@ LABELS = {"mpjpe": "(a) MPJPE", "bones": "(b) + bones, symmetry",
           "kinepose": "(c) + KinePose layer (implicit, every 3rd step)",
           "kinepose_danskin": "(c') + KinePose layer (Danskin, every step)"}
 RAW = ("mpjpe", "pa_mpjpe", "bone_cv", "rom_frames", "accel")
-IK = ("mpjas", "link_error", "mpjpe", "pa_mpjpe", "accel", "rom_frames")
+IK = ("mpjas", "link_error", "mpjpe", "pa_mpjpe", "accel")
 
 
 def parser():
     ap = config_parser("lifter_study", __doc__.split("\n")[0])
     ap.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
-    ap.add_argument("--ways", default="mpjpe,bones,kinepose")
+    ap.add_argument("--ways", default="mpjpe,bones,kinepose,kinepose_danskin")
     ap.add_argument("--epochs", type=int | None, default=None, help="override max_epochs")
     ap.add_argument("--jobs", type=int, default=3, help="seed workers at a time")
     ap.add_argument("--out", default="experiments/results/lifter_study")
@@ -57,7 +57,8 @@ def _heldout(args):
     from kinepose_torch.lightning.lifter_eval import IKEvaluator
 
     dm = LifterDataModule(seed=0)  # held-out cameras and 2D noise: the same for every run
-    items = dm.heldout_clips("test", cameras=1)
+    items = dm.heldout_clips("test", cameras=1, chunk=args.eval_chunk,
+                             max_chunks=args.eval_max_chunks)
     sk = load_skeleton("kinepose19_adult", dtype=torch.float64)
     ev = IKEvaluator(sk, [it["world"].double() for it in items], args.eval_chunk,
                      args.eval_max_chunks, truth_cache=Path(args.out) / "truth_fit.pt")
@@ -96,11 +97,15 @@ def run_worker(args, seed: int) -> None:
                "--trainer.logger.init_args.version", version]
         if args.epochs is not None:
             cmd += ["--trainer.max_epochs", str(args.epochs)]
-        t0, c0 = time.perf_counter(), time.process_time()
-        if cli_main(cmd) != 0:
-            raise SystemExit(f"lifter_study: training {version} failed")
-        train_wall, train_cpu = time.perf_counter() - t0, time.process_time() - c0
         run = out / "logs" / "lifter" / version
+        timing = run / "train_time.json"
+        if not (timing.is_file() and (run / "checkpoints" / "last.ckpt").is_file()):
+            t0, c0 = time.perf_counter(), time.process_time()
+            if cli_main(cmd) != 0:
+                raise SystemExit(f"lifter_study: training {version} failed")
+            write_json(timing, {"wall_s": time.perf_counter() - t0,
+                                "cpu_s": time.process_time() - c0})
+        train = json.loads(timing.read_text())
         module = LifterModule.load_from_checkpoint(run / "checkpoints" / "last.ckpt",
                                                    map_location="cpu")
         epoch_s, layer_s = _epoch_times(run / "metrics.csv")
@@ -109,10 +114,10 @@ def run_worker(args, seed: int) -> None:
         items, ev = held
         c1 = time.process_time()
         preds = [p.double() for p in lift_heldout(module.net, items)]
-        metrics = ev.evaluate(preds)
+        metrics = ev.evaluate(preds, with_rebuilt_rom=False)
         write_json(done, {"way": way, "seed": seed, **metrics, "epoch_time_s": epoch_s,
-                          "layer_time_s": layer_s, "train_wall_s": train_wall,
-                          "train_cpu_s": train_cpu, "eval_cpu_s": time.process_time() - c1,
+                          "layer_time_s": layer_s, "train_wall_s": train["wall_s"],
+                          "train_cpu_s": train["cpu_s"], "eval_cpu_s": time.process_time() - c1,
                           "epochs": module.current_epoch})
         print(f"lifter_study: {version}: {json.dumps(metrics)}", flush=True)
 
@@ -129,10 +134,10 @@ def step_cost(args) -> list[dict]:
                                  strict=False)]
     ckpt = Path(args.out) / "logs/lifter/mpjpe_seed0/checkpoints/last.ckpt"
     state = torch.load(ckpt, weights_only=False)["state_dict"] if ckpt.is_file() else None
-    kp = dict(bone_weight=1.0, symmetry_weight=1.0, consistency_weight=0.5,
+    kp = dict(bone_weight=0.1, symmetry_weight=0.1, consistency_weight=0.5,
               plausibility_weight=0.1, layer_frames=32, layer_max_iter=10)
     variants = [("(a) MPJPE", {}, 1),
-                ("(b) + bones", dict(bone_weight=1.0, symmetry_weight=1.0), 1),
+                ("(b) + bones", dict(bone_weight=0.1, symmetry_weight=0.1), 1),
                 ("(c) layer implicit, every step", dict(kp, layer_backward="implicit"), 1),
                 ("(c) layer implicit, every 3rd step", dict(kp, layer_backward="implicit"), 3),
                 ("(c') layer Danskin (none, no Newton), every step",
@@ -181,7 +186,8 @@ def aggregate(args, floor: dict | None, cost: list[dict] | None) -> dict:
         for part, keys in (("raw", RAW), ("ik", IK)):
             s[part] = {k: mean_spread([r[part][k] for r in rs]) for k in keys}
         s["epoch_time_s"] = mean_spread([r["epoch_time_s"] for r in rs])
-        s["train_cpu_s"] = mean_spread([r["train_cpu_s"] for r in rs])
+        s["train_cpu_s"] = mean_spread([r["train_cpu_s"] for r in rs
+                                        if r.get("train_cpu_s") is not None])
         summary[w] = s
     raw_rows = [[LABELS.get(w, w), len(summary[w]["seeds"]),
                  *[_fmt(summary[w]["raw"][k], 2 if k == "bone_cv" else 1) for k in RAW],
@@ -192,10 +198,9 @@ def aggregate(args, floor: dict | None, cost: list[dict] | None) -> dict:
     md = ["## Lifter output (held-out clips)", "",
           md_table(["way", "seeds", "MPJPE mm", "PA-MPJPE mm", "bone CV %", "ROM frames %",
                     "Accel mm/f²", "s / epoch"], raw_rows), "",
-          "## After KinePose IK (KinePose.fit, sequence mode)", "",
+          "## After KinePose IK (KinePose.fit, sequence mode; hard ROMs: no ROM violation)", "",
           md_table(["way", "MPJAS deg", "link error deg", "MPJPE mm (re-posed)",
-                    "PA-MPJPE mm (re-posed)", "Accel mm/f² (re-posed)", "ROM frames %"],
-                   ik_rows)]
+                    "PA-MPJPE mm (re-posed)", "Accel mm/f² (re-posed)"], ik_rows)]
     if floor:
         md += ["", "Truth: " + ", ".join(f"{k} {v:.2f}" for k, v in floor.items())]
     if cost:

@@ -11,8 +11,8 @@ model:
     lr: 0.002
     lr_decay: 0.9
     skeleton: kinepose19_adult
-    bone_weight: 1.0
-    symmetry_weight: 1.0
+    bone_weight: 0.1
+    symmetry_weight: 0.1
     seed: 0
 data:
   class_path: kinepose_torch.lightning.lifter_data.LifterDataModule

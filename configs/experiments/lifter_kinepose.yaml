@@ -1,7 +1,7 @@
 # Way (c) of the lifter study: lifter_bones.yaml + the KinePose terms through the
 # differentiable layer (IK consistency, m; plausibility, rad; the ROMs act through the fit's
 # bounds), implicit backward, 32 frames per layer step, every 3rd step from epoch 5 on
-# (a training step costs <= 2x one without: experiments/lifter_study.py --cost).
+# (the cost of a step with the layer: docs/training.md, "The layer's cost in a training step").
 #   kinepose-lightning fit --config configs/experiments/lifter_kinepose.yaml
 seed_everything: 0
 model:
@@ -13,8 +13,8 @@ model:
     lr: 0.002
     lr_decay: 0.9
     skeleton: kinepose19_adult
-    bone_weight: 1.0
-    symmetry_weight: 1.0
+    bone_weight: 0.1
+    symmetry_weight: 0.1
     consistency_weight: 0.5
     plausibility_weight: 0.1
     layer_frames: 32

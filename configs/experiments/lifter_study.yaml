@@ -3,7 +3,7 @@
 #   python experiments/lifter_study.py
 #   python experiments/lifter_study.py --seeds 0 --epochs 2 --jobs 1 --plot null --cost false
 seeds: "0,1,2"
-ways: mpjpe,bones,kinepose
+ways: mpjpe,bones,kinepose,kinepose_danskin
 epochs: null                 # null: each config's max_epochs
 jobs: 3                      # seed workers at a time (1 torch thread each)
 out: experiments/results/lifter_study

@@ -376,23 +376,35 @@ class LifterDataModule(L.LightningDataModule):
     def test_dataloader(self) -> DataLoader:
         return DataLoader(self.dataset("test"), batch_size=self.batch_size)
 
-    def heldout_clips(self, split: str = "test", cameras: int = 2
-                      ) -> list[dict[str, torch.Tensor | str]]:
-        """Whole held-out clips, each seen by ``cameras`` fixed cameras.
+    def heldout_clips(self, split: str = "test", cameras: int = 1, chunk: int | None = None,
+                      max_chunks: int | None = None) -> list[dict[str, torch.Tensor | str]]:
+        """Held-out clips (or chunks of them), each seen by ``cameras`` fixed cameras.
 
+        Args:
+            split: ``val`` or ``test``.
+            cameras: Cameras per clip / chunk.
+            chunk: Cut each clip into chunks of this many frames (the tail dropped, clips
+                shorter than a chunk left out), each with its own cameras aimed at the chunk's
+                mean hip, as training windows are (``None``: whole clips, aimed at the clip's
+                mean hip; a walking subject then crosses the view).
+            max_chunks: At most this many chunks per clip.
         Returns:
-            One dict per (clip, camera): ``input (T, 17, 3)`` noisy 2D, ``target (T, 17, 3)``
-            root-relative camera 3D (m), ``world (T, 17, 3)`` root-relative world 3D (m),
-            ``rotation (3, 3)``, ``name``.
+            One dict per (clip or chunk, camera): ``input (T, 17, 3)`` noisy 2D, ``target
+            (T, 17, 3)`` root-relative camera 3D (m), ``world (T, 17, 3)`` root-relative world
+            3D (m), ``rotation (3, 3)``, ``name``.
         """
         out: list[dict[str, torch.Tensor | str]] = []
         for c, clip in enumerate(self.subset(split)):
-            for k in range(cameras):
-                g = torch.Generator().manual_seed(seed_of(self.seed, 7, c, k))
-                pts = clip.points
-                rot, centre = random_cameras(pts[:, 0].mean(0, keepdim=True), self.rig, g)
-                uv, cam = project(pts[None], rot, centre, self.rig.focal)
-                out.append({"input": detector_noise(uv, self.noise, g)[0],
-                            "target": cam[0] - cam[0, :, :1], "world": pts - pts[:, :1],
-                            "rotation": rot[0], "name": f"{clip.name}#cam{k}"})
+            T = clip.points.shape[0]
+            spans = [(0, T)] if chunk is None else [
+                (k * chunk, (k + 1) * chunk) for k in range(T // chunk)][:max_chunks]
+            for j, (a, b) in enumerate(spans):
+                pts = clip.points[a:b]
+                for k in range(cameras):
+                    g = torch.Generator().manual_seed(seed_of(self.seed, 7, c, j, k))
+                    rot, centre = random_cameras(pts[:, 0].mean(0, keepdim=True), self.rig, g)
+                    uv, cam = project(pts[None], rot, centre, self.rig.focal)
+                    out.append({"input": detector_noise(uv, self.noise, g)[0],
+                                "target": cam[0] - cam[0, :, :1], "world": pts - pts[:, :1],
+                                "rotation": rot[0], "name": f"{clip.name}@{a}#cam{k}"})
         return out

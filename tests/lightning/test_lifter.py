@@ -125,6 +125,10 @@ def test_windows_are_seeded_fresh_for_training_fixed_for_eval(clip_dir):
     assert torch.equal(a[0]["target"][:, 0], torch.zeros(4, 3))
     held = dm.heldout_clips("test", cameras=2)
     assert len(held) == 4 and held[0]["input"].shape == (40, 17, 3)
+    chunks = dm.heldout_clips("test", cameras=1, chunk=16, max_chunks=2)
+    want = [f"{n}_001.npy@{a}#cam0" for n in ("bow_normal", "walk_old") for a in (0, 16)]
+    assert [c["name"] for c in chunks] == want
+    assert torch.equal(chunks[1]["world"][:, 0], torch.zeros(16, 3))
 
 
 def test_pose_metrics_helpers(poses):
@@ -229,3 +233,12 @@ def test_training_recipe_in_the_docs_runs_as_written():
     exec(compile(block, "docs/training.md", "exec"), scope)
     grad = scope["lifter"].weight.grad
     assert grad is not None and bool(torch.isfinite(grad).all()) and float(grad.abs().sum()) > 0
+
+
+@pytest.mark.parametrize("way", ["mpjpe", "bones", "kinepose", "kinepose_danskin"])
+def test_every_lifter_config_parses(way, capsys):
+    config = ROOT / "configs" / "experiments" / f"lifter_{way}.yaml"
+    with pytest.raises(SystemExit) as e:
+        main(["fit", "--config", str(config), "--print_config"])
+    assert e.value.code in (0, None)
+    assert "LifterModule" in capsys.readouterr().out
