@@ -48,7 +48,8 @@ def add_fit_arguments(f: argparse.ArgumentParser) -> None:
                         "OpenPose, MediaPipe, BVH joints, ...), else h36m17")
     f.add_argument("--skeleton", default=None,
                    help="built-in skeleton name or skeleton YAML path (default: "
-                        "kinepose19_feet when the format has foot keypoints, else kinepose19)")
+                        "kinepose19_feet when the format has foot keypoints, else "
+                        "kinepose19_adult; kinepose19 is the paper's chain)")
     f.add_argument("--static", default=None,
                    help="static trial (a keypoint file) to scale the skeleton from, instead "
                         "of the motion itself")

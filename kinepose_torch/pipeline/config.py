@@ -51,7 +51,7 @@ class FileFitConfig(OptionsBase):
             names (.trc, .csv, .c3d, .bvh: Pose2Sim's and OpenCap's marker sets, ...), else
             h36m17.
         skeleton: Built-in skeleton name or skeleton YAML path; ``None``: ``kinepose19_feet``
-            when the format has foot keypoints (heels and big toes), else ``kinepose19``.
+            when the format has foot keypoints (heels and big toes), else ``kinepose19_adult``.
         static: A static trial (keypoint file, same format rules) to scale the skeleton from
             instead of the motion itself.
         convention: Coordinate convention of ``.mot`` outputs: ``"opensim"`` (modern

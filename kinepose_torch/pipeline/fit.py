@@ -287,10 +287,13 @@ def _ground(positions: Any, sk: Any, fps: float, root: Any, world: bool,
 def default_skeleton(fmt: Any) -> str:
     """The chain for a format when none is asked for: ``kinepose19_feet`` when the format
     has foot keypoints (:func:`~kinepose_torch.keypoints.formats.has_feet`), else
-    ``kinepose19``."""
+    ``kinepose19_adult`` (the paper's chain with published adult ROMs: on the shared real
+    clips 35 % / 0 % of frames on a bound against 100 % / 93 % with ``kinepose19``, link error
+    1.25 / 0.33 deg against 3.83 / 1.57, docs/real-data.md). The paper's protocol names
+    ``kinepose19`` itself."""
     from ..keypoints.formats import has_feet
 
-    return "kinepose19_feet" if has_feet(fmt) else "kinepose19"
+    return "kinepose19_feet" if has_feet(fmt) else "kinepose19_adult"
 
 
 def read_points(path: Path, config: FileFitConfig, notes: list[str]

@@ -14,6 +14,7 @@ from kinepose_torch.io import read_bvh, read_mot, read_npz
 
 @pytest.fixture(scope="module")
 def clip(tmp_path_factory):
+    """Paper-chain keypoints: poses beyond the adult ROMs of the CLI's default chain."""
     sk = kp.load_skeleton(dtype=torch.float64)
     ds = paper_sequences(sk, seed=1, frames=10)
     folder = tmp_path_factory.mktemp("clip")
@@ -149,7 +150,7 @@ def test_negative_axis_values_as_the_docs_write_them(clip, tmp_path, capsys):
     src = tmp_path / "ydown.npy"
     np.save(src, rot)
     assert main(["fit", str(src), "--out", str(out), "--up-axis", "-y", "--forward-axis", "x",
-                 "--mode", "frame"]) == 0
+                 "--mode", "frame", "--skeleton", "kinepose19"]) == 0  # the clip's own chain
     assert "warning" not in _err(capsys)
 
 
@@ -307,7 +308,8 @@ def test_units_checked_against_the_subject(clip, tmp_path, capsys):
     assert main(["fit", str(metres), "--out", str(out), "--mode", "frame"]) == 1
     err = _err(capsys)
     assert "pass --units m" in err and "implausible" in err and not out.exists()
-    assert main(["fit", str(metres), "--out", str(out), "--mode", "frame", "--units", "m"]) == 0
+    assert main(["fit", str(metres), "--out", str(out), "--mode", "frame", "--units", "m",
+                 "--skeleton", "kinepose19"]) == 0  # the paper chain made the clip
     assert "warning" not in _err(capsys)
     assert main(["fit", str(metres), "--out", str(tmp_path / "w.npz"), "--mode", "frame",
                  "--units", "cm"]) == 0
