@@ -21,7 +21,8 @@ sequence fit with adaptive temporal weights, :func:`release_bent_limbs`:
    knee) on the steps into and out of those frames to :data:`RELEASE_WEIGHT`, widening the
    window by one step each further round (:func:`release`);
 3. solves again from the fit, up to :data:`RELEASE_ROUNDS` times while some limb-frame is
-   still held; per sequence the result with fewer held limb-frames is kept. (The far-jump
+   still held and the last round freed some; per sequence the result with fewer held
+   limb-frames is kept. (The far-jump
    repair, :mod:`~kinepose_torch.ik.continuity`, runs after it.)
 
 A sequence with no held limb-frame costs one FK and one screen.
@@ -153,7 +154,8 @@ def release_bent_limbs(problem: IKProblem, params: torch.Tensor,
         problem: The temporal problem with its ``temporal_weights`` ``(B, M-1, 3J)``.
         params: ``(B, M, P)`` its solution.
         solve: Solves a problem (warm-started from its ``init``), returns ``(B, M, P)``.
-        rounds: At most this many solves (only while some limb-frame is held); default
+        rounds: At most this many solves (only while some limb-frame is held and the last
+            round lowered some sequence's count); default
             :data:`RELEASE_ROUNDS`, read at call time (0: off).
     Returns:
         The problem with the weights kept per sequence, and the parameters.
@@ -186,6 +188,6 @@ def release_bent_limbs(problem: IKProblem, params: torch.Tensor,
         best_tw = torch.where(better[:, None, None], tw, best_tw)
         best_c = torch.where(better, count, best_c)
         acc = acc | held
-        if not bool((best_c > 0).any()):
-            break
+        if not bool((best_c > 0).any()) or not bool(better.any()):
+            break  # all released, or a round that freed nothing: a wider one rarely does
     return dataclasses.replace(problem, temporal_weights=best_tw), best_p
