@@ -162,11 +162,7 @@ def release_bent_limbs(problem: IKProblem, params: torch.Tensor,
     Raises:
         ValueError: ``problem.temporal_weights`` is None.
     """
-    tw = problem.temporal_weights
-    if tw is None:
-        raise ValueError("problem.temporal_weights: needed (the adaptive weights)")
-    if tw.shape[-1] == problem.skeleton.num_joints:  # per joint -> per angle
-        tw = tw.repeat_interleave(3, -1)
+    tw = problem.angle_temporal_weights()
     rounds = RELEASE_ROUNDS if rounds is None else rounds
     limbs = limb_vectors(problem.skeleton, problem.local_pairs)
     if not limbs or params.shape[1] < 2 or rounds <= 0:

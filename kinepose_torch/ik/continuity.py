@@ -111,11 +111,7 @@ def repair_far_jumps(problem: IKProblem, params: torch.Tensor,
     Raises:
         ValueError: ``problem.temporal_weights`` is None.
     """
-    tw = problem.temporal_weights
-    if tw is None:
-        raise ValueError("problem.temporal_weights: needed (the adaptive weights)")
-    if tw.shape[-1] == problem.skeleton.num_joints:  # per joint -> per angle
-        tw = tw.repeat_interleave(3, -1)
+    tw = problem.angle_temporal_weights()
     jumps = far_jump_steps(problem, params)
     count = jumps.sum((-1, -2))
     best_p, best_tw, best_c = params, tw, count

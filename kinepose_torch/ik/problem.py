@@ -109,6 +109,20 @@ class IKProblem:
         hi = self.skeleton.upper.to(self.init)
         return hi + self.soft_rom_margin if self.soft_rom > 0 else hi
 
+    def angle_temporal_weights(self) -> torch.Tensor:
+        """``(B, M-1, 3J)`` the adaptive temporal multipliers per angle (per-joint ones
+        repeated over each joint's 3 angles).
+
+        Raises:
+            ValueError: ``temporal_weights`` is None (no adaptive weights).
+        """
+        tw = self.temporal_weights
+        if tw is None:
+            raise ValueError("problem.temporal_weights: needed (the adaptive weights)")
+        if tw.shape[-1] == self.skeleton.num_joints:
+            tw = tw.repeat_interleave(3, -1)
+        return tw
+
     def select(self, index: torch.Tensor) -> IKProblem:
         """The sub-batch of problems ``index`` (``(k,)`` long), sharing the skeleton."""
         if index.numel() == self.batch and bool(
