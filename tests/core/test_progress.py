@@ -58,7 +58,8 @@ def test_quiet_folder_fit(tmp_path, capsys):
     src.mkdir()
     for i in range(2):
         np.save(src / f"c{i}.npy", 1000.0 * data.keypoints[i].numpy())
-    assert main(["fit", str(src), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert main(["fit", str(src), "--out", str(tmp_path / "out"), "--quiet",
+                 "--skeleton", "kinepose19"]) == 0  # the chain that made the clips
     out = capsys.readouterr()
     assert out.out == "" and out.err == ""
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [

@@ -90,7 +90,7 @@ def test_cli_online_matches_the_stream(clip, tmp_path, capsys):
     np.save(path, (data.keypoints[0, :8] * 1000.0).numpy())  # mm, Z up: h36m17's defaults
     out = tmp_path / "online.npz"
     assert main(["fit", str(path), "--out", str(out), "--online", "--lag", "1", "--no-scale",
-                 "--float64"]) == 0
+                 "--float64", "--skeleton", "kinepose19"]) == 0
     got = np.load(out)["params"]
     want = kp.KinePoseStream(kp.load_skeleton(dtype=torch.float64), lag=1).run(
         data.keypoints[0, :8])
