@@ -26,6 +26,7 @@ import torch
 
 from ..core.rotations import angle_between
 from ..core.skeleton import Skeleton
+from ..ik.bent_limbs import BENT_DEG, RELEASE_DEG
 
 __all__ = ["LIMBS", "BENT_DEG", "EXCESS_DEG", "LimbExcess", "limb_joints", "limb_bend",
            "limb_link_error", "bent_limb_excess"]
@@ -37,10 +38,11 @@ LIMBS: dict[str, tuple[str, str, str]] = {
     "leg L": ("HipL", "KneeL", "AnkleL"),
     "leg R": ("HipR", "KneeR", "AnkleR"),
 }
-#: A limb counts as clearly bent above this bend of its keypoints, degrees.
-BENT_DEG = 30.0
-#: The most a fit may end beyond the frame fit on a bent limb, degrees.
-EXCESS_DEG = 10.0
+# BENT_DEG (a limb counts as clearly bent above this bend of its keypoints, degrees) is the
+# release's own, :data:`kinepose_torch.ik.bent_limbs.BENT_DEG`.
+#: The most a fit may end beyond the frame fit on a bent limb, degrees: the release's
+#: threshold (:data:`~kinepose_torch.ik.bent_limbs.RELEASE_DEG`).
+EXCESS_DEG = RELEASE_DEG
 
 
 def limb_joints(skeleton: Skeleton, limbs: dict[str, tuple[str, str, str]] | None = None

@@ -34,11 +34,11 @@ from dataclasses import dataclass
 import torch
 
 from . import segments
+from .gaps import nearest_frames
 from .objective import frame_losses
 from .problem import IKProblem
 from .result import SolverResult
 from .segments import solve_windows, stretch_windows
-from .sequence_init import nearest_frames
 from .temporal_weights import direction_noise
 
 __all__ = ["MEAN_FLOOR", "RUN_FLOOR", "RUN_FRAMES", "NOISE_K", "REFERENCE_HALF_WINDOW",

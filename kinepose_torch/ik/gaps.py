@@ -18,7 +18,7 @@ from ..core.skeleton import Skeleton
 from .problem import IKProblem
 from .temporal_weights import crossing_vectors
 
-__all__ = ["observed_joints", "observed_params", "fill_gaps", "bridged_frames"]
+__all__ = ["observed_joints", "observed_params", "nearest_frames", "fill_gaps", "bridged_frames"]
 
 
 def observed_joints(problem: IKProblem) -> torch.Tensor:
@@ -54,6 +54,16 @@ def observed_params(skeleton: Skeleton, observed: torch.Tensor) -> torch.Tensor:
     return observed.index_select(-1, owner)
 
 
+def nearest_frames(ok: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(..., T)`` indices of the nearest True frame at or before / at or after each frame
+    (``-1`` / ``T`` where there is none), for ``ok (..., T)`` (the last dim is time)."""
+    t_n = ok.shape[-1]
+    idx = torch.arange(t_n, device=ok.device).expand_as(ok)
+    before = torch.where(ok, idx, torch.full_like(idx, -1)).cummax(-1).values
+    after = torch.where(ok, idx, torch.full_like(idx, t_n)).flip(-1).cummin(-1).values.flip(-1)
+    return before, after
+
+
 def fill_gaps(skeleton: Skeleton, params: torch.Tensor, observed: torch.Tensor
               ) -> torch.Tensor:
     """Parameters ``(B, M, P)`` with the unobserved ones interpolated in time.
@@ -76,8 +86,7 @@ def fill_gaps(skeleton: Skeleton, params: torch.Tensor, observed: torch.Tensor
         return params
     t = torch.arange(m, device=params.device).expand(b, p_n, m)
     obs = observed.transpose(1, 2)  # (B, P, M)
-    prev = torch.where(obs, t, -1).cummax(-1).values
-    nxt = torch.where(obs, t, m).flip(-1).cummin(-1).values.flip(-1)
+    prev, nxt = nearest_frames(obs)
     has_prev, has_next = prev >= 0, nxt < m
     a = torch.where(has_prev, prev, torch.where(has_next, nxt, t))
     c = torch.where(has_next, nxt, a)

@@ -33,25 +33,16 @@ import torch
 
 from ..core.skeleton import Skeleton
 from .fast_eval import forward_nograd
+from .gaps import nearest_frames
 from .initialization import HINGE_SIN_BENT, HINGE_SIN_STRAIGHT, analytic_init, hinge_links
 
-__all__ = ["sequence_init", "carried_bend_targets", "nearest_frames"]
+__all__ = ["sequence_init", "carried_bend_targets"]
 
 _MIN_BLEND = 0.1  # |interpolated normal| below this (opposite neighbours): take the nearer
 
 
 def _unit(x: torch.Tensor) -> torch.Tensor:
     return x / x.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-
-
-def nearest_frames(ok: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(B, T)`` indices of the nearest True frame at or before / at or after each frame
-    (``-1`` / ``T`` where there is none), for ``ok (B, T)``."""
-    t_n = ok.shape[-1]
-    idx = torch.arange(t_n, device=ok.device).expand_as(ok)
-    before = torch.where(ok, idx, torch.full_like(idx, -1)).cummax(-1).values
-    after = torch.where(ok, idx, torch.full_like(idx, t_n)).flip(-1).cummin(-1).values.flip(-1)
-    return before, after
 
 
 @torch.no_grad()

@@ -278,7 +278,7 @@ class KinePoseStream:
                     # those rows' two starts as frame fits, on clean-fitting keypoints:
                     # compare basins, not the temporal term's pull (which a noisy frame
                     # always fits worse)
-                    polished = solve_lm(_expand(prob, 2, rows), self.solver_options)
+                    polished = solve_lm(_expand(prob.select(rows), 2), self.solver_options)
                     self._count(polished, rows, b)
                     init = prob.init.clone()
                     init[rows] = polished.params
@@ -314,17 +314,12 @@ class KinePoseStream:
         tw = None
         if n > 1 and not bool(self._link.all()):
             tw = self._link.to(tl.dtype)[..., None].expand(b, n - 1, sk.num_joints)
-        prior, mask = self._prior(), self._anchor_link
-
-        def sub(t):
-            return t if rows is None or t is None else t[rows]
-
         prob = IKProblem(skeleton=sk, local_pairs=sk.local_pairs, global_pairs=sk.global_pairs,
-                         target_local=sub(tl), target_global=sub(tg), weight_local=sub(wl),
-                         weight_global=sub(wg), init=sub(x), temporal_weight=sub(lam),
-                         previous=sub(prior), previous_mask=sub(mask),
-                         temporal_weights=sub(tw), root_temporal=self.root_temporal)
-        out = solve_lm(prob, self.solver_options)
+                         target_local=tl, target_global=tg, weight_local=wl, weight_global=wg,
+                         init=x, temporal_weight=lam, previous=self._prior(),
+                         previous_mask=self._anchor_link, temporal_weights=tw,
+                         root_temporal=self.root_temporal)
+        out = solve_lm(prob if rows is None else prob.select(rows), self.solver_options)
         if rows is None:
             self._tally = tally_solves((out,), b, out.params.device, start=self._tally)
             return out.params
@@ -398,15 +393,13 @@ class KinePoseStream:
                             positions=one(out.positions), frame_loss=one(fl))
 
 
-def _expand(p: IKProblem, n: int, rows: torch.Tensor | None = None) -> IKProblem:
-    """A one-frame problem's targets repeated over ``n`` candidate frames (of the batch rows
-    ``rows`` only, if given)."""
+def _expand(p: IKProblem, n: int) -> IKProblem:
+    """A one-frame problem's targets repeated over its ``n`` candidate frames (``p.init``
+    ``(B, n, P)``), as independent frames (no temporal term)."""
     def r(x: torch.Tensor) -> torch.Tensor:
-        x = x if rows is None else x[rows]
         return x.expand((x.shape[0], n) + x.shape[2:])
 
-    init = p.init if rows is None else p.init[rows]
     return IKProblem(skeleton=p.skeleton, local_pairs=p.local_pairs, global_pairs=p.global_pairs,
                      target_local=r(p.target_local), target_global=r(p.target_global),
                      weight_local=r(p.weight_local), weight_global=r(p.weight_global),
-                     init=init, temporal_weight=init.new_zeros(init.shape[0]))
+                     init=p.init, temporal_weight=p.init.new_zeros(p.init.shape[0]))
