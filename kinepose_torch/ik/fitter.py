@@ -234,6 +234,12 @@ class KinePose(nn.Module):
                                                  opts.resolved_preoptimize else frame_fit,
                                                  lambda p: solve(p, solver_opts))
                     params = guard.params
+                    if full.temporal_weights is not None and bool(guard.resolved.any()):
+                        # the guard's re-solves start from the frame fit, whose unobserved
+                        # twists can flip: the same far-jump repair as above on its answer
+                        full, params = repair_far_jumps(full, params, lambda p: run(
+                            dataclasses.replace(p, temporal_weight=lam), **short),
+                            REPAIR_ROUNDS)
             else:
                 params = stitched_patches(full, pre, lam, opts.patch_size, run)
 
