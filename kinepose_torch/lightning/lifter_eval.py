@@ -29,6 +29,7 @@ from pathlib import Path
 import torch
 
 from ..core.skeleton import Skeleton
+from ..eval.jitter import accel_error
 from ..eval.metrics import link_direction_error, mpjas
 from ..ik.fitter import KinePose
 from ..ik.objective.terms import rom_excess
@@ -58,10 +59,6 @@ def lift_heldout(net: TemporalLifter, items: list[dict]) -> list[torch.Tensor]:
         net.train(was)
 
 
-def _accel(x: torch.Tensor) -> torch.Tensor:
-    return x[2:] - 2 * x[1:-1] + x[:-2]
-
-
 def pose_metrics(preds: list[torch.Tensor], truths: list[torch.Tensor]) -> dict[str, float]:
     """``mpjpe``, ``pa_mpjpe`` (mm), ``bone_cv`` (%), ``accel`` (mm/frame^2) over clips.
 
@@ -76,7 +73,7 @@ def pose_metrics(preds: list[torch.Tensor], truths: list[torch.Tensor]) -> dict[
         pa += float(pa_mpjpe(p, t).sum())
         n_f += p.shape[0]
         if p.shape[0] >= 3:
-            acc += float((_accel(p) - _accel(t)).norm(dim=-1).mean(-1).sum())
+            acc += accel_error(p, t) * (p.shape[0] - 2)
             n_a += p.shape[0] - 2
         length = bone_lengths(p)
         cvs.append(float((length.std(0) / length.mean(0).clamp_min(1e-9)).mean()))
